@@ -1,0 +1,1 @@
+"""The ``xpress-slam`` command line: parses arguments, calls the library, prints tables."""

@@ -1,0 +1,1 @@
+"""CLI commands of this stage (filled in by the stage's work)."""

@@ -1,0 +1,219 @@
+"""MOANA layout (Jang et al., IJRR 2025): reader and writer.
+
+::
+
+    <Sequence>/sensor_data/X_band_radar/<stamp_ns>.png   heading-up Cartesian X-band frames
+    <Sequence>/data_stamp.csv                            optional rows "stamp_ns,sensor_folder_name"
+    <Sequence>/gt_pose.csv                               rows stamp_ns,lat,lon,alt + 9 covariance values
+    <Sequence>/radar_meta.yaml                           optional: radar settings, geodetic origin (ours)
+    <Sequence>/true_pose.csv                             optional: stamp_ns,x_m,y_m,yaw_rad (simulator)
+
+The simulator writes this layout, so one reader serves simulated and real sequences. Radar settings
+come from, in order of precedence: the config's ``dataset`` section, ``radar_meta.yaml``, the folder
+name ("port" -> Port settings, else Island), and the image size.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import yaml
+
+from ..errors import DataError, XpressSlamError
+from ..types import GpsTrack, RadarSettings, Trajectory
+from .base import (ImageFolderSequence, apply_overrides, check_sorted, image_size_of, parse_rows, to_float,
+                   to_int)
+from .config import DatasetConfig
+
+log = logging.getLogger(__name__)
+
+RADAR_DIR = Path("sensor_data") / "X_band_radar"
+GT_FILE = "gt_pose.csv"
+STAMP_FILE = "data_stamp.csv"
+META_FILE = "radar_meta.yaml"
+TRUE_POSE_FILE = "true_pose.csv"
+SENSOR_NAME = "X_band_radar"
+
+ISLAND = RadarSettings(resolution_m=3.25, max_range_m=3328.0, min_range_m=75.0, image_size_px=2048)
+PORT = RadarSettings(resolution_m=2.44, max_range_m=2498.0, min_range_m=75.0, image_size_px=2048)
+
+
+def is_moana(path: Path) -> bool:
+    return (Path(path) / RADAR_DIR).is_dir()
+
+
+def _stamp_of(path: Path) -> int:
+    try:
+        return int(path.stem)
+    except ValueError:
+        raise DataError("MOANA radar file names must be integer nanosecond timestamps", path) from None
+
+
+def read_gt_pose(path: Path) -> GpsTrack:
+    """gt_pose.csv: stamp_ns,lat,lon,alt followed by 9 covariance values (a header line is allowed)."""
+    rows = parse_rows(path, (4, 13), delimiter=",")
+    if not rows:
+        raise DataError("no GPS rows", path)
+    n = len(rows)
+    stamps = np.empty(n, np.int64)
+    vals = np.empty((n, 3))
+    cov = np.full((n, 3, 3), np.nan)
+    for i, (line, f) in enumerate(rows):
+        stamps[i] = to_int(f[0].split(".")[0], path, line, "stamp_ns")
+        lat, lon = to_float(f[1], path, line, "lat"), to_float(f[2], path, line, "lon")
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            raise DataError(f"lat/lon out of range: {lat}, {lon}", path, line)
+        vals[i] = (lat, lon, to_float(f[3], path, line, "alt"))
+        if len(f) == 13:
+            cov[i] = np.array([to_float(v, path, line, "covariance") for v in f[4:]]).reshape(3, 3)
+    if stamps.max() < 10**15:
+        log.warning("%s: stamps look like seconds, not nanoseconds (max %d)", path, stamps.max())
+    order = check_sorted(stamps, path, [r[0] for r in rows], "GPS stamps")
+    has_cov = not np.isnan(cov).all()
+    return GpsTrack(stamps[order], vals[order, 0], vals[order, 1], vals[order, 2],
+                    cov[order] if has_cov else None)
+
+
+def read_true_pose(path: Path) -> Trajectory:
+    rows = parse_rows(path, 4, delimiter=",")
+    arr = np.array([[to_float(v, path, line, "value") for v in f] for line, f in rows]).reshape(-1, 4)
+    return Trajectory(arr[:, 0].astype(np.int64), arr[:, 1], arr[:, 2], arr[:, 3], frame="enu")
+
+
+def _read_data_stamp(path: Path) -> tuple[np.ndarray, list[int]]:
+    rows = parse_rows(path, 2, delimiter=",")
+    stamps, lines = [], []
+    for line, (stamp, sensor) in rows:
+        if sensor == SENSOR_NAME:
+            stamps.append(to_int(stamp, path, line, "stamp_ns"))
+            lines.append(line)
+    return np.array(stamps, np.int64), lines
+
+
+def _read_meta(path: Path) -> dict[str, Any]:
+    try:
+        meta = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise DataError(f"not valid YAML ({exc})", path) from None
+    if not isinstance(meta, dict):
+        raise DataError("expected a mapping", path)
+    return meta
+
+
+def default_settings(root: Path, image_size_px: int) -> RadarSettings:
+    """Island or Port settings from the folder name, scaled to the image size."""
+    base = PORT if "port" in root.name.lower() else ISLAND
+    if image_size_px == base.image_size_px:
+        return base
+    # keep the range, derive the resolution from a radius of half the image
+    return RadarSettings(resolution_m=base.max_range_m / (image_size_px / 2.0), max_range_m=base.max_range_m,
+                         min_range_m=base.min_range_m, image_size_px=image_size_px)
+
+
+class MoanaSequence(ImageFolderSequence):
+    format_name = "moana"
+
+    def __init__(self, root: str | Path, config: DatasetConfig | None = None):
+        root = Path(root)
+        radar_dir = root / RADAR_DIR
+        if not radar_dir.is_dir():
+            raise DataError(f"not a MOANA sequence: no {RADAR_DIR}/ folder", root)
+        files = sorted(p for p in radar_dir.iterdir() if p.suffix.lower() == ".png")
+        if not files:
+            raise DataError("no .png radar frames", radar_dir)
+        stamps = np.array([_stamp_of(p) for p in files], np.int64)
+        order = check_sorted(stamps, radar_dir, None, "frame stamps")
+        files, stamps = [files[i] for i in order], stamps[order]
+
+        stamp_file = root / STAMP_FILE
+        if stamp_file.is_file():
+            listed, lines = _read_data_stamp(stamp_file)
+            if len(listed):
+                check_sorted(listed, stamp_file, lines, "X_band_radar stamps")
+                missing = np.setdiff1d(listed, stamps)
+                extra = np.setdiff1d(stamps, listed)
+                if len(missing):
+                    line = lines[int(np.flatnonzero(listed == missing[0])[0])]
+                    log.warning("%s:%d: %d listed X_band_radar stamps have no image (first %d)", stamp_file, line,
+                                len(missing), missing[0])
+                if len(extra):
+                    log.warning("%s: %d radar images are not listed (first %d.png); they are read by file name",
+                                stamp_file, len(extra), extra[0])
+
+        meta = _read_meta(root / META_FILE) if (root / META_FILE).is_file() else {}
+        radar_meta = meta.get("radar", {}) or {}
+        size = int(radar_meta.get("image_size_px") or image_size_of(files[0]))
+        settings = default_settings(root, size)
+        known = set(RadarSettings.__dataclass_fields__)
+        unknown = set(radar_meta) - known
+        if unknown:
+            raise DataError(f"unknown radar settings {sorted(unknown)}", root / META_FILE)
+        if radar_meta:
+            settings = RadarSettings(**{**settings.__dict__, **radar_meta})
+        settings = apply_overrides(settings, config)
+
+        gps = read_gt_pose(root / GT_FILE) if (root / GT_FILE).is_file() else None
+        if gps is None:
+            log.warning("%s: no %s; the run has no GPS reference", root, GT_FILE)
+        truth = read_true_pose(root / TRUE_POSE_FILE) if (root / TRUE_POSE_FILE).is_file() else None
+        origin = meta.get("geodetic_origin")
+        if config is not None and config.max_frames is not None:
+            files, stamps = files[: config.max_frames], stamps[: config.max_frames]
+        super().__init__(root.name, files, stamps, settings, gps=gps, ground_truth=truth,
+                         geodetic_origin=tuple(origin) if origin else None,
+                         metadata={k: v for k, v in meta.items() if k != "radar"})
+
+
+class MoanaWriter:
+    """Writes a sequence in the MOANA layout, frame by frame. Never writes into a non-empty folder."""
+
+    def __init__(self, root: str | Path, png_compression: int = 3):
+        self.root = Path(root)
+        if self.root.exists() and any(self.root.iterdir()):
+            raise XpressSlamError(f"{self.root}: folder exists and is not empty; choose another --out")
+        (self.root / RADAR_DIR).mkdir(parents=True, exist_ok=True)
+        self._stamps: list[int] = []
+        self._png = [cv2.IMWRITE_PNG_COMPRESSION, int(png_compression)]
+
+    def add_frame(self, stamp_ns: int, image: np.ndarray) -> Path:
+        if image.dtype != np.uint8 or image.ndim != 2:
+            raise ValueError("MOANA X-band frames are single-channel uint8")
+        if self._stamps and stamp_ns <= self._stamps[-1]:
+            raise ValueError("frame stamps must increase")
+        path = self.root / RADAR_DIR / f"{int(stamp_ns)}.png"
+        if not cv2.imwrite(str(path), image, self._png):
+            raise XpressSlamError(f"{path}: could not write image")
+        self._stamps.append(int(stamp_ns))
+        return path
+
+    def finish(self, settings: RadarSettings, gps: GpsTrack | None = None, ground_truth: Trajectory | None = None,
+               geodetic_origin: tuple[float, float] | None = None, metadata: dict[str, Any] | None = None) -> Path:
+        with (self.root / STAMP_FILE).open("w") as fh:
+            for s in self._stamps:
+                fh.write(f"{s},{SENSOR_NAME}\n")
+        if gps is not None:
+            write_gt_pose(self.root / GT_FILE, gps)
+        if ground_truth is not None:
+            with (self.root / TRUE_POSE_FILE).open("w") as fh:
+                fh.write("stamp_ns,x_m,y_m,yaw_rad\n")
+                for t, x, y, yaw in zip(ground_truth.stamps_ns, ground_truth.x, ground_truth.y, ground_truth.yaw):
+                    fh.write(f"{int(t)},{x:.4f},{y:.4f},{yaw:.7f}\n")
+        meta: dict[str, Any] = {"format": "moana", "radar": dict(settings.__dict__)}
+        if geodetic_origin is not None:
+            meta["geodetic_origin"] = [float(geodetic_origin[0]), float(geodetic_origin[1])]
+        meta.update(metadata or {})
+        (self.root / META_FILE).write_text(yaml.safe_dump(meta, sort_keys=False))
+        return self.root
+
+
+def write_gt_pose(path: Path, gps: GpsTrack) -> None:
+    cov = gps.covariance if gps.covariance is not None else np.zeros((len(gps), 3, 3))
+    alt = gps.alt_m if gps.alt_m is not None else np.zeros(len(gps))
+    with Path(path).open("w") as fh:
+        for i in range(len(gps)):
+            c = ",".join(f"{v:.6g}" for v in cov[i].ravel())
+            fh.write(f"{int(gps.stamps_ns[i])},{gps.lat_deg[i]:.9f},{gps.lon_deg[i]:.9f},{alt[i]:.3f},{c}\n")

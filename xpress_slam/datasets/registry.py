@@ -1,0 +1,63 @@
+"""One reader per format; ``guess_format`` picks one from a folder's contents."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from ..errors import DataError
+from ..types import Sequence
+from .config import DatasetConfig
+
+
+@dataclass(frozen=True)
+class Format:
+    name: str
+    detect: Callable[[Path], bool]
+    open: Callable[[Path, DatasetConfig | None], Sequence]
+    description: str
+
+
+FORMATS: dict[str, Format] = {}
+
+
+def register_format(name: str, detect: Callable[[Path], bool], opener: Callable[[Path, DatasetConfig | None], Sequence],
+                    description: str) -> None:
+    """Add a reader; formats are tried in the order they were registered."""
+    FORMATS[name] = Format(name, detect, opener, description)
+
+
+def guess_format(path: str | Path) -> str:
+    """The name of the first registered format whose detector accepts the folder."""
+    path = Path(path)
+    if not path.exists():
+        raise DataError("dataset path does not exist", path)
+    for fmt in FORMATS.values():
+        if fmt.detect(path):
+            return fmt.name
+    known = ", ".join(FORMATS)
+    raise DataError(f"cannot tell the dataset format (known: {known}); pass --format", path)
+
+
+def open_sequence(path: str | Path, config: DatasetConfig | None = None, format: str | None = None) -> Sequence:
+    """Open a dataset folder (or file) with the forced or detected reader."""
+    path = Path(path)
+    name = format or (config.format if config is not None else "auto")
+    if name in (None, "auto"):
+        name = guess_format(path)
+    if name not in FORMATS:
+        raise DataError(f"unknown format {name!r} (known: {', '.join(FORMATS)})", path)
+    if not path.exists():
+        raise DataError("dataset path does not exist", path)
+    return FORMATS[name].open(path, config)
+
+
+def _register_builtin() -> None:
+    from . import moana
+
+    register_format("moana", moana.is_moana, moana.MoanaSequence,
+                    "MOANA layout: sensor_data/X_band_radar/<stamp_ns>.png + gt_pose.csv (also the simulator's)")
+
+
+_register_builtin()

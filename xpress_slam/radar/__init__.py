@@ -1,0 +1,1 @@
+"""Radar image processing: polar/Cartesian conversion and point extraction (pure functions)."""

@@ -1,0 +1,230 @@
+"""The data model: radar frames, GPS tracks, planar trajectories and the sequence protocol.
+
+Image convention (one for every reader, the simulator and every algorithm):
+
+* A Cartesian radar frame is a square 8-bit image, the own ship at the centre pixel
+  ``(cx, cy) = ((W - 1) / 2, (H - 1) / 2)`` (continuous pixel coordinates, pixel centres at integers).
+* **Heading-up**: the bow points to the top of the image (row 0), starboard to the right (last
+  column). Row index grows towards the stern, column index towards starboard.
+* The vessel frame is x forward (bow), y to port, z up. A pixel (row r, column c) is at
+  ``x = (cy - r) * resolution_m`` and ``y = (cx - c) * resolution_m``.
+* Polar images are (azimuth, range): row i is the bearing ``i * 360 / n_azimuth`` degrees measured
+  clockwise from the bow (radar bearings), column j the range bin ``j`` of ``range_resolution_m``.
+
+Reading an image mirrored silently mirrors the trajectory, so readers that meet another convention
+convert to this one on load (see ``RadarSettings.flip_lr`` and ``orientation``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Iterator, Protocol, runtime_checkable
+
+import numpy as np
+
+from .geometry import se2, se2_params, se2_to_se3, wrap_angle
+
+
+@dataclass(frozen=True)
+class RadarSettings:
+    """What a reader knows about the radar that made the images."""
+
+    resolution_m: float = 3.25
+    """Metres per pixel of the Cartesian image."""
+    max_range_m: float = 3328.0
+    min_range_m: float = 75.0
+    """Blind zone: nothing inside this range is a real echo."""
+    image_size_px: int = 2048
+    rotation_rpm: float = 24.0
+    """Antenna speed; one frame per turn."""
+    inverted: bool = False
+    """True when echoes are dark on a bright background (Pohang Canal)."""
+
+    @property
+    def center_px(self) -> tuple[float, float]:
+        """(cx, cy) of the own ship in continuous pixel coordinates."""
+        c = (self.image_size_px - 1) / 2.0
+        return c, c
+
+
+@dataclass
+class RadarFrame:
+    """One antenna turn as a heading-up Cartesian image (see the module docstring)."""
+
+    stamp_ns: int
+    image: np.ndarray
+    """(H, W) uint8, echoes bright (readers undo inverted polarity only when asked to)."""
+    settings: RadarSettings
+    index: int = -1
+
+    @property
+    def resolution_m(self) -> float:
+        return self.settings.resolution_m
+
+    @property
+    def stamp_s(self) -> float:
+        return self.stamp_ns * 1e-9
+
+
+def pixel_to_vessel(rows: np.ndarray, cols: np.ndarray, settings: RadarSettings,
+                    image_size_px: int | None = None) -> np.ndarray:
+    """Pixel coordinates -> (N, 2) points in metres in the vessel frame (x bow, y port)."""
+    size = settings.image_size_px if image_size_px is None else image_size_px
+    c = (size - 1) / 2.0
+    x = (c - np.asarray(rows, float)) * settings.resolution_m
+    y = (c - np.asarray(cols, float)) * settings.resolution_m
+    return np.stack([x, y], axis=-1)
+
+
+def vessel_to_pixel(points: np.ndarray, settings: RadarSettings,
+                    image_size_px: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) vessel-frame points in metres -> continuous (rows, cols)."""
+    size = settings.image_size_px if image_size_px is None else image_size_px
+    c = (size - 1) / 2.0
+    points = np.asarray(points, float)
+    rows = c - points[..., 0] / settings.resolution_m
+    cols = c - points[..., 1] / settings.resolution_m
+    return rows, cols
+
+
+@dataclass
+class GpsTrack:
+    """GNSS fixes: time in ns, WGS84 latitude/longitude in degrees, optional altitude and covariance."""
+
+    stamps_ns: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+    alt_m: np.ndarray | None = None
+    covariance: np.ndarray | None = None
+    """(N, 3, 3) position covariance in m^2 where the source gives one."""
+
+    def __post_init__(self) -> None:
+        self.stamps_ns = np.asarray(self.stamps_ns, dtype=np.int64)
+        self.lat_deg = np.asarray(self.lat_deg, dtype=float)
+        self.lon_deg = np.asarray(self.lon_deg, dtype=float)
+        n = len(self.stamps_ns)
+        if self.lat_deg.shape != (n,) or self.lon_deg.shape != (n,):
+            raise ValueError("GpsTrack: stamps, lat and lon must have the same length")
+
+    def __len__(self) -> int:
+        return len(self.stamps_ns)
+
+
+@dataclass
+class Trajectory:
+    """A planar trajectory: one pose (x, y, yaw) per timestamp, in metres and radians."""
+
+    stamps_ns: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    frame: str = "world"
+    """Free-form name of the frame the poses are in (e.g. 'odom', 'enu')."""
+
+    def __post_init__(self) -> None:
+        self.stamps_ns = np.asarray(self.stamps_ns, dtype=np.int64)
+        self.x = np.asarray(self.x, dtype=float)
+        self.y = np.asarray(self.y, dtype=float)
+        self.yaw = np.asarray(self.yaw, dtype=float)
+        n = len(self.stamps_ns)
+        if not (self.x.shape == self.y.shape == self.yaw.shape == (n,)):
+            raise ValueError("Trajectory: stamps, x, y and yaw must have the same length")
+
+    def __len__(self) -> int:
+        return len(self.stamps_ns)
+
+    @classmethod
+    def from_matrices(cls, stamps_ns: np.ndarray, poses: np.ndarray, frame: str = "world") -> "Trajectory":
+        """From (N, 3, 3) SE(2) or (N, 4, 4) SE(3) matrices."""
+        p = se2_params(np.asarray(poses, float).reshape((-1,) + np.asarray(poses).shape[-2:]))
+        return cls(stamps_ns, p[:, 0], p[:, 1], p[:, 2], frame=frame)
+
+    @classmethod
+    def empty(cls, frame: str = "world") -> "Trajectory":
+        return cls(np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), frame=frame)
+
+    @property
+    def xy(self) -> np.ndarray:
+        return np.stack([self.x, self.y], axis=-1)
+
+    @property
+    def params(self) -> np.ndarray:
+        """(N, 3) array of x, y, yaw."""
+        return np.stack([self.x, self.y, self.yaw], axis=-1)
+
+    def se2(self) -> np.ndarray:
+        """(N, 3, 3) SE(2) matrices."""
+        return se2(self.x, self.y, self.yaw)
+
+    def se3(self) -> np.ndarray:
+        """(N, 4, 4) SE(3) matrices with z = 0."""
+        return se2_to_se3(self.se2())
+
+    def path_length_m(self) -> np.ndarray:
+        """Cumulative distance travelled at each pose, starting at 0."""
+        if len(self) == 0:
+            return np.zeros(0)
+        steps = np.hypot(np.diff(self.x), np.diff(self.y))
+        return np.concatenate([[0.0], np.cumsum(steps)])
+
+    def subset(self, index: np.ndarray | slice) -> "Trajectory":
+        return Trajectory(self.stamps_ns[index], self.x[index], self.y[index], self.yaw[index], self.frame)
+
+    def transformed(self, m: np.ndarray) -> "Trajectory":
+        """Every pose pre-multiplied by the SE(2) matrix m (a change of world frame)."""
+        return Trajectory.from_matrices(self.stamps_ns, np.asarray(m) @ self.se2(), self.frame)
+
+    def interpolate(self, stamps_ns: np.ndarray) -> "Trajectory":
+        """Linear interpolation of position and (unwrapped) yaw at the given stamps inside the span."""
+        t = np.asarray(stamps_ns, dtype=np.int64)
+        base = self.stamps_ns[0] if len(self) else 0
+        ts, tq = (self.stamps_ns - base).astype(float), (t - base).astype(float)
+        yaw = np.interp(tq, ts, np.unwrap(self.yaw))
+        return Trajectory(t, np.interp(tq, ts, self.x), np.interp(tq, ts, self.y), wrap_angle(yaw), self.frame)
+
+
+@runtime_checkable
+class Sequence(Protocol):
+    """What every dataset reader gives: frames by index, their stamps, GPS and metadata.
+
+    ``__getitem__`` raises ``FrameReadError`` for an unreadable frame; callers that run over a whole
+    sequence skip it and count it, so frames never shift against their timestamps.
+    """
+
+    name: str
+    settings: RadarSettings
+    stamps_ns: np.ndarray
+    gps: GpsTrack | None
+    ground_truth: Trajectory | None
+    """True poses in the local ENU frame of ``geodetic_origin`` where known (simulator), else None."""
+    geodetic_origin: tuple[float, float] | None
+    """(lat, lon) of the local metric frame's origin, where the data defines one."""
+    metadata: dict[str, Any]
+
+    def __len__(self) -> int: ...
+
+    def __getitem__(self, index: int) -> RadarFrame: ...
+
+
+def iter_frames(sequence: Sequence) -> Iterator[RadarFrame]:
+    """Iterate over a sequence's frames in order (unreadable frames raise, see ``Sequence``)."""
+    for i in range(len(sequence)):
+        yield sequence[i]
+
+
+@dataclass
+class SequenceInfo:
+    """A summary of a sequence for ``xpress-slam info`` and the logs."""
+
+    name: str
+    format: str
+    n_frames: int
+    duration_s: float
+    frame_rate_hz: float
+    image_size_px: int
+    resolution_m: float
+    max_range_m: float
+    n_gps: int
+    gps_coverage: float
+    gps_max_gap_s: float
+    extra: dict[str, Any] = field(default_factory=dict)
