@@ -1,9 +1,108 @@
-"""Config of: Loop closure verification and the pose graph."""
+"""Config of: keyframes, loop closure (candidates and verification) and the pose graph."""
 
 from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
 
 from ..config_base import Section
 
 
+class KeyframeConfig(Section):
+    """When a frame becomes a keyframe: every ``every_frames`` frames or ``every_m`` metres travelled."""
+
+    every_frames: int = Field(5, ge=1)
+    """The paper queries every 5th frame; 0 metres below keeps only this rule."""
+    every_m: float = Field(0.0, ge=0.0)
+    """Also a keyframe once the odometry has moved this far since the last one (0 = off)."""
+
+
+class LoopCandidateConfig(Section):
+    """Which place-recognition results become loop candidates."""
+
+    method: str = "xpress"
+    """Any name of ``xpress_slam.place_recognition.METHODS``."""
+    top_k: int = Field(3, ge=1)
+    """Matches verified per keyframe query."""
+    recent_window_frames: int = Field(150, ge=0)
+    """Frames this close to the query are never candidates (they are odometry's job)."""
+    min_score: float = -1.0
+    """Descriptor similarity below this is rejected without verification."""
+
+
+class VerificationConfig(Section):
+    """Yaw guess from the polar images, then ICP between the two keyframes' local maps, then gates."""
+
+    polar_n_azimuth: int = Field(720, ge=36)
+    """Azimuth bins of the polar image used for the yaw guess (0.5 deg)."""
+    polar_n_range: int = Field(128, ge=8)
+    """Range bins of that polar image (coarse: the correlation is summed over range)."""
+    yaw_hypotheses: int = Field(2, ge=1)
+    """Correlation peaks tried as ICP initial yaw (the place descriptor gives none)."""
+    use_odometry_guess: bool = True
+    """Also try the odometry's relative pose as an initial guess."""
+    translation_search_m: float = Field(120.0, ge=0.0)
+    """Half-width of a coarse translation search (occupancy correlation) before ICP (0 = off)."""
+    translation_search_step_m: float = Field(10.0, gt=0.0)
+    local_map_frames: int = Field(3, ge=1)
+    """Frames (the keyframe and the ones before it) merged into its local map."""
+    voxel_size_m: float = Field(6.5, gt=0.0)
+    """Voxel of the local maps and of ICP (two pixels of the Island radar)."""
+    max_points: int = Field(6000, ge=100)
+    """Local maps are subsampled to at most this many points."""
+    icp_max_correspondence_m: float = Field(40.0, gt=0.0)
+    """First ICP stage: large enough to pull in the residual error of the initial guess."""
+    icp_fine_correspondence_m: float = Field(12.0, gt=0.0)
+    """Second ICP stage: the final alignment and the inlier count use this distance."""
+    icp_max_iterations: int = Field(100, ge=1)
+    icp_convergence: float = Field(1e-4, gt=0.0)
+    inlier_distance_m: float = Field(9.75, gt=0.0)
+    """A query point is an inlier when its nearest map point is this close (three pixels)."""
+    min_inlier_ratio: float = Field(0.5, ge=0.0, le=1.0)
+    """Overlap gate: fraction of the query's points that are inliers in both directions (the min)."""
+    max_rmse_m: float = Field(5.0, gt=0.0)
+    """Residual gate: RMS distance of the inliers."""
+    min_points: int = Field(50, ge=3)
+    """Fewer points than this in either map: rejected as 'too few points'."""
+    max_correction_m: float = Field(30.0, ge=0.0)
+    """Plausibility: the loop may move the query from its odometry position by this much ..."""
+    max_correction_per_m: float = Field(0.05, ge=0.0)
+    """... plus this fraction of the distance travelled between the two frames (odometry drift)."""
+    max_correction_deg: float = Field(10.0, ge=0.0)
+    max_correction_deg_per_km: float = Field(5.0, ge=0.0)
+
+
+class PoseGraphConfig(Section):
+    """Pose2 graph over every frame: prior, odometry between-factors, robust loop factors."""
+
+    prior_sigma_xy_m: float = Field(0.01, gt=0.0)
+    prior_sigma_yaw_deg: float = Field(0.01, gt=0.0)
+    odom_sigma_xy_m: float = Field(0.5, gt=0.0)
+    """Odometry noise of a step: this constant ..."""
+    odom_sigma_xy_per_m: float = Field(0.02, ge=0.0)
+    """... plus this fraction of the step's length (noise scaled with the motion)."""
+    odom_sigma_yaw_deg: float = Field(0.05, gt=0.0)
+    odom_sigma_yaw_deg_per_m: float = Field(0.002, ge=0.0)
+    loop_sigma_xy_m: float = Field(3.0, gt=0.0)
+    loop_sigma_yaw_deg: float = Field(0.5, gt=0.0)
+    robust_kernel: Literal["cauchy", "huber", "dcs", "gnc", "none"] = "cauchy"
+    """Kernel on the loop factors; 'gnc' runs graduated non-convexity (TLS) over Gaussian loops."""
+    kernel_width: float | None = Field(None, gt=0.0)
+    """Kernel parameter on the whitened loop residual; None = the kernel's default
+    (Cauchy 5, Huber 3 sigmas; DCS phi 100 on the squared residual; GNC: inlier within 5 sigmas)."""
+    optimizer: Literal["lm", "isam2"] = "lm"
+    """Final solve: batch Levenberg-Marquardt or incremental iSAM2 (updated at every loop)."""
+    max_iterations: int = Field(100, ge=1)
+    relative_error_tol: float = Field(1e-6, gt=0.0)
+
+
 class BackendConfig(Section):
     """Loop closure verification and the pose graph."""
+
+    enabled: bool = True
+    """False runs odometry only (the optimised trajectory then equals the odometry)."""
+    keyframes: KeyframeConfig = Field(default_factory=KeyframeConfig)
+    candidates: LoopCandidateConfig = Field(default_factory=LoopCandidateConfig)
+    verification: VerificationConfig = Field(default_factory=VerificationConfig)
+    pose_graph: PoseGraphConfig = Field(default_factory=PoseGraphConfig)

@@ -1,0 +1,138 @@
+"""Pose graph: a drifting square loop is fixed by one correct loop and not broken by one wrong one."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from xpress_slam.backend.config import PoseGraphConfig
+from xpress_slam.backend.pose_graph import PoseGraph, chain_graph
+from xpress_slam.geometry import relative_pose, se2, se2_params
+
+SIDE_M, STEPS_PER_SIDE = 200.0, 10
+
+
+def square_truth() -> np.ndarray:
+    """A closed square, counter-clockwise, 4 * STEPS_PER_SIDE steps; the last pose is the first."""
+    step = se2(SIDE_M / STEPS_PER_SIDE, 0.0, 0.0)
+    turn = se2(0.0, 0.0, np.pi / 2)
+    poses = [np.eye(3)]
+    for side in range(4):
+        for k in range(STEPS_PER_SIDE):
+            nxt = poses[-1] @ step
+            if k == STEPS_PER_SIDE - 1:
+                nxt = nxt @ turn
+            poses.append(nxt)
+    return np.array(poses)
+
+
+def drifting_odometry(truth: np.ndarray, yaw_bias_deg: float = 0.6, scale: float = 1.03) -> np.ndarray:
+    """Integrate the true steps with a yaw bias and a scale error: the classic drift."""
+    out = [truth[0]]
+    for a, b in zip(truth[:-1], truth[1:]):
+        rel = se2_params(relative_pose(a, b))
+        out.append(out[-1] @ se2(rel[0] * scale, rel[1] * scale, rel[2] + np.deg2rad(yaw_bias_deg)))
+    return np.array(out)
+
+
+def position_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.hypot(a[:, 0, 2] - b[:, 0, 2], a[:, 1, 2] - b[:, 1, 2])
+
+
+ODOM_NOISE = PoseGraphConfig(odom_sigma_xy_per_m=0.03, odom_sigma_yaw_deg_per_m=0.03)
+"""Odometry noise that describes the drift of ``drifting_odometry`` (3 % scale, 0.6 deg per 20 m)."""
+
+
+@pytest.fixture()
+def square():
+    truth = square_truth()
+    return truth, drifting_odometry(truth)
+
+
+def test_square_closes_with_one_loop(square):
+    truth, odom = square
+    n = len(truth)
+    drift_before = position_error(odom, truth)
+    assert drift_before[-1] > 40.0  # the drift is real
+    graph = chain_graph(odom, ODOM_NOISE)
+    graph.add_loop(0, n - 1, relative_pose(truth[0], truth[-1]))
+    res = graph.optimize()
+    err = position_error(res.poses, truth)
+    assert err[-1] < 2.0
+    assert err.max() < 0.2 * drift_before.max()
+    assert res.final_error < res.initial_error
+    assert res.loop_residuals_sigma[0] < 1.0
+
+
+@pytest.mark.parametrize("kernel, bound_m", [("cauchy", 15.0), ("dcs", 15.0), ("gnc", 15.0), ("huber", 40.0)])
+def test_wrong_loop_stays_bounded_under_robust_kernel(square, kernel, bound_m):
+    """Redescending kernels ignore the wrong loop; Huber (convex) only bounds its pull."""
+    truth, odom = square
+    n = len(truth)
+    cfg = ODOM_NOISE.model_copy(update={"robust_kernel": kernel})
+    graph = chain_graph(odom, cfg)
+    graph.add_loop(0, n - 1, relative_pose(truth[0], truth[-1]))
+    # wrong: claims the middle of side 1 is where the middle of side 3 is
+    graph.add_loop(STEPS_PER_SIDE // 2, 5 * STEPS_PER_SIDE // 2, np.eye(3))
+    res = graph.optimize()
+    robust = position_error(res.poses, truth)
+
+    plain = chain_graph(odom, ODOM_NOISE.model_copy(update={"robust_kernel": "none"}))
+    plain.add_loop(0, n - 1, relative_pose(truth[0], truth[-1]))
+    plain.add_loop(STEPS_PER_SIDE // 2, 5 * STEPS_PER_SIDE // 2, np.eye(3))
+    broken = position_error(plain.optimize().poses, truth)
+
+    assert broken.max() > 150.0  # a Gaussian loop really is pulled by the wrong factor
+    assert robust.max() < bound_m
+    assert res.loop_weights[1] < 0.1 * res.loop_weights[0]  # the wrong loop is the one down-weighted
+
+
+def test_isam2_matches_batch(square):
+    truth, odom = square
+    n = len(truth)
+    batch = chain_graph(odom, ODOM_NOISE)
+    batch.add_loop(0, n - 1, relative_pose(truth[0], truth[-1]))
+    inc = PoseGraph(ODOM_NOISE.model_copy(update={"optimizer": "isam2"}))
+    for k, p in enumerate(odom):
+        inc.add_pose(p)
+        if k:
+            inc.add_odometry(k - 1, k, relative_pose(odom[k - 1], p))
+        if k % 10 == 0:
+            inc.update()
+    inc.add_loop(0, n - 1, relative_pose(truth[0], truth[-1]))
+    inc.update()
+    a, b = batch.optimize().poses, inc.optimize().poses
+    assert position_error(a, b).max() < 0.2
+
+
+def test_odometry_noise_grows_with_motion():
+    g = PoseGraph(PoseGraphConfig(odom_sigma_xy_m=0.5, odom_sigma_xy_per_m=0.02))
+    short, long = g.odometry_sigmas(se2(1.0, 0, 0)), g.odometry_sigmas(se2(100.0, 0, 0))
+    assert short[0] == pytest.approx(0.52)
+    assert long[0] == pytest.approx(2.5)
+    assert long[2] > short[2]
+
+
+def test_g2o_export_records():
+    truth = square_truth()[:4]
+    g = chain_graph(truth, PoseGraphConfig(odom_sigma_xy_m=0.5, odom_sigma_xy_per_m=0.0))
+    g.add_loop(0, 3, relative_pose(truth[0], truth[3]), sigma_xy_m=2.0)
+    text = g.to_g2o()
+    lines = text.strip().splitlines()
+    assert sum(line.startswith("VERTEX_SE2") for line in lines) == 4
+    edges = [line.split() for line in lines if line.startswith("EDGE_SE2")]
+    assert len(edges) == 4
+    first = edges[0]
+    assert (first[1], first[2]) == ("0", "1")
+    assert float(first[3]) == pytest.approx(SIDE_M / STEPS_PER_SIDE)
+    assert float(first[6]) == pytest.approx(1 / 0.25)  # information = 1 / sigma^2
+    assert float(edges[-1][6]) == pytest.approx(1 / 4.0)
+    assert lines[-1] == "FIX 0"
+    v3 = [line.split() for line in lines if line.startswith("VERTEX_SE2 3 ")][0]
+    assert float(v3[2]) == pytest.approx(truth[3, 0, 2])
+
+
+def test_bad_edge_is_an_error():
+    g = chain_graph(square_truth()[:3])
+    with pytest.raises(ValueError):
+        g.add_loop(0, 7, np.eye(3))
