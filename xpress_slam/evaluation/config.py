@@ -2,8 +2,26 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
+from pydantic import Field
+
 from ..config_base import Section
 
 
 class EvaluationConfig(Section):
-    """Trajectory evaluation against GPS."""
+    """Trajectory evaluation against GPS: association, alignment, segment lengths of the drift."""
+
+    alignment: Literal["umeyama", "first"] = Field(
+        "umeyama", description="Headline ATE alignment: 'umeyama' (SE(2) least squares, no scale, as evo's "
+        "align) or 'first' (first pose). Both are always computed and reported by name.")
+    max_gps_gap_s: float = Field(5.0, gt=0, description="A radar stamp gets a GPS position only when the fixes "
+                                 "either side are at most this far apart; other frames are excluded and counted.")
+    segment_lengths_m: list[float] = Field(
+        [100.0, 200.0, 400.0, 800.0, 1600.0], min_length=1,
+        description="Travelled-distance segments of the KITTI-style relative error (ship routes: 0.1-1.6 km).")
+    segment_step_frames: int = Field(1, ge=1, description="A segment starts at every n-th frame.")
+    course_window_m: float = Field(30.0, gt=0, description="GPS has no heading: both trajectories' yaw is "
+                                   "replaced by the course over ground over this much travel for the segments.")
+    first_align_distance_m: float = Field(50.0, gt=0, description="First-pose alignment: the rotation maps the "
+                                          "estimate's first displacement of this length onto the reference's.")

@@ -2,8 +2,39 @@
 
 from __future__ import annotations
 
+from pydantic import Field
+
 from ..config_base import Section
 
 
 class OdometryConfig(Section):
-    """Scan-to-scan odometry (KISS-ICP on radar points)."""
+    """Scan-to-scan odometry (KISS-ICP on radar points).
+
+    Sizes left at ``None`` are derived from the radar's geometry (see ``RadarOdometry``): KISS-ICP's
+    own defaults (voxel = max_range / 100, initial threshold 2 m) are tuned for lidar and leave an
+    X-band estimate at zero motion.
+    """
+
+    voxel_size_m: float | None = Field(None, gt=0, description="Map voxel; None = 4 x the image resolution "
+                                       "(13 m on MOANA Island): about the azimuth spacing of points at mid range.")
+    max_points_per_voxel: int = Field(8, ge=1, description="Map points kept per voxel.")
+    map_max_distance_m: float | None = Field(None, gt=0, description="Map points farther than this from the "
+                                             "ship are dropped; None = the radar's max range.")
+    fixed_threshold_m: float | None = Field(None, gt=0, description="Fixed ICP kernel sigma (max correspondence "
+                                            "distance = 3 sigma); None = KISS-ICP's adaptive threshold.")
+    initial_threshold_m: float | None = Field(None, gt=0, description="Adaptive threshold before enough motion "
+                                              "is seen; None = 3 x the image resolution.")
+    min_motion_m: float = Field(1.0, ge=0, description="Adaptive threshold: deviations below this are ignored.")
+    min_threshold_m: float | None = Field(None, gt=0, description="Floor under the kernel sigma; None = "
+                                          "the image resolution (no registration is finer than a pixel).")
+    max_num_iterations: int = Field(100, ge=1, description="ICP iterations per frame.")
+    convergence_criterion: float = Field(1e-4, gt=0, description="ICP stops when the update is smaller.")
+    rotation_prior: bool = Field(True, description="Seed ICP with the yaw from the circular cross-correlation "
+                                 "of consecutive polar images (radar.rotation) instead of constant velocity.")
+    rotation_min_peak_ratio: float = Field(2.0, ge=1.0, description="Use the yaw prior only when its "
+                                           "correlation peak stands this far above the rest.")
+    rotation_range_decimation: int = Field(4, ge=1, description="Range bins averaged before correlating "
+                                           "(speed; azimuth resolution is kept).")
+    min_points: int = Field(30, ge=3, description="Fewer points than this: the frame is degenerate and gets "
+                            "a constant-velocity prediction.")
+    max_threads: int = Field(1, ge=0, description="KISS-ICP registration threads (0 = all cores).")

@@ -2,8 +2,42 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
+from pydantic import Field
+
 from ..config_base import Section
 
 
 class PointsConfig(Section):
-    """Radar image -> 2-D points (detector, gating, subsampling)."""
+    """Radar image -> 2-D points (detector, gating, subsampling).
+
+    The image is resampled to polar (azimuth x range) and each azimuth is searched along range. The
+    default detector keeps the *leading edge* of each echo (the first bin of a run of bins above the
+    threshold): an X-band echo is smeared tens of metres in range by the pulse length and the
+    antenna's beam, but its near edge is where the target really is, and it moves with the ship.
+    """
+
+    detector: Literal["leading_edge", "k_strongest", "cfar"] = Field(
+        "leading_edge", description="leading_edge: near edge of each echo run; k_strongest: the k brightest bins "
+        "per azimuth; cfar: leading edge of cell-averaging CFAR detections.")
+    n_azimuth: int = Field(1024, ge=64, description="Azimuth bins of the polar resampling (1024 = 0.35 deg).")
+    range_bin_m: float | None = Field(None, gt=0, description="Range bin size; None = the image resolution.")
+    min_range_m: float | None = Field(None, ge=0, description="Blind zone radius; None = the radar's min_range_m.")
+    max_range_m: float | None = Field(None, gt=0, description="Farthest range used; None = the radar's max_range_m.")
+    threshold: float = Field(90.0, ge=0, le=255, description="Intensity (0-255) a bin must reach to be an echo "
+                             "(leading_edge, k_strongest) or the floor under the CFAR threshold.")
+    k_per_azimuth: int = Field(4, ge=1, description="Points kept per azimuth: the k nearest echo edges "
+                               "(leading_edge, cfar) or the k strongest bins (k_strongest).")
+    min_echo_bins: int = Field(2, ge=1, description="An echo must span at least this many range bins "
+                               "(rejects single-bin speckle).")
+    subpixel: bool = Field(True, description="Place each edge where the intensity crosses the threshold "
+                           "(linear interpolation between bins) instead of at the bin centre.")
+    cfar_window_bins: int = Field(16, ge=2, description="CA-CFAR training cells on each side along range.")
+    cfar_guard_bins: int = Field(4, ge=0, description="CA-CFAR guard cells on each side along range.")
+    cfar_scale: float = Field(2.0, gt=0, description="CA-CFAR: detection when a bin exceeds scale x the "
+                              "mean of its training cells (and the threshold floor).")
+    voxel_size_m: float | None = Field(None, gt=0, description="Optional voxel subsampling of the output "
+                                       "(one point per voxel); None = off (the odometry subsamples itself).")
+    invert_intensity: bool = Field(False, description="Use 255 - image (echoes dark on bright, e.g. Pohang "
+                                   "Canal data read without the dataset's inverted flag).")

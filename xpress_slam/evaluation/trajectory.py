@@ -1,0 +1,313 @@
+"""Trajectory evaluation against GPS: association, SE(2) alignment, ATE and KITTI-style drift. Pure maths.
+
+* **Reference**: GPS fixes projected to local metres (``geodesy.LocalFrame`` about ``origin``), linearly
+  interpolated at the estimate's stamps; a stamp gets a position only when the fixes either side are
+  at most ``max_gps_gap_s`` apart (frames without one are excluded and counted). ``origin`` is the
+  sequence's ``geodetic_origin`` or, when it has none, the first GPS fix.
+* **Alignment** (both always computed, each named): ``umeyama`` - the SE(2) least-squares fit of the
+  estimated positions onto the reference, without scale (Umeyama 1991, as evo's ``align``);
+  ``first`` - the first estimated position onto the first reference position, rotated so that the
+  estimate's first ``first_align_distance_m`` of travel points the way the reference's does (GPS
+  has no heading to align a first pose with).
+* **ATE**: translation error per frame after alignment; RMSE, mean, median, max.
+* **Drift** (KITTI-style relative error): for every start frame and every segment length L, the
+  pose error ``inv(ref_i^-1 ref_j) (est_i^-1 est_j)`` where j is the first frame L metres (of
+  reference travel) further; translation error / L in %, yaw error / L in deg per 100 m, averaged.
+  GPS has no heading, so both trajectories' yaw is replaced by their own course over ground for
+  this step: a ship's heading and course differ by its drift angle, which would otherwise count as
+  error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..errors import XpressSlamError
+from ..geodesy import LocalFrame
+from ..geometry import relative_pose, se2, se2_params, wrap_angle
+from ..types import GpsTrack, Trajectory
+from .config import EvaluationConfig
+
+ALIGNMENTS = ("umeyama", "first")
+
+
+class EvaluationError(XpressSlamError):
+    """The trajectories cannot be evaluated (too little overlap, no GPS)."""
+
+
+# ---------------------------------------------------------------------------------------------- reference
+def default_origin(gps: GpsTrack, origin: tuple[float, float] | None) -> tuple[float, float]:
+    """``origin`` when given, else the first GPS fix."""
+    if origin is not None:
+        return float(origin[0]), float(origin[1])
+    if gps is None or len(gps) == 0:
+        raise EvaluationError("no GPS fixes to evaluate against")
+    return float(gps.lat_deg[0]), float(gps.lon_deg[0])
+
+
+def interpolate_positions(stamps_ns: np.ndarray, xy: np.ndarray, query_ns: np.ndarray,
+                          max_gap_ns: int) -> tuple[np.ndarray, np.ndarray]:
+    """Linear interpolation of (M, 2) positions at query stamps; returns (N, 2) and a validity mask.
+
+    A query is valid when it equals a sample stamp or lies between two samples at most
+    ``max_gap_ns`` apart; queries outside the samples' span are invalid.
+    """
+    t = np.asarray(stamps_ns, np.int64)
+    q = np.asarray(query_ns, np.int64)
+    out = np.full((len(q), 2), np.nan)
+    if len(t) == 0:
+        return out, np.zeros(len(q), bool)
+    hi = np.searchsorted(t, q, side="left")
+    exact = (hi < len(t)) & (t[np.minimum(hi, len(t) - 1)] == q)
+    lo = hi - 1
+    inside = (lo >= 0) & (hi < len(t))
+    lo_c, hi_c = np.clip(lo, 0, len(t) - 1), np.clip(hi, 0, len(t) - 1)
+    gap = t[hi_c] - t[lo_c]
+    valid = exact | (inside & (gap <= max_gap_ns))
+    w = np.where(gap > 0, (q - t[lo_c]) / np.maximum(gap, 1), 0.0)
+    interp = xy[lo_c] + w[:, None] * (xy[hi_c] - xy[lo_c])
+    out[valid] = interp[valid]
+    out[exact] = xy[hi_c[exact]]
+    return out, valid
+
+
+def course_over_ground(xy: np.ndarray, window_m: float) -> np.ndarray:
+    """Direction of travel (ENU yaw) at each position, over ``window_m`` of path centred on it.
+
+    Where the path is shorter than the window the overall direction is used; a ship at rest keeps
+    the direction of the travel around it.
+    """
+    xy = np.asarray(xy, float)
+    n = len(xy)
+    if n < 2:
+        return np.zeros(n)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    if s[-1] <= 1e-9:
+        return np.zeros(n)
+    keep = np.concatenate([[True], np.diff(s) > 1e-9])
+    sk, xk, yk = s[keep], xy[keep, 0], xy[keep, 1]
+    half = 0.5 * min(window_m, s[-1])
+    a = np.clip(s - half, 0.0, s[-1])
+    b = np.clip(s + half, 0.0, s[-1])
+    # keep the window full length at the ends
+    a = np.where(b - a < 2 * half, np.clip(b - 2 * half, 0.0, s[-1]), a)
+    b = np.where(b - a < 2 * half, np.clip(a + 2 * half, 0.0, s[-1]), b)
+    dx = np.interp(b, sk, xk) - np.interp(a, sk, xk)
+    dy = np.interp(b, sk, yk) - np.interp(a, sk, yk)
+    return np.arctan2(dy, dx)
+
+
+def gps_reference(gps: GpsTrack, origin: tuple[float, float] | None, stamps_ns: np.ndarray,
+                  cfg: EvaluationConfig | None = None) -> Trajectory:
+    """GPS in local ENU metres at the radar stamps that have a fix within the gap limit.
+
+    Returns only the stamps with a position (``np.isin(stamps_ns, ref.stamps_ns)`` tells which); the
+    yaw is the course over ground (GPS has no heading). ``origin``: (lat, lon), or None for the first fix.
+    """
+    cfg = cfg or EvaluationConfig()
+    if gps is None or len(gps) < 2:
+        raise EvaluationError("need at least two GPS fixes to build a reference")
+    frame = LocalFrame(*default_origin(gps, origin))
+    en = frame.to_local(gps.lat_deg, gps.lon_deg)
+    order = np.argsort(gps.stamps_ns, kind="stable")
+    pos, valid = interpolate_positions(gps.stamps_ns[order], en[order], stamps_ns,
+                                       int(round(cfg.max_gps_gap_s * 1e9)))
+    stamps = np.asarray(stamps_ns, np.int64)[valid]
+    xy = pos[valid]
+    yaw = course_over_ground(xy, cfg.course_window_m)
+    return Trajectory(stamps, xy[:, 0], xy[:, 1], yaw, frame="enu")
+
+
+# ---------------------------------------------------------------------------------------------- alignment
+def umeyama_se2(source_xy: np.ndarray, target_xy: np.ndarray) -> np.ndarray:
+    """3x3 SE(2) minimising sum |T source - target|^2 (no scale; Umeyama 1991)."""
+    p, q = np.asarray(source_xy, float), np.asarray(target_xy, float)
+    if len(p) < 2:
+        raise EvaluationError(f"alignment needs at least 2 poses, got {len(p)}")
+    mp, mq = p.mean(axis=0), q.mean(axis=0)
+    cov = (q - mq).T @ (p - mp) / len(p)
+    u, _, vt = np.linalg.svd(cov)
+    d = np.diag([1.0, np.sign(np.linalg.det(u) * np.linalg.det(vt)) or 1.0])
+    r = u @ d @ vt
+    t = mq - r @ mp
+    m = np.eye(3)
+    m[:2, :2], m[:2, 2] = r, t
+    return m
+
+
+def first_pose_se2(source_xy: np.ndarray, target_xy: np.ndarray, target_dist_m: np.ndarray,
+                   distance_m: float) -> np.ndarray:
+    """3x3 SE(2) putting the first source position on the first target position, with the rotation
+    that turns the source's displacement to the first frame ``distance_m`` along the target onto the
+    target's (the whole track when shorter)."""
+    p, q = np.asarray(source_xy, float), np.asarray(target_xy, float)
+    if len(p) < 2:
+        raise EvaluationError(f"alignment needs at least 2 poses, got {len(p)}")
+    k = int(np.searchsorted(target_dist_m, distance_m, side="left"))
+    k = min(max(k, 1), len(p) - 1)
+    dp, dq = p[k] - p[0], q[k] - q[0]
+    angle = np.arctan2(dq[1], dq[0]) - np.arctan2(dp[1], dp[0]) if np.hypot(*dp) > 1e-9 else 0.0
+    m = se2(0.0, 0.0, angle)
+    m[:2, 2] = q[0] - m[:2, :2] @ p[0]
+    return m
+
+
+def align(est: Trajectory, ref: Trajectory, method: str, cfg: EvaluationConfig | None = None) -> np.ndarray:
+    """The SE(2) that maps ``est`` (same stamps as ``ref``) onto ``ref`` by the named method."""
+    cfg = cfg or EvaluationConfig()
+    if method == "umeyama":
+        return umeyama_se2(est.xy, ref.xy)
+    if method == "first":
+        return first_pose_se2(est.xy, ref.xy, ref.path_length_m(), cfg.first_align_distance_m)
+    raise ValueError(f"unknown alignment {method!r} (known: {', '.join(ALIGNMENTS)})")
+
+
+# ---------------------------------------------------------------------------------------------- metrics
+def ate_stats(errors_m: np.ndarray) -> dict[str, float]:
+    e = np.asarray(errors_m, float)
+    return {"rmse_m": float(np.sqrt(np.mean(e ** 2))), "mean_m": float(np.mean(e)),
+            "median_m": float(np.median(e)), "max_m": float(np.max(e))}
+
+
+@dataclass
+class SegmentErrors:
+    """KITTI-style relative errors of one segment length."""
+
+    length_m: float
+    n_segments: int
+    drift_pct: float
+    drift_deg_per_100m: float
+
+    def to_dict(self) -> dict[str, float | int]:
+        return {"length_m": self.length_m, "n_segments": self.n_segments, "drift_pct": _num(self.drift_pct),
+                "drift_deg_per_100m": _num(self.drift_deg_per_100m)}
+
+
+def segment_errors(est: Trajectory, ref: Trajectory, lengths_m: list[float], step_frames: int = 1,
+                   course_window_m: float | None = 30.0) -> list[SegmentErrors]:
+    """Relative errors over travelled-distance segments (KITTI devkit style, lengths from ``ref``).
+
+    With ``course_window_m`` both trajectories' yaw is replaced by their course over ground
+    (GPS has no heading); with None the trajectories' own yaw is used.
+    """
+    if course_window_m is not None:
+        est = Trajectory(est.stamps_ns, est.x, est.y, course_over_ground(est.xy, course_window_m))
+        ref = Trajectory(ref.stamps_ns, ref.x, ref.y, course_over_ground(ref.xy, course_window_m))
+    e_m, r_m = est.se2(), ref.se2()
+    dist = ref.path_length_m()
+    starts = np.arange(0, len(ref), step_frames)
+    out = []
+    for length in lengths_m:
+        ends = np.searchsorted(dist, dist[starts] + length, side="left")
+        ok = ends < len(ref)
+        i, j = starts[ok], ends[ok]
+        if len(i) == 0:
+            out.append(SegmentErrors(float(length), 0, float("nan"), float("nan")))
+            continue
+        err = relative_pose(relative_pose(r_m[i], r_m[j]), relative_pose(e_m[i], e_m[j]))
+        p = se2_params(err)
+        t_err = np.hypot(p[:, 0], p[:, 1]) / length
+        r_err = np.abs(wrap_angle(p[:, 2])) / length
+        out.append(SegmentErrors(float(length), int(len(i)), float(np.mean(t_err) * 100.0),
+                                 float(np.rad2deg(np.mean(r_err)) * 100.0)))
+    return out
+
+
+def _num(v: float) -> float | None:
+    return None if v is None or not np.isfinite(v) else float(v)
+
+
+@dataclass
+class TrajectoryMetrics:
+    """Everything the evaluation of one estimate gives; ``to_dict()`` is JSON-ready."""
+
+    alignment: str
+    """Name of the alignment of the headline ATE numbers and of ``aligned``."""
+    ate_rmse_m: float
+    ate_mean_m: float
+    ate_median_m: float
+    ate_max_m: float
+    ate_by_alignment: dict[str, dict[str, float]]
+    """ATE stats under every alignment, by name ('umeyama', 'first')."""
+    alignment_se2: dict[str, np.ndarray]
+    """The 3x3 estimate -> reference transform of every alignment."""
+    drift_pct: float
+    """Mean translational drift over all segments of all lengths (%)."""
+    drift_deg_per_100m: float
+    segments: list[SegmentErrors]
+    n_frames: int
+    """Frames of the estimate."""
+    n_frames_used: int
+    n_frames_without_gps: int
+    path_length_m: float
+    """Distance travelled along the reference over the frames used."""
+    aligned: Trajectory
+    """The estimate over the frames used, aligned to the reference (headline alignment)."""
+    reference: Trajectory
+    errors_m: np.ndarray
+    """Per used frame: position error after the headline alignment."""
+    distance_m: np.ndarray
+    """Per used frame: reference distance travelled since the first used frame."""
+    errors_by_alignment: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "alignment": self.alignment,
+            "ate_rmse_m": self.ate_rmse_m, "ate_mean_m": self.ate_mean_m, "ate_median_m": self.ate_median_m,
+            "ate_max_m": self.ate_max_m,
+            "ate_by_alignment": {k: dict(v) for k, v in self.ate_by_alignment.items()},
+            "alignment_se2": {k: v.tolist() for k, v in self.alignment_se2.items()},
+            "drift_pct": _num(self.drift_pct), "drift_deg_per_100m": _num(self.drift_deg_per_100m),
+            "segments": [s.to_dict() for s in self.segments],
+            "n_frames": self.n_frames, "n_frames_used": self.n_frames_used,
+            "n_frames_without_gps": self.n_frames_without_gps, "path_length_m": self.path_length_m,
+        }
+
+
+def evaluate_against_reference(est: Trajectory, ref: Trajectory, cfg: EvaluationConfig | None = None,
+                               n_frames: int | None = None, course_yaw: bool = True) -> TrajectoryMetrics:
+    """Metrics of ``est`` against a reference trajectory; poses are matched by identical stamps.
+
+    ``course_yaw``: use course over ground instead of yaw for the drift (True for GPS references).
+    """
+    cfg = cfg or EvaluationConfig()
+    common, ie, ir = np.intersect1d(est.stamps_ns, ref.stamps_ns, return_indices=True)
+    if len(common) < 2:
+        raise EvaluationError(f"only {len(common)} of {len(est)} estimated poses have a reference pose; "
+                              "need at least 2")
+    e, r = est.subset(ie), ref.subset(ir)
+    transforms, errors, stats = {}, {}, {}
+    for name in ALIGNMENTS:
+        m = align(e, r, name, cfg)
+        moved = e.transformed(m)
+        err = np.hypot(moved.x - r.x, moved.y - r.y)
+        transforms[name], errors[name], stats[name] = m, err, ate_stats(err)
+    head = cfg.alignment
+    segs = segment_errors(e, r, list(cfg.segment_lengths_m), cfg.segment_step_frames,
+                          cfg.course_window_m if course_yaw else None)
+    valid = [s for s in segs if s.n_segments > 0]
+    w = np.array([s.n_segments for s in valid], float)
+    drift = float(np.average([s.drift_pct for s in valid], weights=w)) if valid else float("nan")
+    drift_deg = float(np.average([s.drift_deg_per_100m for s in valid], weights=w)) if valid else float("nan")
+    dist = r.path_length_m()
+    aligned = e.transformed(transforms[head])
+    aligned.frame = r.frame
+    n_total = len(est) if n_frames is None else int(n_frames)
+    s = stats[head]
+    return TrajectoryMetrics(head, s["rmse_m"], s["mean_m"], s["median_m"], s["max_m"], stats, transforms,
+                             drift, drift_deg, segs, n_total, len(common), n_total - len(common),
+                             float(dist[-1]), aligned, r, errors[head], dist, errors)
+
+
+def evaluate_trajectory(est: Trajectory, gps: GpsTrack, origin: tuple[float, float] | None,
+                        cfg: EvaluationConfig | None = None) -> TrajectoryMetrics:
+    """Metrics of an estimated trajectory against GPS (``origin``: (lat, lon), None = first fix)."""
+    cfg = cfg or EvaluationConfig()
+    ref = gps_reference(gps, origin, est.stamps_ns, cfg)
+    if len(ref) < 2:
+        raise EvaluationError(f"only {len(ref)} of {len(est)} frames have a GPS fix within "
+                              f"{cfg.max_gps_gap_s} s; nothing to evaluate")
+    return evaluate_against_reference(est, ref, cfg, n_frames=len(est), course_yaw=True)

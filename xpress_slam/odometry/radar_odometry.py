@@ -1,0 +1,299 @@
+"""Scan-to-map radar odometry: radar points -> KISS-ICP (z = 0) seeded by a polar yaw prior -> SE(2).
+
+One stateful class, ``RadarOdometry``, in the manner of ``kiss_icp.KissICP``: ``register_frame``
+takes a radar frame and returns its world pose (the first frame defines the world, 'odom'), and
+``run_odometry`` runs it over a sequence.
+
+Why the derived defaults (MOANA Island: 3.25 m/px, 3.3 km, 24 rpm, a ship at ~12 kn moves ~15 m per
+turn):
+
+* the points are the leading edges of echoes (``radar.points``), not every echo pixel;
+* the map voxel is 4 px (13 m), about the spacing of 0.35 deg azimuth bins at 2 km, so that a voxel
+  holds a few points of one coastline and the neighbour search (3 x 3 voxels) covers the
+  correspondence distance;
+* the kernel sigma starts at 3 px and then follows KISS-ICP's adaptive threshold on the deviation
+  from the prediction, floored at one pixel;
+* the initial guess takes its translation from constant velocity and its yaw from the circular
+  cross-correlation of consecutive polar images: a ship yaws several degrees between turns, which
+  moves echoes at 2-3 km by tens of metres, beyond any threshold ICP could keep.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from kiss_icp.mapping import VoxelHashMap
+from kiss_icp.pybind import kiss_icp_pybind
+from kiss_icp.registration import Registration
+from kiss_icp.voxelization import voxel_down_sample
+
+from ..errors import FrameReadError
+from ..geometry import se2, se2_inverse, se2_params, se2_to_se3, se3_to_se2
+from ..radar.config import PointsConfig
+from ..radar.points import PolarGeometry, points_from_polar, polar_image
+from ..radar.rotation import azimuth_spectrum, rotation_from_spectra
+from ..types import RadarFrame, RadarSettings, Sequence, Trajectory
+from .config import OdometryConfig
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class OdometryStep:
+    """The result of one frame."""
+
+    index: int
+    stamp_ns: int
+    pose: np.ndarray
+    """3x3 SE(2) world pose of the vessel (world = the first frame's pose)."""
+    delta: np.ndarray
+    """3x3 SE(2) motion since the previous frame (inv(previous pose) @ pose)."""
+    points: np.ndarray
+    """(N, 2) points of this frame in the vessel frame (metres)."""
+    degenerate: bool
+    """True when the frame had too few points and the pose is a constant-velocity prediction."""
+    yaw_prior_rad: float
+    """The polar cross-correlation yaw since the previous frame, NaN when not available or not trusted."""
+    yaw_peak_ratio: float
+    threshold_m: float
+    """Kernel sigma used for the registration (max correspondence distance = 3 sigma)."""
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+def _to3d(points: np.ndarray) -> np.ndarray:
+    out = np.zeros((len(points), 3))
+    out[:, :2] = points
+    return out
+
+
+class RadarOdometry:
+    """Stateful radar odometry; build it once per sequence from its config sections."""
+
+    def __init__(self, config: OdometryConfig | None = None, points_config: PointsConfig | None = None):
+        self.config = config or OdometryConfig()
+        self.points_config = points_config or PointsConfig()
+        self.pose = np.eye(3)
+        self.velocity = np.zeros(3)
+        """(vx, vy, vyaw) per second in the vessel frame (constant-velocity model)."""
+        self.last_stamp_ns: int | None = None
+        self.n_frames = 0
+        self.n_degenerate = 0
+        self.n_missing = 0
+        self._last_spectrum: np.ndarray | None = None
+        self._registration = Registration(self.config.max_num_iterations, self.config.convergence_criterion,
+                                          self.config.max_threads)
+        self._map: VoxelHashMap | None = None
+        self._threshold = None
+        self._settings: RadarSettings | None = None
+        self._voxel_m = 0.0
+        self._min_sigma_m = 0.0
+
+    # ------------------------------------------------------------------ set-up from the first frame
+    def _setup(self, settings: RadarSettings) -> None:
+        c = self.config
+        res = settings.resolution_m
+        self._settings = settings
+        self._voxel_m = float(c.voxel_size_m or 4.0 * res)
+        max_dist = float(c.map_max_distance_m or settings.max_range_m)
+        self._map = VoxelHashMap(self._voxel_m, max_dist, c.max_points_per_voxel)
+        self._min_sigma_m = float(c.min_threshold_m or res)
+        if c.fixed_threshold_m is None:
+            self._threshold = kiss_icp_pybind._AdaptiveThreshold(
+                initial_threshold=float(c.initial_threshold_m or 3.0 * res),
+                min_motion_th=float(c.min_motion_m), max_range=float(settings.max_range_m))
+        log.debug("odometry: voxel %.2f m, map radius %.0f m, min sigma %.2f m", self._voxel_m, max_dist,
+                  self._min_sigma_m)
+
+    @property
+    def voxel_size_m(self) -> float:
+        return self._voxel_m
+
+    def _sigma(self) -> float:
+        if self.config.fixed_threshold_m is not None:
+            return float(self.config.fixed_threshold_m)
+        return max(float(self._threshold._compute_threshold()), self._min_sigma_m)
+
+    # ------------------------------------------------------------------ prediction
+    def _predicted_delta(self, dt_s: float, yaw_rad: float | None = None) -> np.ndarray:
+        v = self.velocity * dt_s
+        return se2(v[0], v[1], v[2] if yaw_rad is None else yaw_rad)
+
+    def _dt_s(self, stamp_ns: int) -> float:
+        return 0.0 if self.last_stamp_ns is None else (int(stamp_ns) - self.last_stamp_ns) * 1e-9
+
+    def _accept(self, new_pose: np.ndarray, stamp_ns: int, dt_s: float) -> np.ndarray:
+        delta = se2_inverse(self.pose) @ new_pose
+        if dt_s > 0:
+            self.velocity = se2_params(delta) / dt_s
+        self.pose = new_pose
+        self.last_stamp_ns = int(stamp_ns)
+        return delta
+
+    # ------------------------------------------------------------------ public API
+    def register_missing(self, stamp_ns: int) -> np.ndarray:
+        """A frame that could not be read: constant-velocity prediction; returns the predicted pose."""
+        dt = self._dt_s(stamp_ns)
+        new_pose = self.pose @ self._predicted_delta(dt)
+        self.pose = new_pose
+        self.last_stamp_ns = int(stamp_ns)
+        self.n_missing += 1
+        self.n_frames += 1
+        self._last_spectrum = None  # the next frame's yaw prior would span two turns
+        log.warning("frame at %d ns missing: constant-velocity prediction", int(stamp_ns))
+        return new_pose.copy()
+
+    def register_frame(self, frame: RadarFrame) -> OdometryStep:
+        """Register one radar frame; returns its world pose and the points it used."""
+        t0 = time.perf_counter()
+        if self._map is None:
+            self._setup(frame.settings)
+        polar, geo = polar_image(frame, self.points_config)
+        points = points_from_polar(polar, geo, self.points_config)
+        t1 = time.perf_counter()
+
+        yaw_prior, peak = float("nan"), 0.0
+        spectrum = None
+        if self.config.rotation_prior:
+            spectrum = self._spectrum(polar, geo)
+            if self._last_spectrum is not None and self._last_spectrum.shape == spectrum.shape:
+                est = rotation_from_spectra(self._last_spectrum, spectrum, geo.n_azimuth)
+                peak = est.peak_ratio
+                if peak >= self.config.rotation_min_peak_ratio:
+                    yaw_prior = est.yaw_rad
+        t2 = time.perf_counter()
+
+        dt = self._dt_s(frame.stamp_ns)
+        first = self.n_frames == 0 or self._map.empty()
+        guess_delta = self._predicted_delta(dt, None if np.isnan(yaw_prior) else yaw_prior)
+        initial_guess = self.pose @ guess_delta
+        sigma = self._sigma()
+        degenerate = len(points) < self.config.min_points
+        if degenerate:
+            log.warning("frame %d (%d ns): %d points < %d, constant-velocity prediction", frame.index,
+                        frame.stamp_ns, len(points), self.config.min_points)
+            new_pose = initial_guess if not first else self.pose.copy()
+            self.n_degenerate += 1
+        else:
+            pts3 = _to3d(points)
+            map_points = voxel_down_sample(pts3, 0.5 * self._voxel_m)
+            if first:
+                new_pose = self.pose.copy()
+            else:
+                source = voxel_down_sample(map_points, 1.5 * self._voxel_m)
+                guess4 = se2_to_se3(initial_guess)
+                pose4 = self._registration.align_points_to_map(source, self._map, guess4, 3.0 * sigma, sigma)
+                new_pose = se3_to_se2(np.asarray(pose4))
+                if self._threshold is not None:
+                    deviation = np.linalg.inv(guess4) @ se2_to_se3(new_pose)
+                    self._threshold._update_model_deviation(model_deviation=deviation)
+            self._map.update(map_points, se2_to_se3(new_pose))
+        t3 = time.perf_counter()
+
+        delta = self._accept(new_pose, frame.stamp_ns, dt)
+        self.n_frames += 1
+        if spectrum is not None:
+            self._last_spectrum = spectrum
+        timings = {"points": (t1 - t0) * 1e3, "rotation": (t2 - t1) * 1e3, "icp": (t3 - t2) * 1e3,
+                   "total": (t3 - t0) * 1e3}
+        return OdometryStep(frame.index, int(frame.stamp_ns), new_pose.copy(), delta, points, degenerate,
+                            yaw_prior, peak, sigma, timings)
+
+    def _spectrum(self, polar: np.ndarray, geo: PolarGeometry) -> np.ndarray:
+        """Azimuth spectrum of the gated polar image, range bins averaged by ``rotation_range_decimation``."""
+        k = self.config.rotation_range_decimation
+        gated = polar[:, geo.first_bin: geo.last_bin + 1]
+        n = (gated.shape[1] // k) * k
+        if n == 0:
+            return azimuth_spectrum(gated.astype(np.float32))
+        coarse = gated[:, :n].reshape(gated.shape[0], n // k, k).astype(np.float32).mean(axis=2)
+        return azimuth_spectrum(coarse)
+
+    def local_map_points(self) -> np.ndarray:
+        """(M, 2) points of the local map in the world frame."""
+        if self._map is None:
+            return np.zeros((0, 2))
+        return self._map.point_cloud()[:, :2]
+
+
+@dataclass
+class OdometryResult:
+    """An odometry run over a sequence: one pose per frame stamp, counts and timings."""
+
+    trajectory: Trajectory
+    n_degenerate: int
+    n_skipped: int
+    timings_ms: dict[str, np.ndarray]
+    """Per registered frame: 'points', 'rotation', 'icp', 'total' (ms)."""
+    degenerate: np.ndarray
+    """(N,) bool per frame stamp: constant-velocity prediction because of too few points."""
+    skipped: np.ndarray
+    """(N,) bool per frame stamp: the frame could not be read."""
+    n_points: np.ndarray
+    """(N,) points extracted per frame (0 for skipped frames)."""
+    yaw_prior_rad: np.ndarray
+    """(N,) yaw prior per frame (NaN when not used)."""
+    points: list[np.ndarray] | None = None
+    """Per frame (N_i, 2) vessel-frame points when ``keep_points`` was asked for (empty for skipped)."""
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.trajectory)
+
+    def summary(self) -> dict[str, float | int]:
+        """JSON-ready counts and median timings."""
+        out: dict[str, float | int] = {"n_frames": self.n_frames, "n_degenerate": self.n_degenerate,
+                                       "n_skipped": self.n_skipped,
+                                       "mean_points": float(np.mean(self.n_points)) if len(self.n_points) else 0.0}
+        for k, v in self.timings_ms.items():
+            out[f"median_{k}_ms"] = float(np.median(v)) if len(v) else float("nan")
+        return out
+
+
+def run_odometry(sequence: Sequence, config, progress: Callable[[int], None] | None = None,
+                 keep_points: bool = False) -> OdometryResult:
+    """Run the odometry over every frame of ``sequence`` (``config``: ``XpressSlamConfig``).
+
+    Unreadable frames (``FrameReadError``) keep their stamp slot with a constant-velocity pose and
+    are counted as skipped; ``progress(n)`` is called after each frame.
+    """
+    odo = RadarOdometry(config.odometry, config.points)
+    stamps = np.asarray(sequence.stamps_ns, np.int64)
+    n = len(stamps)
+    poses = np.zeros((n, 3, 3))
+    degenerate = np.zeros(n, bool)
+    skipped = np.zeros(n, bool)
+    n_points = np.zeros(n, np.int64)
+    yaw_prior = np.full(n, np.nan)
+    timings: dict[str, list[float]] = {"points": [], "rotation": [], "icp": [], "total": []}
+    kept: list[np.ndarray] | None = [] if keep_points else None
+    for i in range(n):
+        try:
+            frame = sequence[i]
+        except FrameReadError as exc:
+            log.warning("%s; skipped", exc)
+            poses[i] = odo.register_missing(int(stamps[i]))
+            skipped[i] = True
+            if kept is not None:
+                kept.append(np.zeros((0, 2)))
+        else:
+            step = odo.register_frame(frame)
+            poses[i] = step.pose
+            degenerate[i] = step.degenerate
+            n_points[i] = len(step.points)
+            yaw_prior[i] = step.yaw_prior_rad
+            for k in timings:
+                timings[k].append(step.timings_ms[k])
+            if kept is not None:
+                kept.append(step.points)
+        if progress is not None:
+            progress(1)
+    traj = Trajectory.from_matrices(stamps, poses, frame="odom")
+    if odo.n_degenerate or odo.n_missing:
+        log.warning("odometry: %d degenerate and %d skipped frames of %d", odo.n_degenerate, odo.n_missing, n)
+    return OdometryResult(traj, int(degenerate.sum()), int(skipped.sum()),
+                          {k: np.asarray(v) for k, v in timings.items()}, degenerate, skipped, n_points,
+                          yaw_prior, kept)

@@ -1,0 +1,174 @@
+"""Radar frame -> 2-D points in metres in the vessel frame (x bow, y port). Pure functions, no I/O.
+
+The Cartesian frame is resampled to polar (``radar.polar.cartesian_to_polar``: row i = bearing
+``360 i / n_azimuth`` clockwise from the bow), each azimuth is searched along range, and each detection
+(bearing b, range r) becomes the point ``x = r cos b, y = -r sin b``. Detectors:
+
+* ``leading_edge`` (default): the first bin of each run of at least ``min_echo_bins`` bins at or above
+  ``threshold``, the ``k_per_azimuth`` nearest per azimuth. X-band echoes are smeared in range by the
+  pulse length; their near edge is the target's near face, sharp and repeatable from turn to turn,
+  whereas taking every echo pixel weights the smear and leaves identity as a near-optimum of ICP.
+* ``k_strongest``: the ``k_per_azimuth`` brightest bins at or above ``threshold`` per azimuth.
+* ``cfar``: cell-averaging CFAR along range (training cells either side, guard cells), then the
+  leading edge of each detected run.
+
+Edges are only kept where the bin before them is below threshold, so an echo that starts inside the
+blind zone (sea clutter round the own ship) does not create a false edge at ``min_range_m`` that
+would stay still in the vessel frame and pull the odometry to zero motion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..types import RadarFrame
+from .config import PointsConfig
+from .polar import cartesian_to_polar
+
+
+@dataclass(frozen=True)
+class PolarGeometry:
+    """How a frame was resampled to polar: bin sizes and the usable range-bin interval."""
+
+    n_azimuth: int
+    n_range: int
+    range_bin_m: float
+    first_bin: int
+    """First range bin whose centre is at or beyond min_range_m."""
+    last_bin: int
+    """Last range bin whose centre is at or before max_range_m (inclusive)."""
+
+    def bin_range_m(self, bins: np.ndarray) -> np.ndarray:
+        """Range of (fractional) bin indices, bin centres at (j + 0.5) * range_bin_m."""
+        return (np.asarray(bins, float) + 0.5) * self.range_bin_m
+
+
+def polar_geometry(frame: RadarFrame, cfg: PointsConfig) -> PolarGeometry:
+    """The polar sampling of a frame under ``cfg`` (gates default to the radar's settings)."""
+    s = frame.settings
+    size = frame.image.shape[0]
+    range_bin = float(cfg.range_bin_m or s.resolution_m)
+    max_range = float(cfg.max_range_m if cfg.max_range_m is not None else s.max_range_m)
+    max_range = min(max_range, size / 2.0 * s.resolution_m * np.sqrt(2.0))
+    min_range = float(cfg.min_range_m if cfg.min_range_m is not None else s.min_range_m)
+    n_range = int(np.ceil(max_range / range_bin))
+    centres = (np.arange(n_range) + 0.5) * range_bin
+    first = int(np.searchsorted(centres, min_range, side="left"))
+    last = int(np.searchsorted(centres, max_range, side="right")) - 1
+    return PolarGeometry(int(cfg.n_azimuth), n_range, range_bin, max(first, 1), last)
+
+
+def polar_image(frame: RadarFrame, cfg: PointsConfig) -> tuple[np.ndarray, PolarGeometry]:
+    """The frame as a (n_azimuth, n_range) uint8 polar image (polarity per ``cfg``) and its geometry."""
+    image = frame.image
+    if image.ndim != 2 or image.shape[0] != image.shape[1]:
+        raise ValueError(f"radar frame {frame.index} must be a square single-channel image, got {image.shape}")
+    if image.dtype != np.uint8:
+        image = np.clip(image, 0, 255).astype(np.uint8)
+    if cfg.invert_intensity:
+        image = 255 - image
+    geo = polar_geometry(frame, cfg)
+    polar = cartesian_to_polar(image, frame.settings.resolution_m, n_azimuth=geo.n_azimuth, n_range=geo.n_range,
+                               max_range_m=geo.n_range * geo.range_bin_m)
+    return polar, geo
+
+
+def _runs_long_enough(mask: np.ndarray, min_bins: int) -> np.ndarray:
+    """True at bin j when bins j .. j + min_bins - 1 are all set."""
+    if min_bins <= 1:
+        return mask
+    cs = np.zeros((mask.shape[0], mask.shape[1] + 1), np.int32)
+    np.cumsum(mask, axis=1, out=cs[:, 1:])
+    n = mask.shape[1]
+    ends = np.minimum(np.arange(n) + min_bins, n)
+    count = cs[:, ends] - cs[:, :n]
+    return count >= min_bins
+
+
+def _leading_edges(mask: np.ndarray, geo: PolarGeometry, k: int, min_bins: int) -> tuple[np.ndarray, np.ndarray]:
+    """(azimuth, range-bin) indices of the first k run starts per azimuth inside the range gates."""
+    rising = np.zeros_like(mask)
+    rising[:, 1:] = mask[:, 1:] & ~mask[:, :-1]
+    rising &= _runs_long_enough(mask, min_bins)
+    rising[:, : geo.first_bin] = False
+    rising[:, geo.last_bin + 1:] = False
+    order = np.cumsum(rising, axis=1, dtype=np.int32)
+    keep = rising & (order <= k)
+    return np.nonzero(keep)
+
+
+def _cfar_threshold(polar_f: np.ndarray, cfg: PointsConfig) -> np.ndarray:
+    """Per-bin CA-CFAR threshold: scale x the mean of the training cells on both sides along range."""
+    w, g = cfg.cfar_window_bins, cfg.cfar_guard_bins
+    n = polar_f.shape[1]
+    cs = np.zeros((polar_f.shape[0], n + 1), np.float32)
+    np.cumsum(polar_f, axis=1, out=cs[:, 1:])
+    j = np.arange(n)
+
+    def box(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # sum and count over [lo, hi)
+        lo, hi = np.clip(lo, 0, n), np.clip(hi, 0, n)
+        return cs[:, hi] - cs[:, lo], (hi - lo).astype(np.float32)
+
+    outer, n_outer = box(j - w - g, j + w + g + 1)
+    inner, n_inner = box(j - g, j + g + 1)
+    cells = np.maximum(n_outer - n_inner, 1.0)
+    mean = (outer - inner) / cells
+    return cfg.cfar_scale * mean
+
+
+def points_from_polar(polar: np.ndarray, geo: PolarGeometry, cfg: PointsConfig) -> np.ndarray:
+    """Detections of a polar image -> (N, 2) float64 vessel-frame points in metres."""
+    if polar.shape != (geo.n_azimuth, geo.n_range):
+        raise ValueError(f"polar image is {polar.shape}, geometry says {(geo.n_azimuth, geo.n_range)}")
+    thr = float(cfg.threshold)
+    if cfg.detector == "k_strongest":
+        gated = np.zeros(polar.shape, np.int16)
+        gated[:, geo.first_bin: geo.last_bin + 1] = polar[:, geo.first_bin: geo.last_bin + 1]
+        gated[gated < thr] = -1
+        k = min(cfg.k_per_azimuth, polar.shape[1])
+        top = np.argpartition(-gated, k - 1, axis=1)[:, :k]
+        az = np.repeat(np.arange(polar.shape[0]), k)
+        rb = top.ravel()
+        ok = gated[az, rb] >= 0
+        az, rb = az[ok], rb[ok].astype(float)
+    else:
+        if cfg.detector == "cfar":
+            pf = polar.astype(np.float32)
+            local = np.maximum(_cfar_threshold(pf, cfg), thr)
+            mask = pf >= local
+        else:
+            local = None
+            mask = polar >= thr
+        az, rb_i = _leading_edges(mask, geo, cfg.k_per_azimuth, cfg.min_echo_bins)
+        rb = rb_i.astype(float)
+        if cfg.subpixel and len(rb):
+            lo = polar[az, rb_i - 1].astype(float)
+            hi = polar[az, rb_i].astype(float)
+            level = thr if local is None else local[az, rb_i].astype(float)
+            frac = np.clip((level - lo) / np.maximum(hi - lo, 1e-6), 0.0, 1.0)
+            rb = rb_i - 1.0 + frac
+    bearing = az.astype(float) * (2.0 * np.pi / geo.n_azimuth)
+    rng = geo.bin_range_m(rb)
+    pts = np.stack([rng * np.cos(bearing), -rng * np.sin(bearing)], axis=-1)
+    if cfg.voxel_size_m is not None and len(pts):
+        pts = voxel_subsample(pts, cfg.voxel_size_m)
+    return pts
+
+
+def extract_points(frame: RadarFrame, cfg: PointsConfig) -> np.ndarray:
+    """A radar frame -> (N, 2) float64 points in metres in the vessel frame (x bow, y port)."""
+    polar, geo = polar_image(frame, cfg)
+    return points_from_polar(polar, geo, cfg)
+
+
+def voxel_subsample(points: np.ndarray, voxel_size_m: float) -> np.ndarray:
+    """One point per occupied voxel (the first one met), order kept; (N, 2) -> (M, 2)."""
+    points = np.asarray(points, float)
+    if len(points) == 0:
+        return points.reshape(0, 2)
+    cells = np.floor(points / voxel_size_m).astype(np.int64)
+    key = (cells[:, 0] << 32) ^ (cells[:, 1] & 0xFFFFFFFF)
+    _, first = np.unique(key, return_index=True)
+    return points[np.sort(first)]
