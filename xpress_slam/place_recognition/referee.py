@@ -1,0 +1,118 @@
+"""ReFeree (Kim et al. 2024): place recognition from the radar's free space.
+
+A cell-averaging CFAR along range turns the polar image into detections; a cell is free when it
+holds no detection. R-ReFeree (retrieval, rotation invariant): per range bin the number of free
+azimuths, summed over windows of consecutive range bins and divided by the window's cell count,
+compared by Euclidean distance (score = -distance). A-ReFeree (heading): per azimuth sector the
+fraction of free cells inside the farthest detection of each azimuth; the relative yaw is the
+circular sector shift of best cosine similarity. The blind zone is left out of both (it is free in
+every frame and would only add a constant).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..geometry import wrap_angle
+from ..types import RadarFrame
+from .base import Match, PlaceRecognizer, l2_normalize, top_k
+from .config import PlaceRecognitionConfig, RefereeConfig
+from .polar_input import frame_polar
+
+
+@dataclass
+class RefereeDescriptor:
+    range_free: np.ndarray
+    """(n_range_windows,) R-ReFeree: fraction of free cells per range window."""
+    sector_free: np.ndarray
+    """(n_sectors,) A-ReFeree: fraction of free cells inside the farthest detection, per sector."""
+
+
+def cfar_detections(polar: np.ndarray, window_px: int, factor: float, threshold: float) -> np.ndarray:
+    """Boolean detections: cell > factor x local mean along range, and >= threshold."""
+    p = np.asarray(polar, np.float32)
+    local = cv2.blur(p, (int(window_px), 1), borderType=cv2.BORDER_REFLECT)
+    return (p >= threshold) & (p > factor * local)
+
+
+def referee_vectors(detections: np.ndarray, first_bin: int, n_range_windows: int,
+                    n_sectors: int) -> tuple[np.ndarray, np.ndarray]:
+    """(R-ReFeree, A-ReFeree) of a boolean polar detection map (n_azimuth, n_range)."""
+    det = detections[:, first_bin:]
+    n_az, n_r = det.shape
+    free_per_bin = (n_az - det.sum(axis=0)).astype(np.float64)
+    edges = np.linspace(0, n_r, n_range_windows + 1).round().astype(int)
+    widths = np.maximum(np.diff(edges), 1)
+    r_free = np.add.reduceat(free_per_bin, np.minimum(edges[:-1], n_r - 1)) / (widths * n_az)
+    r_free[np.diff(edges) == 0] = 0.0
+    # farthest detection per azimuth (-1 = none): the cells up to it count
+    any_det = det.any(axis=1)
+    farthest = np.where(any_det, n_r - 1 - np.argmax(det[:, ::-1], axis=1), -1)
+    inside = farthest + 1
+    occupied = det.sum(axis=1)
+    az_edges = np.linspace(0, n_az, n_sectors + 1).round().astype(int)
+    starts = np.minimum(az_edges[:-1], n_az - 1)
+    inside_s = np.add.reduceat(inside, starts).astype(np.float64)
+    free_s = np.add.reduceat(inside - occupied, starts).astype(np.float64)
+    a_free = np.where(inside_s > 0, free_s / np.maximum(inside_s, 1), 0.0)
+    return r_free.astype(np.float32), a_free.astype(np.float32)
+
+
+def sector_shift_yaw(q: np.ndarray, d: np.ndarray) -> tuple[float, float]:
+    """(best cosine, yaw of q relative to d) over circular shifts q_i ~ d_(i-s)."""
+    n = len(q)
+    qn, dn = l2_normalize(q), l2_normalize(d)
+    corr = np.fft.irfft(np.fft.rfft(qn) * np.conj(np.fft.rfft(dn)), n=n)
+    s = int(np.argmax(corr))
+    return float(corr[s]), float(wrap_angle(2.0 * np.pi * s / n))
+
+
+class RefereeRecognizer(PlaceRecognizer):
+    """R-ReFeree retrieval (score = -L2 distance) with A-ReFeree yaw of each match."""
+
+    name = "referee"
+    gives_yaw = True
+
+    def __init__(self, config: PlaceRecognitionConfig | RefereeConfig | None = None):
+        if isinstance(config, PlaceRecognitionConfig):
+            config = config.referee
+        self.config = config or RefereeConfig()
+        self._ids: list[int] = []
+        self._r: list[np.ndarray] = []
+        self._a: list[np.ndarray] = []
+        self._mat: np.ndarray | None = None
+
+    def describe(self, frame: RadarFrame) -> RefereeDescriptor:
+        c = self.config
+        polar, first = frame_polar(frame, c.n_azimuth, c.mask_blind_zone)
+        det = cfar_detections(polar, c.cfar_window_px, c.cfar_factor, c.detection_threshold)
+        r, a = referee_vectors(det, first, c.n_range_windows, c.n_sectors)
+        return RefereeDescriptor(r, a)
+
+    def add(self, frame_id: int, descriptor: RefereeDescriptor) -> None:
+        self._ids.append(int(frame_id))
+        self._r.append(descriptor.range_free)
+        self._a.append(descriptor.sector_free)
+        self._mat = None
+
+    def query(self, descriptor: RefereeDescriptor, k: int = 1, max_id: int | None = None) -> list[Match]:
+        if not self._ids:
+            return []
+        if self._mat is None:
+            self._mat = np.stack(self._r).astype(np.float64)
+            self._ids_arr = np.asarray(self._ids, np.int64)
+        d2 = np.sum((self._mat - descriptor.range_free[None, :]) ** 2, axis=1)
+        if max_id is not None:
+            d2 = np.where(self._ids_arr <= max_id, d2, np.inf)
+        rows = [r for r in top_k(-d2, k) if np.isfinite(d2[r])]
+        out = []
+        for r in rows:
+            _, yaw = sector_shift_yaw(descriptor.sector_free, self._a[r])
+            out.append(Match(self._ids[r], -float(np.sqrt(d2[r])), yaw))
+        return out
+
+    def __len__(self) -> int:
+        return len(self._ids)
