@@ -19,10 +19,9 @@ class KeyframeConfig(Section):
 
 
 class LoopCandidateConfig(Section):
-    """Which place-recognition results become loop candidates."""
+    """Which place-recognition results become loop candidates (the method is
+    ``place_recognition.method``)."""
 
-    method: str = "xpress"
-    """Any name of ``xpress_slam.place_recognition.METHODS``."""
     top_k: int = Field(3, ge=1)
     """Matches verified per keyframe query."""
     recent_window_frames: int = Field(150, ge=0)
@@ -36,7 +35,7 @@ class VerificationConfig(Section):
 
     polar_n_azimuth: int = Field(720, ge=36)
     """Azimuth bins of the polar image used for the yaw guess (0.5 deg)."""
-    polar_n_range: int = Field(128, ge=8)
+    polar_n_range: int = Field(64, ge=8)
     """Range bins of that polar image (coarse: the correlation is summed over range)."""
     yaw_hypotheses: int = Field(2, ge=1)
     """Correlation peaks tried as ICP initial yaw (the place descriptor gives none)."""
@@ -45,17 +44,23 @@ class VerificationConfig(Section):
     translation_search_m: float = Field(120.0, ge=0.0)
     """Half-width of a coarse translation search (occupancy correlation) before ICP (0 = off)."""
     translation_search_step_m: float = Field(10.0, gt=0.0)
+    yaw_search_deg: float = Field(6.0, ge=0.0)
+    """Yaws within this of each hypothesis are tried in the translation search (parallax of the
+    polar yaw guess when the two passes are apart)."""
+    yaw_search_step_deg: float = Field(1.0, gt=0.0)
     local_map_frames: int = Field(3, ge=1)
     """Frames (the keyframe and the ones before it) merged into its local map."""
     voxel_size_m: float = Field(6.5, gt=0.0)
     """Voxel of the local maps and of ICP (two pixels of the Island radar)."""
-    max_points: int = Field(6000, ge=100)
+    max_points: int = Field(4000, ge=100)
     """Local maps are subsampled to at most this many points."""
     icp_max_correspondence_m: float = Field(40.0, gt=0.0)
     """First ICP stage: large enough to pull in the residual error of the initial guess."""
     icp_fine_correspondence_m: float = Field(12.0, gt=0.0)
     """Second ICP stage: the final alignment and the inlier count use this distance."""
-    icp_max_iterations: int = Field(100, ge=1)
+    icp_max_iterations: int = Field(50, ge=1)
+    icp_max_guesses: int = Field(2, ge=1)
+    """Initial guesses refined by ICP (the best by a quick overlap count)."""
     icp_convergence: float = Field(1e-4, gt=0.0)
     inlier_distance_m: float = Field(9.75, gt=0.0)
     """A query point is an inlier when its nearest map point is this close (three pixels)."""
@@ -106,3 +111,5 @@ class BackendConfig(Section):
     candidates: LoopCandidateConfig = Field(default_factory=LoopCandidateConfig)
     verification: VerificationConfig = Field(default_factory=VerificationConfig)
     pose_graph: PoseGraphConfig = Field(default_factory=PoseGraphConfig)
+    false_loop_distance_m: float = Field(50.0, gt=0.0)
+    """Evaluation with ground truth: an accepted loop whose frames are truly farther apart is false."""

@@ -1,0 +1,124 @@
+"""Loop verification: the yaw guess recovers a known rotation, ICP recovers a known relative pose,
+a candidate from a different place and an implausible correction are rejected."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from xpress_slam.backend.config import VerificationConfig
+from xpress_slam.backend.verification import (KeyframeData, LoopVerifier, keyframe_polar, translation_search,
+                                              yaw_hypotheses)
+from xpress_slam.geometry import relative_pose, se2, se2_inverse, se2_params, transform_points
+from xpress_slam.types import RadarFrame, RadarSettings, vessel_to_pixel
+
+SETTINGS = RadarSettings(resolution_m=6.5, max_range_m=1650.0, min_range_m=40.0, image_size_px=512)
+
+
+def archipelago(seed: int, n_islands: int = 14, extent_m: float = 1500.0) -> np.ndarray:
+    """World points on the irregular coastlines of random islands (metres, ENU)."""
+    rng = np.random.default_rng(seed)
+    pts = []
+    for _ in range(n_islands):
+        centre = rng.uniform(-extent_m, extent_m, 2)
+        if np.hypot(*centre) < 300:
+            continue
+        radius = rng.uniform(40, 160)
+        theta = np.linspace(0, 2 * np.pi, int(2 * np.pi * radius / 5), endpoint=False)
+        wobble = 1 + 0.25 * np.sin(3 * theta + rng.uniform(0, 6)) + 0.1 * np.sin(7 * theta + rng.uniform(0, 6))
+        pts.append(centre + (radius * wobble)[:, None] * np.stack([np.cos(theta), np.sin(theta)], 1))
+    return np.concatenate(pts)
+
+
+def scan(world: np.ndarray, pose: np.ndarray, seed: int) -> tuple[RadarFrame, np.ndarray]:
+    """What a radar at ``pose`` sees: a heading-up frame and the vessel-frame points (noisy, some lost)."""
+    rng = np.random.default_rng(seed)
+    local = transform_points(se2_inverse(pose), world)
+    r = np.hypot(local[:, 0], local[:, 1])
+    keep = (r > SETTINGS.min_range_m) & (r < SETTINGS.max_range_m) & (rng.random(len(local)) > 0.2)
+    pts = local[keep] + rng.normal(0, 1.0, (keep.sum(), 2))
+    image = np.zeros((SETTINGS.image_size_px,) * 2, np.uint8)
+    rows, cols = vessel_to_pixel(pts, SETTINGS)
+    ok = (rows >= 0) & (rows < 512) & (cols >= 0) & (cols < 512)
+    image[rows[ok].astype(int), cols[ok].astype(int)] = 255
+    image = cv2.dilate(image, np.ones((3, 3), np.uint8))
+    return RadarFrame(0, image, SETTINGS), pts
+
+
+def keyframe(frame_id: int, frame: RadarFrame, pts: np.ndarray, cfg: VerificationConfig) -> KeyframeData:
+    return KeyframeData(frame_id, pts, keyframe_polar(frame, cfg))
+
+
+CFG = VerificationConfig(polar_n_range=64)
+WORLD = archipelago(1)
+POSE_A = se2(100.0, -50.0, np.deg2rad(20.0))
+
+
+@pytest.mark.parametrize("dx, dy, tol_deg", [(0.0, 0.0, 0.5), (30.0, 25.0, 3.0)])
+def test_yaw_hypothesis_recovers_known_rotation(dx, dy, tol_deg):
+    """Exact in place; a few degrees of parallax when the ship is tens of metres off (ICP fixes that)."""
+    pose_b = POSE_A @ se2(dx, dy, np.deg2rad(37.0))
+    fa, _ = scan(WORLD, POSE_A, 0)
+    fb, _ = scan(WORLD, pose_b, 1)
+    ka, kb = keyframe(0, fa, np.zeros((0, 2)), CFG), keyframe(1, fb, np.zeros((0, 2)), CFG)
+    hyps = yaw_hypotheses(ka.azimuth_spectrum(), kb.azimuth_spectrum(), CFG.polar_n_azimuth, 3)
+    assert len(hyps) == 3
+    assert np.rad2deg(hyps[0][0]) == pytest.approx(37.0, abs=tol_deg)
+    assert hyps[0][1] > hyps[1][1]
+    assert all(abs(np.rad2deg(h[0]) - 37.0) > 9.0 for h in hyps[1:])
+
+
+def test_translation_search_finds_known_shift():
+    rng = np.random.default_rng(3)
+    target = rng.uniform(-1000, 1000, (3000, 2))
+    shift = np.array([-72.0, 41.0])
+    t, score = translation_search(target, target - shift, 120.0, 10.0)
+    assert np.abs(t - shift).max() <= 10.0
+    assert score > 0.9
+
+
+@pytest.mark.parametrize("dx, dy, dyaw_deg", [(60.0, -40.0, 37.0), (-90.0, 20.0, -150.0)])
+def test_icp_verification_recovers_relative_pose(dx, dy, dyaw_deg):
+    true_rel = se2(dx, dy, np.deg2rad(dyaw_deg))
+    pose_b = POSE_A @ true_rel
+    fa, pa = scan(WORLD, POSE_A, 0)
+    fb, pb = scan(WORLD, pose_b, 1)
+    verifier = LoopVerifier(CFG)
+    drifted = true_rel @ se2(25.0, -10.0, np.deg2rad(3.0))  # what a drifting odometry believes
+    res = verifier.verify(keyframe(0, fa, pa, CFG), keyframe(1, fb, pb, CFG), drifted, travelled_m=2000.0)
+    assert res.accepted, res.reason
+    err = se2_params(relative_pose(true_rel, res.relative))
+    assert np.hypot(err[0], err[1]) < 2.0
+    assert abs(np.rad2deg(err[2])) < 0.3
+    assert res.inlier_ratio > 0.7
+    assert res.correction_m == pytest.approx(np.hypot(25.0, -10.0), abs=3.0)
+
+
+def test_candidate_from_a_different_place_is_rejected():
+    other = archipelago(2)
+    fa, pa = scan(WORLD, POSE_A, 0)
+    fb, pb = scan(other, POSE_A @ se2(10.0, 5.0, 0.3), 1)
+    res = LoopVerifier(CFG).verify(keyframe(0, fa, pa, CFG), keyframe(1, fb, pb, CFG), se2(10.0, 5.0, 0.3), 500.0)
+    assert not res.accepted
+    assert res.reason.startswith("overlap")
+    assert res.inlier_ratio < CFG.min_inlier_ratio
+
+
+def test_implausible_correction_is_rejected():
+    true_rel = se2(40.0, 0.0, 0.2)
+    fa, pa = scan(WORLD, POSE_A, 0)
+    fb, pb = scan(WORLD, POSE_A @ true_rel, 1)
+    # the odometry says the ship was 400 m away after only 100 m travelled: cannot be this place
+    odom = true_rel @ se2(400.0, 0.0, 0.0)
+    cfg = CFG.model_copy(update={"use_odometry_guess": False})
+    res = LoopVerifier(cfg).verify(keyframe(0, fa, pa, cfg), keyframe(1, fb, pb, cfg), odom, travelled_m=100.0)
+    assert not res.accepted
+    assert res.reason.startswith("implausible")
+    assert res.inlier_ratio > 0.7  # geometry alone would have passed
+
+
+def test_too_few_points():
+    fa, pa = scan(WORLD, POSE_A, 0)
+    res = LoopVerifier(CFG).verify(keyframe(0, fa, pa, CFG), keyframe(1, fa, pa[:10], CFG))
+    assert not res.accepted and res.reason == "too few points"

@@ -1,0 +1,204 @@
+"""The loop-closure stage: keyframes -> place-recognition candidates -> verification -> loop constraints.
+
+A chain of plain steps (as in KISS-SLAM): every ``keyframes.every_frames`` frames (or metres), the
+keyframe's local map (its points and those of the few frames before it, in its own vessel frame) and
+a coarse polar image are kept; its descriptor queries the place-recognition database for frames
+older than the recent window; each of the ``top_k`` matches is verified (``verification``), and a
+verified one becomes a ``LoopConstraint`` for the pose graph. Every candidate is recorded with its
+scores, decision and reason. Pure: no files, no plots.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..geometry import relative_pose, se2_inverse, se2_params, transform_points
+from ..place_recognition import make_place_recognizer
+from ..place_recognition.base import PlaceRecognizer
+from ..place_recognition.config import PlaceRecognitionConfig
+from ..radar.points import voxel_subsample
+from ..types import RadarFrame
+from .config import BackendConfig
+from .verification import KeyframeData, LoopVerifier, VerificationResult, keyframe_polar
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class LoopCandidate:
+    """One place-recognition match of a keyframe and what verification made of it."""
+
+    query_frame: int
+    match_frame: int
+    query_stamp_ns: int
+    match_stamp_ns: int
+    rank: int
+    """0 = the best match of this query."""
+    descriptor_score: float
+    travelled_m: float
+    """Odometry distance travelled between the two frames."""
+    result: VerificationResult
+    verify_ms: float = 0.0
+    true_distance_m: float = float("nan")
+    """Ground-truth distance of the two frames, when the sequence has ground truth (evaluation only)."""
+
+    @property
+    def accepted(self) -> bool:
+        return self.result.accepted
+
+    def to_row(self) -> dict[str, Any]:
+        """A flat record for loops.csv."""
+        r = self.result
+        rel = se2_params(r.relative) if r.relative is not None else np.full(3, np.nan)
+        return {
+            "query_frame": self.query_frame, "match_frame": self.match_frame,
+            "query_stamp_ns": self.query_stamp_ns, "match_stamp_ns": self.match_stamp_ns,
+            "rank": self.rank, "descriptor_score": self.descriptor_score, "decision": r.decision,
+            "reason": r.reason, "hypothesis": r.hypothesis, "inlier_ratio": r.inlier_ratio, "rmse_m": r.rmse_m,
+            "yaw_guess_deg": float(np.rad2deg(r.yaw_guess_rad)), "yaw_peak_ratio": r.yaw_peak_ratio,
+            "rel_x_m": float(rel[0]), "rel_y_m": float(rel[1]), "rel_yaw_deg": float(np.rad2deg(rel[2])),
+            "correction_m": r.correction_m, "correction_deg": r.correction_deg,
+            "allowed_correction_m": r.allowed_correction_m, "travelled_m": self.travelled_m,
+            "n_query_points": r.n_query_points, "n_match_points": r.n_candidate_points,
+            "verify_ms": self.verify_ms, "true_distance_m": self.true_distance_m,
+        }
+
+
+@dataclass(frozen=True)
+class LoopConstraint:
+    """A verified loop: the pose of frame ``j`` (query) seen from frame ``i`` (the earlier match)."""
+
+    i: int
+    j: int
+    relative: np.ndarray
+    """3x3 SE(2), inv(T_i) @ T_j."""
+    candidate: int
+    """Index of its ``LoopCandidate`` in ``LoopClosure.candidates``."""
+
+
+@dataclass
+class LoopClosureTimings:
+    descriptor_s: float = 0.0
+    retrieval_s: float = 0.0
+    verification_s: float = 0.0
+    local_map_s: float = 0.0
+
+    def to_dict(self) -> dict[str, float]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class _Recent:
+    index: int
+    pose: np.ndarray
+    points: np.ndarray
+
+
+class LoopClosure:
+    """Stateful loop-closure stage; feed it every frame in order with ``process``."""
+
+    def __init__(self, config: BackendConfig | None = None, pr_config: PlaceRecognitionConfig | None = None,
+                 recognizer: PlaceRecognizer | None = None):
+        self.config = config or BackendConfig()
+        self.pr_config = pr_config or PlaceRecognitionConfig()
+        self.recognizer = recognizer or make_place_recognizer(self.pr_config.method, self.pr_config)
+        if getattr(self.recognizer, "needs_fit", False):
+            log.warning("place recognizer %s needs a fitted vocabulary; loop closure may fail",
+                        self.recognizer.name)
+        self.verifier = LoopVerifier(self.config.verification)
+        self.keyframes: dict[int, KeyframeData] = {}
+        self.candidates: list[LoopCandidate] = []
+        self.timings = LoopClosureTimings()
+        self._recent: deque[_Recent] = deque(maxlen=self.config.verification.local_map_frames)
+        self._poses: dict[int, np.ndarray] = {}
+        self._distance: dict[int, float] = {}
+        self._stamps: dict[int, int] = {}
+        self._last_kf: int | None = None
+        self._last_kf_distance = 0.0
+
+    @property
+    def n_keyframes(self) -> int:
+        return len(self.keyframes)
+
+    def is_keyframe(self, index: int, distance_m: float) -> bool:
+        k = self.config.keyframes
+        if self._last_kf is None:
+            return True
+        if index - self._last_kf >= k.every_frames:
+            return True
+        return k.every_m > 0 and distance_m - self._last_kf_distance >= k.every_m
+
+    def _local_map(self, pose: np.ndarray) -> np.ndarray:
+        """The recent frames' points in the vessel frame of ``pose``, voxel-subsampled and capped."""
+        c = self.config.verification
+        inv = se2_inverse(pose)
+        parts = [transform_points(inv @ r.pose, r.points) for r in self._recent if len(r.points)]
+        if not parts:
+            return np.zeros((0, 2), np.float32)
+        pts = voxel_subsample(np.concatenate(parts), 0.5 * c.voxel_size_m)
+        if len(pts) > c.max_points:
+            pts = pts[np.linspace(0, len(pts) - 1, c.max_points).astype(np.int64)]
+        return pts.astype(np.float32)
+
+    def process(self, index: int, frame: RadarFrame | None, pose: np.ndarray, points: np.ndarray,
+                distance_m: float) -> list[LoopConstraint]:
+        """One frame: ``pose`` its odometry pose (3x3), ``points`` (N, 2) vessel frame, ``distance_m``
+        the odometry distance travelled so far. ``frame=None`` (an unreadable frame) only keeps count.
+
+        Returns the loop constraints verified at this frame (empty unless it is a keyframe).
+        """
+        pose = np.asarray(pose, float)
+        self._poses[index] = pose
+        self._distance[index] = float(distance_m)
+        if frame is None:
+            return []
+        self._stamps[index] = int(frame.stamp_ns)
+        self._recent.append(_Recent(index, pose, np.asarray(points, float).reshape(-1, 2)))
+        if not self.is_keyframe(index, distance_m):
+            return []
+        self._last_kf, self._last_kf_distance = index, float(distance_m)
+        c = self.config
+
+        t0 = time.perf_counter()
+        descriptor = self.recognizer.describe(frame)
+        t1 = time.perf_counter()
+        max_id = index - c.candidates.recent_window_frames
+        matches = self.recognizer.query(descriptor, k=c.candidates.top_k, max_id=max_id) if max_id >= 0 else []
+        self.recognizer.add(index, descriptor)
+        t2 = time.perf_counter()
+        kf = KeyframeData(index, self._local_map(pose), keyframe_polar(frame, c.verification))
+        self.keyframes[index] = kf
+        t3 = time.perf_counter()
+        self.timings.descriptor_s += t1 - t0
+        self.timings.retrieval_s += t2 - t1
+        self.timings.local_map_s += t3 - t2
+
+        out: list[LoopConstraint] = []
+        for rank, m in enumerate(matches):
+            cand_kf = self.keyframes.get(m.frame_id)
+            if cand_kf is None:  # not one of ours (a database filled by someone else)
+                continue
+            travelled = float(distance_m - self._distance[m.frame_id])
+            tv = time.perf_counter()
+            if m.score < c.candidates.min_score:
+                res = VerificationResult(False, f"descriptor score {m.score:.3f} < {c.candidates.min_score:.3f}")
+            else:
+                odom_rel = relative_pose(self._poses[m.frame_id], pose)
+                res = self.verifier.verify(cand_kf, kf, odom_rel, travelled)
+            dt = time.perf_counter() - tv
+            self.timings.verification_s += dt
+            cand = LoopCandidate(index, m.frame_id, int(frame.stamp_ns), self._stamps[m.frame_id], rank,
+                                 float(m.score), travelled, res, dt * 1e3)
+            self.candidates.append(cand)
+            log.debug("loop candidate %d -> %d (score %.3f): %s, %s", index, m.frame_id, m.score, res.decision,
+                      res.reason)
+            if res.accepted:
+                out.append(LoopConstraint(m.frame_id, index, res.relative, len(self.candidates) - 1))
+                break  # one verified loop per keyframe is enough for the graph
+        return out

@@ -1,0 +1,287 @@
+"""Geometric verification of a loop candidate: yaw guess, coarse translation, ICP, then gates.
+
+A place descriptor such as XPRESS is rotation invariant and says nothing of the relative pose, so:
+
+1. **yaw**: circular cross-correlation of the two keyframes' polar images along azimuth
+   (``radar.rotation``); the best ``yaw_hypotheses`` peaks are each tried;
+2. **translation**: for each yaw, a coarse search over a grid of shifts correlating the occupancy
+   of the two point sets (FFT), because two passes of the same place can be ~100 m apart;
+3. **ICP**: KISS-ICP's ``Registration`` against a ``VoxelHashMap`` of the candidate's local map,
+   a wide then a tight correspondence distance; the odometry's relative pose is one more guess;
+4. **gates**: the overlap (inlier ratio, both directions, the min), the inlier RMS residual, and
+   plausibility: the correction to the odometry must be what the odometry could have drifted over
+   the distance travelled between the two frames.
+
+Every candidate gets a ``VerificationResult`` with its scores, the decision and the reason.
+Pure maths: no files, no plots.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.fft
+from kiss_icp.mapping import VoxelHashMap
+from kiss_icp.registration import Registration
+from scipy.spatial import cKDTree
+
+from ..geometry import relative_pose, se2, se2_params, se2_to_se3, se3_to_se2, transform_points, wrap_angle
+from ..radar.polar import cartesian_to_polar
+from ..radar.rotation import azimuth_spectrum, rotation_from_spectra
+from ..types import RadarFrame
+from .config import VerificationConfig
+
+log = logging.getLogger(__name__)
+
+ACCEPTED = "accepted"
+REJECTED = "rejected"
+
+
+@dataclass
+class KeyframeData:
+    """What verification keeps of a keyframe: its local map and its coarse polar image."""
+
+    frame_id: int
+    points: np.ndarray
+    """(N, 2) local map in the keyframe's vessel frame, metres."""
+    polar: np.ndarray
+    """(n_azimuth, n_range) uint8 polar image of the keyframe (yaw guess)."""
+    spectrum: np.ndarray | None = field(default=None, repr=False)
+
+    def azimuth_spectrum(self) -> np.ndarray:
+        if self.spectrum is None:
+            self.spectrum = azimuth_spectrum(self.polar)
+        return self.spectrum
+
+
+@dataclass
+class VerificationResult:
+    """The outcome of verifying one candidate (every field is recorded in loops.csv)."""
+
+    accepted: bool
+    reason: str
+    relative: np.ndarray | None = None
+    """3x3 pose of the query keyframe in the candidate's frame (inv(T_cand) @ T_query) from ICP."""
+    yaw_guess_rad: float = float("nan")
+    yaw_peak_ratio: float = float("nan")
+    hypothesis: str = ""
+    """Which initial guess won ('yaw0', 'yaw1', ..., 'odometry')."""
+    inlier_ratio: float = 0.0
+    rmse_m: float = float("nan")
+    n_query_points: int = 0
+    n_candidate_points: int = 0
+    correction_m: float = float("nan")
+    """Distance between the ICP and the odometry relative poses."""
+    correction_deg: float = float("nan")
+    allowed_correction_m: float = float("nan")
+
+    @property
+    def decision(self) -> str:
+        return ACCEPTED if self.accepted else REJECTED
+
+
+def keyframe_polar(frame: RadarFrame, cfg: VerificationConfig) -> np.ndarray:
+    """The coarse polar image used for the yaw guess (range up to the image edge)."""
+    image = frame.image if frame.image.dtype == np.uint8 else np.clip(frame.image, 0, 255).astype(np.uint8)
+    return cartesian_to_polar(image, frame.resolution_m, n_azimuth=cfg.polar_n_azimuth, n_range=cfg.polar_n_range)
+
+
+def yaw_hypotheses(spec_a: np.ndarray, spec_b: np.ndarray, n_azimuth: int, n: int,
+                   min_separation_deg: float = 10.0) -> list[tuple[float, float]]:
+    """The n best yaws of b relative to a (CCW, radians) with their peak ratios, best first.
+
+    The first is ``radar.rotation``'s sub-bin estimate; the others are the next correlation peaks at
+    least ``min_separation_deg`` away (a symmetric coastline can put the true yaw second).
+    """
+    best = rotation_from_spectra(spec_a, spec_b, n_azimuth)
+    out = [(best.yaw_rad, best.peak_ratio)]
+    corr = best.correlation
+    if n <= 1:
+        return out
+    rest = np.abs(corr).mean() + 1e-12
+    is_peak = (corr >= np.roll(corr, 1)) & (corr >= np.roll(corr, -1))
+    sep = int(np.ceil(min_separation_deg / 360.0 * n_azimuth))
+    taken = [int(round(best.yaw_rad / (2 * np.pi) * n_azimuth)) % n_azimuth]
+    for k in np.argsort(-corr):
+        if len(out) >= n:
+            break
+        if not is_peak[k]:
+            continue
+        if any(min((k - t) % n_azimuth, (t - k) % n_azimuth) < sep for t in taken):
+            continue
+        taken.append(int(k))
+        shift = k if k <= n_azimuth / 2 else k - n_azimuth
+        out.append((float(shift * 2 * np.pi / n_azimuth), float(corr[k] / rest)))
+    return out
+
+
+class OccupancyCorrelator:
+    """Coarse translation search against one target point set: occupancy grids correlated by FFT.
+
+    The target's grid and spectrum are made once, so many (yaw-rotated) sources cost one FFT each.
+    """
+
+    def __init__(self, target: np.ndarray, half_width_m: float, step_m: float):
+        self.step_m, self.pad = float(step_m), int(np.ceil(half_width_m / step_m)) + 1
+        target = np.asarray(target, float).reshape(-1, 2)
+        radius = float(np.abs(target).max()) if len(target) else 1.0
+        self.lo = np.full(2, -radius - self.pad * self.step_m)
+        n = int(np.ceil(2 * (radius + self.pad * self.step_m) / self.step_m)) + 1
+        self.shape = (scipy.fft.next_fast_len(n + self.pad),) * 2
+        g = self._grid(target)
+        # dilate the target by one cell so a shift off by a fraction of a cell still scores
+        g = np.maximum.reduce([np.roll(np.roll(g, dx, 0), dy, 1) for dx in (-1, 0, 1) for dy in (-1, 0, 1)])
+        self._spectrum = scipy.fft.rfft2(g)
+
+    def _grid(self, p: np.ndarray) -> np.ndarray:
+        g = np.zeros(self.shape, np.float32)
+        ij = np.floor((p - self.lo) / self.step_m).astype(np.int64)
+        ok = np.all((ij >= 0) & (ij < self.shape[0]), axis=1)
+        g[ij[ok, 0], ij[ok, 1]] = 1.0
+        return g
+
+    def search(self, source: np.ndarray) -> tuple[np.ndarray, float]:
+        """The shift t (2,) within the half-width that best lays ``source + t`` on the target, and the
+        fraction of source cells landing on occupied target cells there."""
+        gs = self._grid(np.asarray(source, float).reshape(-1, 2))
+        total = float(gs.sum())
+        if total == 0:
+            return np.zeros(2), 0.0
+        corr = scipy.fft.irfft2(self._spectrum * np.conj(scipy.fft.rfft2(gs)), s=self.shape)
+        k = self.pad - 1
+        window = np.concatenate([corr[: k + 1], corr[-k:]], axis=0)
+        window = np.concatenate([window[:, : k + 1], window[:, -k:]], axis=1)
+        i, j = np.unravel_index(int(np.argmax(window)), window.shape)
+        di = i if i <= k else i - window.shape[0]
+        dj = j if j <= k else j - window.shape[1]
+        return np.array([di, dj], float) * self.step_m, float(window[i, j] / total)
+
+
+def translation_search(target: np.ndarray, source: np.ndarray, half_width_m: float,
+                       step_m: float) -> tuple[np.ndarray, float]:
+    """The shift t (2,) within +-half_width_m that best lays ``source + t`` on ``target`` (and its score)."""
+    if len(target) == 0 or len(source) == 0 or half_width_m <= 0:
+        return np.zeros(2), 0.0
+    return OccupancyCorrelator(target, half_width_m, step_m).search(source)
+
+
+class LoopVerifier:
+    """Verifies loop candidates between keyframes (see the module docstring)."""
+
+    def __init__(self, config: VerificationConfig | None = None):
+        self.config = config or VerificationConfig()
+        c = self.config
+        self._registration = Registration(max_num_iterations=c.icp_max_iterations,
+                                          convergence_criterion=c.icp_convergence, max_num_threads=1)
+
+    def _voxel_maps(self, points: np.ndarray) -> list[tuple[VoxelHashMap, float]]:
+        """(map, correspondence distance) per ICP stage. KISS-ICP looks for neighbours in the adjacent
+        voxels only, so the wide stage needs voxels about half its distance."""
+        c = self.config
+        out = []
+        for dist, voxel in ((c.icp_max_correspondence_m, c.icp_max_correspondence_m / 2.0),
+                            (c.icp_fine_correspondence_m, c.voxel_size_m)):
+            vmap = VoxelHashMap(voxel_size=voxel, max_distance=1e9, max_points_per_voxel=5)
+            vmap.add_points(_to3d(points))
+            out.append((vmap, dist))
+        return out
+
+    def _icp(self, source: np.ndarray, maps: list[tuple[VoxelHashMap, float]], guess: np.ndarray) -> np.ndarray:
+        """ICP of ``source`` onto the maps stage by stage from the 3x3 guess -> 3x3."""
+        src = _to3d(source)
+        pose = se2_to_se3(guess)
+        for vmap, dist in maps:
+            pose = self._registration.align_points_to_map(src, vmap, pose, dist, dist / 3.0)
+        return se3_to_se2(np.asarray(pose))
+
+    def overlap(self, target_tree: cKDTree, target: np.ndarray, source: np.ndarray,
+                relative: np.ndarray) -> tuple[float, float]:
+        """(inlier ratio, inlier RMS m) of ``source`` moved by ``relative`` against ``target``.
+
+        The ratio is the min over both directions, so a small map lying inside a big one does not pass.
+        """
+        d_in = self.config.inlier_distance_m
+        moved = transform_points(relative, source)
+        d_s, _ = target_tree.query(moved, distance_upper_bound=d_in)
+        ok_s = np.isfinite(d_s)
+        d_t, _ = cKDTree(moved).query(target, distance_upper_bound=d_in)
+        ratio = min(ok_s.mean(), np.isfinite(d_t).mean())
+        rmse = float(np.sqrt(np.mean(d_s[ok_s] ** 2))) if ok_s.any() else float("nan")
+        return float(ratio), rmse
+
+    def verify(self, candidate: KeyframeData, query: KeyframeData, odometry_relative: np.ndarray | None = None,
+               travelled_m: float = 0.0) -> VerificationResult:
+        """Verify that ``query`` revisits ``candidate``.
+
+        odometry_relative: inv(T_cand) @ T_query from the current trajectory estimate, for the
+        plausibility gate and as one more initial guess; travelled_m: distance travelled between them.
+        """
+        c = self.config
+        res = VerificationResult(False, "", n_query_points=len(query.points),
+                                 n_candidate_points=len(candidate.points))
+        if min(len(query.points), len(candidate.points)) < c.min_points:
+            res.reason = "too few points"
+            return res
+        hyps = yaw_hypotheses(candidate.azimuth_spectrum(), query.azimuth_spectrum(), candidate.polar.shape[0],
+                              c.yaw_hypotheses)
+        res.yaw_guess_rad, res.yaw_peak_ratio = hyps[0]
+        guesses: list[tuple[str, np.ndarray]] = []
+        correlator = (OccupancyCorrelator(candidate.points, c.translation_search_m, c.translation_search_step_m)
+                      if c.translation_search_m > 0 else None)
+        for k, (yaw0, _) in enumerate(hyps):
+            if correlator is None:
+                guesses.append((f"yaw{k}", se2(0.0, 0.0, yaw0)))
+                continue
+            # parallax biases the polar yaw by a few degrees when the two passes are apart: search
+            # yaw around the hypothesis jointly with the translation
+            best_score, best_guess = -1.0, None
+            for dyaw in np.deg2rad(np.arange(-c.yaw_search_deg, c.yaw_search_deg + 1e-9, c.yaw_search_step_deg)):
+                yaw = yaw0 + dyaw
+                t, score = correlator.search(transform_points(se2(0.0, 0.0, yaw), query.points))
+                if score > best_score:
+                    best_score, best_guess = score, se2(t[0], t[1], yaw)
+            guesses.append((f"yaw{k}", best_guess))
+        if c.use_odometry_guess and odometry_relative is not None:
+            guesses.append(("odometry", np.asarray(odometry_relative, float)))
+
+        tree = cKDTree(candidate.points)
+        if len(guesses) > c.icp_max_guesses:  # ICP is the costly step: refine only the best-looking guesses
+            wide = 3.0 * c.inlier_distance_m
+            pre = [np.isfinite(tree.query(transform_points(g, query.points), distance_upper_bound=wide)[0]).mean()
+                   for _, g in guesses]
+            guesses = [guesses[k] for k in np.argsort(pre)[::-1][: c.icp_max_guesses]]
+        maps = self._voxel_maps(candidate.points)
+        best = None
+        for name, guess in guesses:
+            rel = self._icp(query.points, maps, guess)
+            ratio, rmse = self.overlap(tree, candidate.points, query.points, rel)
+            if best is None or ratio > best[2]:
+                best = (name, rel, ratio, rmse)
+        name, rel, ratio, rmse = best
+        res.hypothesis, res.relative, res.inlier_ratio, res.rmse_m = name, rel, ratio, rmse
+
+        if odometry_relative is not None:
+            err = se2_params(relative_pose(np.asarray(odometry_relative, float), rel))
+            res.correction_m = float(np.hypot(err[0], err[1]))
+            res.correction_deg = float(np.rad2deg(abs(wrap_angle(err[2]))))
+            res.allowed_correction_m = c.max_correction_m + c.max_correction_per_m * travelled_m
+        allowed_deg = c.max_correction_deg + c.max_correction_deg_per_km * travelled_m / 1000.0
+
+        if ratio < c.min_inlier_ratio:
+            res.reason = f"overlap {ratio:.2f} < {c.min_inlier_ratio:.2f}"
+        elif not np.isfinite(rmse) or rmse > c.max_rmse_m:
+            res.reason = f"residual {rmse:.2f} m > {c.max_rmse_m:.2f} m"
+        elif odometry_relative is not None and res.correction_m > res.allowed_correction_m:
+            res.reason = f"implausible: moves {res.correction_m:.0f} m > {res.allowed_correction_m:.0f} m"
+        elif odometry_relative is not None and res.correction_deg > allowed_deg:
+            res.reason = f"implausible: turns {res.correction_deg:.1f} deg > {allowed_deg:.1f} deg"
+        else:
+            res.accepted, res.reason = True, "verified"
+        return res
+
+
+def _to3d(points: np.ndarray) -> np.ndarray:
+    p = np.asarray(points, float).reshape(-1, 2)
+    return np.column_stack([p, np.zeros(len(p))])
