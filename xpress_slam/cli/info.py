@@ -1,1 +1,82 @@
-"""CLI commands of this stage (filled in by the stage's work)."""
+"""``xpress-slam info DATASET``: what a dataset folder holds, as the readers see it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.table import Table
+
+from ..errors import FrameReadError
+from .app import app, console, progress_bar
+
+
+def _fmt(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, dict):
+        return ", ".join(f"{k}={_fmt(v)}" for k, v in value.items())
+    if isinstance(value, (list, tuple)):
+        return ", ".join(_fmt(v) for v in value) if value else "-"
+    return "-" if value is None else str(value)
+
+
+@app.command("info")
+def info_command(
+    dataset: Path = typer.Argument(..., help="Sequence folder (or .bag file / ROS2 bag folder)."),
+    format: Optional[str] = typer.Option(None, "--format", "-f", help="Force a reader: moana, pohang, rosbag, folder."),
+    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML config (its dataset: section is used)."),
+    check: bool = typer.Option(False, "--check", help="Read every frame and count the unreadable ones."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of a table."),
+) -> None:
+    """Show the detected format, frames, duration, frame rate, image size, resolution and GPS coverage.
+
+    Examples:  xpress-slam info data/island01    xpress-slam info run.bag --format rosbag --check
+    """
+    from ..config import load_config
+    from ..datasets import guess_format, open_sequence, summarize
+
+    cfg = load_config(config).dataset
+    name = format or (cfg.format if cfg.format != "auto" else None) or guess_format(dataset)
+    sequence = open_sequence(dataset, cfg, format=name)
+    info = summarize(sequence, name)
+    bad: list[tuple[int, str]] = []
+    if check:
+        with progress_bar("reading frames", len(sequence)) as advance:
+            for i in range(len(sequence)):
+                try:
+                    sequence[i]
+                except FrameReadError as exc:
+                    bad.append((i, str(exc)))
+                advance()
+        info.extra["unreadable_frames"] = len(bad)
+    if as_json:
+        console.print_json(json.dumps({**info.__dict__}, default=str))
+        return
+    table = Table(title=f"{info.name}  ({dataset})", show_header=True, header_style="bold")
+    table.add_column("item")
+    table.add_column("value")
+    rows = [
+        ("format", info.format),
+        ("frames", str(info.n_frames)),
+        ("duration", f"{info.duration_s:.1f} s"),
+        ("frame rate", f"{info.frame_rate_hz:.3f} Hz"),
+        ("image size", f"{info.image_size_px} x {info.image_size_px} px"),
+        ("resolution", f"{info.resolution_m:.4g} m/px"),
+        ("max range", f"{info.max_range_m:.0f} m"),
+        ("GPS fixes", f"{info.n_gps} ({info.extra['gps_rate_hz']:.2f} Hz)"),
+        ("GPS coverage", f"{100 * info.gps_coverage:.1f} % of frames"),
+        ("GPS max gap", f"{info.gps_max_gap_s:.1f} s ({info.extra['gps_n_gaps']} gaps > "
+                        f"{_fmt(info.extra['gps_gap_threshold_s'])} s)"),
+    ]
+    for key, value in info.extra.items():
+        if key in ("gps_rate_hz", "gps_n_gaps", "gps_gap_threshold_s"):
+            continue
+        rows.append((key.replace("_", " "), _fmt(value)))
+    for key, value in rows:
+        table.add_row(key, value)
+    console.print(table)
+    for i, msg in bad[:10]:
+        console.print(f"[yellow]unreadable frame {i}:[/] {msg}", highlight=False)

@@ -1,14 +1,20 @@
-"""Shared parts of the dataset readers: lazy image-folder sequences and strict CSV parsing."""
+"""Shared parts of the dataset readers: image decoding, stamps, strict text tables, settings files.
+
+Every reader converts its native images to THE image convention of ``types.py`` (heading-up, bow at
+row 0, starboard to the right, uint8, echoes bright) on load, so nothing downstream knows formats.
+"""
 
 from __future__ import annotations
 
 import logging
 from dataclasses import replace
+from decimal import Decimal, InvalidOperation
 from pathlib import Path
 from typing import Any, Callable
 
 import cv2
 import numpy as np
+import yaml
 
 from ..errors import DataError, FrameReadError
 from ..types import GpsTrack, RadarFrame, RadarSettings, Trajectory
@@ -16,27 +22,64 @@ from .config import DatasetConfig
 
 log = logging.getLogger(__name__)
 
+STAMP_FACTORS_NS = {"ns": 1, "us": 1_000, "ms": 1_000_000, "s": 1_000_000_000}
+
+
+# ----------------------------------------------------------------------------------------------- images
+
+def to_u8(image: np.ndarray) -> np.ndarray:
+    """A decoded single-channel image as uint8: 16-bit scaled down unless its values already fit in 8."""
+    if image.dtype == np.uint8:
+        return image
+    if image.dtype == np.uint16:
+        return (image // 257).astype(np.uint8) if image.max() > 255 else image.astype(np.uint8)
+    if np.issubdtype(image.dtype, np.floating):
+        # float images: 0..1 (normalised) or 0..255
+        scale = 255.0 if float(np.nanmax(image, initial=0.0)) <= 1.0 else 1.0
+        return np.clip(np.nan_to_num(image) * scale, 0, 255).astype(np.uint8)
+    return np.clip(image, 0, 255).astype(np.uint8)
+
+
+def decode_image_u8(data: bytes | np.ndarray, where: Path | str) -> np.ndarray:
+    """PNG/JPEG/... bytes -> square single-channel uint8 image; FrameReadError naming ``where`` if not."""
+    buf = np.frombuffer(data, np.uint8) if isinstance(data, (bytes, bytearray, memoryview)) else np.asarray(data, np.uint8)
+    image = cv2.imdecode(buf, cv2.IMREAD_ANYDEPTH | cv2.IMREAD_GRAYSCALE) if buf.size else None
+    if image is None:
+        raise FrameReadError("radar image is corrupt or not an image", where)
+    if image.ndim != 2:
+        image = image[..., 0]
+    image = to_u8(image)
+    check_square(image, where)
+    return image
+
+
+def check_square(image: np.ndarray, where: Path | str) -> None:
+    if image.shape[0] != image.shape[1]:
+        raise FrameReadError(f"radar image must be square (a Cartesian scan centred on the ship), "
+                             f"got {image.shape[1]}x{image.shape[0]} px", where)
+
 
 def read_image_u8(path: Path, inverted: bool = False) -> np.ndarray:
     """Read a single-channel radar PNG (8- or 16-bit) as uint8; raise FrameReadError if unreadable."""
-    data = np.fromfile(path, dtype=np.uint8) if path.is_file() else None
-    if data is None:
+    path = Path(path)
+    if not path.is_file():
         raise FrameReadError("radar image not found", path)
-    image = cv2.imdecode(data, cv2.IMREAD_ANYDEPTH | cv2.IMREAD_GRAYSCALE) if data.size else None
-    if image is None:
-        raise FrameReadError("radar image is corrupt or not an image", path)
-    if image.ndim != 2:
-        image = image[..., 0]
-    if image.dtype == np.uint16:
-        # 16-bit radar PNGs: scale the full 16-bit range to 8 bits unless the values already fit.
-        image = (image // 257).astype(np.uint8) if image.max() > 255 else image.astype(np.uint8)
-    elif image.dtype != np.uint8:
-        image = np.clip(image, 0, 255).astype(np.uint8)
-    if image.shape[0] != image.shape[1]:
-        raise FrameReadError(f"radar image must be square, got {image.shape[1]}x{image.shape[0]} px", path)
+    image = decode_image_u8(np.fromfile(path, dtype=np.uint8), path)
     if inverted:
         image = 255 - image
     return image
+
+
+def orient_image(image: np.ndarray, rotate_deg: int = 0, flip_lr: bool = False) -> np.ndarray:
+    """Native image -> heading-up: rotate clockwise by ``rotate_deg`` (0/90/180/270), then mirror."""
+    k = (int(rotate_deg) // 90) % 4
+    if int(rotate_deg) % 90:
+        raise ValueError("rotate_deg must be a multiple of 90")
+    if k:
+        image = np.rot90(image, -k)  # np.rot90 turns counter-clockwise for positive k
+    if flip_lr:
+        image = image[:, ::-1]
+    return np.ascontiguousarray(image)
 
 
 def image_size_of(path: Path) -> int:
@@ -44,14 +87,17 @@ def image_size_of(path: Path) -> int:
     return read_image_u8(path).shape[0]
 
 
+# ----------------------------------------------------------------------------------------------- tables
+
 def parse_rows(path: Path, n_cols: int | tuple[int, ...], delimiter: str | None = ",",
                allow_header: bool = True, comment: str = "#") -> list[tuple[int, list[str]]]:
     """Split a text table into rows of fields, with 1-based line numbers.
 
     Blank lines and comment lines are skipped; a first line that is not numeric is taken as a
     header when ``allow_header``. A row with the wrong number of fields raises DataError naming the
-    file and the line.
+    file and the line. ``delimiter=None`` splits on any whitespace.
     """
+    path = Path(path)
     if not path.is_file():
         raise DataError("file not found", path)
     allowed = (n_cols,) if isinstance(n_cols, int) else tuple(n_cols)
@@ -69,6 +115,32 @@ def parse_rows(path: Path, n_cols: int | tuple[int, ...], delimiter: str | None 
                 raise DataError(f"expected {want} fields, found {len(fields)}", path, lineno)
             rows.append((lineno, fields))
     return rows
+
+
+def read_header_table(path: Path, delimiter: str = ",") -> tuple[list[str], list[tuple[int, list[str]]]]:
+    """A CSV whose first non-comment line is a header of column names: (names, rows with line numbers)."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError("file not found", path)
+    header: list[str] | None = None
+    rows: list[tuple[int, list[str]]] = []
+    with path.open("r", encoding="utf-8", errors="replace") as fh:
+        for lineno, raw in enumerate(fh, start=1):
+            line = raw.strip()
+            if not line or line.startswith("#"):
+                continue
+            fields = [f.strip() for f in line.split(delimiter)]
+            if header is None:
+                if _is_number(fields[0]):
+                    raise DataError("the first line must be a header naming the columns", path, lineno)
+                header = [f.lower() for f in fields]
+                continue
+            if len(fields) != len(header):
+                raise DataError(f"expected {len(header)} fields (as in the header), found {len(fields)}", path, lineno)
+            rows.append((lineno, fields))
+    if header is None:
+        raise DataError("empty file (expected a header line)", path)
+    return header, rows
 
 
 def to_float(value: str, path: Path, line: int, what: str) -> float:
@@ -96,16 +168,64 @@ def _is_number(text: str) -> bool:
     return True
 
 
+# ----------------------------------------------------------------------------------------------- stamps
+
+def infer_stamp_unit(values: np.ndarray) -> str:
+    """Guess the unit of Unix timestamps from their magnitude (ns ~1e18, us ~1e15, ms ~1e12, s ~1e9).
+
+    Stamps below 1e8 (relative times) are taken as seconds.
+    """
+    top = float(np.max(np.abs(values))) if len(values) else 0.0
+    for unit, low in (("ns", 1e17), ("us", 1e14), ("ms", 1e11)):
+        if top >= low:
+            return unit
+    return "s"
+
+
+def stamp_to_ns(text: str, unit: str, path: Path | str, line: int | None, what: str = "timestamp") -> int:
+    """A decimal timestamp string in ``unit`` -> integer nanoseconds, exactly (no float rounding)."""
+    try:
+        value = Decimal(text.strip())
+    except InvalidOperation:
+        raise DataError(f"{what} is not a number: {text!r}", path, line) from None
+    if not value.is_finite():
+        raise DataError(f"{what} is not finite: {text!r}", path, line)
+    return int(value * STAMP_FACTORS_NS[unit])
+
+
+def stamps_to_ns(texts: list[str], unit: str, path: Path | str, lines: list[int] | None = None,
+                 what: str = "timestamp") -> tuple[np.ndarray, str]:
+    """Many timestamp strings -> (int64 ns, unit used); ``unit='auto'`` infers it from the magnitude."""
+    if unit == "auto":
+        approx = np.array([_approx(t, path, lines[i] if lines else None, what) for i, t in enumerate(texts)])
+        unit = infer_stamp_unit(approx)
+        log.debug("%s: %s read as %s", path, what, unit)
+    out = np.array([stamp_to_ns(t, unit, path, lines[i] if lines else None, what) for i, t in enumerate(texts)],
+                   np.int64)
+    return out, unit
+
+
+def _approx(text: str, path: Path | str, line: int | None, what: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise DataError(f"{what} is not a number: {text!r}", path, line) from None
+
+
 def check_sorted(stamps_ns: np.ndarray, path: Path, lines: list[int] | None = None, what: str = "timestamps",
                  strict: bool = False) -> np.ndarray:
-    """Order to read rows in by time; warn (or raise, ``strict``) on unsorted or duplicate stamps."""
+    """Order to read rows in by time; warn (or raise, ``strict``) on unsorted or duplicate stamps.
+
+    Returns the indices that sort the rows by time, with later duplicates of a stamp dropped.
+    """
     stamps_ns = np.asarray(stamps_ns, np.int64)
     d = np.diff(stamps_ns)
     if np.any(d <= 0):
         bad = int(np.argmax(d <= 0)) + 1
         line = lines[bad] if lines is not None else None
         kind = "duplicate" if d[bad - 1] == 0 else "out of order"
-        msg = f"{what} not strictly increasing ({kind} at row {bad + 1})"
+        n_dup = int(len(stamps_ns) - len(np.unique(stamps_ns)))
+        msg = f"{what} not strictly increasing ({kind} at row {bad + 1}; {n_dup} duplicates in all)"
         if strict:
             raise DataError(msg, path, line)
         where = f"{path}:{line}" if line is not None else str(path)
@@ -116,11 +236,80 @@ def check_sorted(stamps_ns: np.ndarray, path: Path, lines: list[int] | None = No
     return order[keep]
 
 
+def check_gps_overlap(frame_stamps_ns: np.ndarray, gps: GpsTrack | None, path: Path | str) -> None:
+    """Warn when the GPS fixes do not overlap the frames in time: a wrong unit or clock, most likely."""
+    if gps is None or len(gps) == 0 or len(frame_stamps_ns) == 0:
+        return
+    f0, f1 = int(frame_stamps_ns[0]), int(frame_stamps_ns[-1])
+    g0, g1 = int(gps.stamps_ns[0]), int(gps.stamps_ns[-1])
+    if g1 < f0 or g0 > f1:
+        log.warning("%s: the GPS fixes (%.3f..%.3f s) do not overlap the radar frames (%.3f..%.3f s); "
+                    "are both in Unix time with the right unit?", path, g0 * 1e-9, g1 * 1e-9, f0 * 1e-9, f1 * 1e-9)
+
+
+def sorted_gps(stamps_ns: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.ndarray | None,
+               cov: np.ndarray | None, path: Path | str, lines: list[int] | None) -> GpsTrack:
+    """A GpsTrack with its rows sorted by time (warning on unsorted/duplicate rows)."""
+    order = check_sorted(stamps_ns, Path(path), lines, "GPS stamps")
+    return GpsTrack(np.asarray(stamps_ns)[order], np.asarray(lat)[order], np.asarray(lon)[order],
+                    None if alt is None else np.asarray(alt)[order], None if cov is None else np.asarray(cov)[order])
+
+
+def check_lat_lon(lat: float, lon: float, path: Path | str, line: int | None) -> None:
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise DataError(f"lat/lon out of range: {lat}, {lon} (columns swapped, or not in degrees?)", path, line)
+
+
+# ----------------------------------------------------------------------------------------------- settings
+
+SETTINGS_KEYS = set(RadarSettings.__dataclass_fields__)
+ORIENTATION_KEYS = {"rotate_deg", "flip_lr"}
+
+
+def read_yaml_mapping(path: Path) -> dict[str, Any]:
+    """A YAML file whose top level is a mapping (DataError naming the file and line otherwise)."""
+    try:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        raise DataError(f"not valid YAML ({getattr(exc, 'problem', exc)})", path,
+                        mark.line + 1 if mark is not None else None) from None
+    if not isinstance(data, dict):
+        raise DataError("expected a mapping of names to values", path)
+    return data
+
+
+def apply_overrides(settings: RadarSettings, config: DatasetConfig | None) -> RadarSettings:
+    """The reader's settings with the config's non-None radar fields on top."""
+    if config is None:
+        return settings
+    changes = {k: getattr(config, k) for k in ("resolution_m", "max_range_m", "min_range_m", "inverted")
+               if getattr(config, k) is not None}
+    return replace(settings, **changes) if changes else settings
+
+
+def orientation_from(config: DatasetConfig | None, default_rotate_deg: int = 0,
+                     default_flip_lr: bool = False) -> tuple[int, bool]:
+    """(rotate_deg, flip_lr): the config's values where set, else the format's (or data file's) default."""
+    rotate = default_rotate_deg if config is None or config.rotate_deg is None else config.rotate_deg
+    flip = default_flip_lr if config is None or config.flip_lr is None else config.flip_lr
+    if int(rotate) % 90:
+        raise DataError(f"rotate_deg must be 0, 90, 180 or 270, got {rotate}")
+    return int(rotate) % 360, bool(flip)
+
+
+def limit_frames(config: DatasetConfig | None, n: int) -> int:
+    return n if config is None or config.max_frames is None else min(n, config.max_frames)
+
+
+# ----------------------------------------------------------------------------------------------- sequence
+
 class ImageFolderSequence:
     """A sequence of radar images on disk, read lazily; one timestamp per image.
 
     Subclasses (one per format) find the files, the stamps, the GPS and the settings; this class
-    serves the frames. A frame that cannot be read raises FrameReadError for that index only.
+    serves the frames. A frame that cannot be read raises FrameReadError for that index only, and a
+    listed frame whose file is missing keeps its slot (it raises too), so frames never shift.
     """
 
     format_name = "images"
@@ -128,7 +317,8 @@ class ImageFolderSequence:
     def __init__(self, name: str, image_paths: list[Path], stamps_ns: np.ndarray, settings: RadarSettings,
                  gps: GpsTrack | None = None, ground_truth: Trajectory | None = None,
                  geodetic_origin: tuple[float, float] | None = None, metadata: dict[str, Any] | None = None,
-                 loader: Callable[[Path, bool], np.ndarray] = read_image_u8):
+                 loader: Callable[[Path, bool], np.ndarray] = read_image_u8, rotate_deg: int = 0,
+                 flip_lr: bool = False):
         if len(image_paths) != len(stamps_ns):
             raise ValueError("one stamp per image")
         self.name = name
@@ -139,6 +329,10 @@ class ImageFolderSequence:
         self.ground_truth = ground_truth
         self.geodetic_origin = geodetic_origin
         self.metadata = dict(metadata or {})
+        self.rotate_deg = int(rotate_deg)
+        self.flip_lr = bool(flip_lr)
+        if self.rotate_deg or self.flip_lr:
+            self.metadata.setdefault("orientation", {"rotate_deg": self.rotate_deg, "flip_lr": self.flip_lr})
         self._loader = loader
 
     def __len__(self) -> int:
@@ -149,7 +343,7 @@ class ImageFolderSequence:
             raise IndexError(index)
         index = index % len(self)
         path = self.image_paths[index]
-        image = self._loader(path, self.settings.inverted)
+        image = orient_image(self._loader(path, self.settings.inverted), self.rotate_deg, self.flip_lr)
         if image.shape[0] != self.settings.image_size_px:
             raise FrameReadError(f"image is {image.shape[0]} px, the sequence's others are "
                                  f"{self.settings.image_size_px} px", path)
@@ -157,12 +351,3 @@ class ImageFolderSequence:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r}, frames={len(self)})"
-
-
-def apply_overrides(settings: RadarSettings, config: DatasetConfig | None) -> RadarSettings:
-    """The reader's settings with the config's non-None radar fields on top."""
-    if config is None:
-        return settings
-    changes = {k: getattr(config, k) for k in ("resolution_m", "max_range_m", "min_range_m", "inverted")
-               if getattr(config, k) is not None}
-    return replace(settings, **changes) if changes else settings

@@ -1,18 +1,70 @@
-"""Config of dataset reading: format choice and overrides of the radar settings."""
+"""Config of dataset reading: format choice, overrides of the radar settings, per-format options.
+
+Every field that says "unverified" describes a layout detail we could not check against real files;
+the default is our best reading of the dataset's documentation and tools, and a YAML file can change
+it (``dataset: {pohang: {gps_columns: {lat: 3}}}``) without touching the code.
+"""
 
 from __future__ import annotations
+
+from typing import Literal
 
 from pydantic import Field
 
 from ..config_base import Section
 
+StampUnit = Literal["auto", "ns", "us", "ms", "s"]
+
+
+class PohangGpsColumns(Section):
+    """0-based columns of ``navigation/gps.txt`` (11 tab-separated values per row; unverified).
+
+    Default after a third-party reader of the dataset: ``time gps_time lat N/S lon E/W heading
+    quality n_sat hdop alt``. Hemisphere and quality columns may be ``None`` when absent.
+    """
+
+    n_columns: int = Field(11, gt=0, description="Values per row; other counts are an error naming the line.")
+    time: int = Field(0, ge=0, description="Unix time in seconds (same clock as radar/timestamp.txt).")
+    lat: int = Field(2, ge=0, description="Latitude in degrees (NMEA ddmm.mmmm is detected and converted).")
+    lat_hemisphere: int | None = Field(3, ge=0, description="Column holding N/S, or None.")
+    lon: int = Field(4, ge=0)
+    lon_hemisphere: int | None = Field(5, ge=0, description="Column holding E/W, or None.")
+    alt: int | None = Field(10, ge=0)
+    quality: int | None = Field(7, ge=0, description="GGA fix quality; rows below min_quality are dropped.")
+    min_quality: int = Field(1, description="Smallest accepted fix quality (GGA: 0 = no fix).")
+
+
+class PohangConfig(Section):
+    """Pohang Canal dataset (Chung et al., IJRR 2023) specifics."""
+
+    resolution_m: float = Field(0.81, gt=0, description="Metres per pixel (unverified; from a third-party comment).")
+    max_range_m: float | None = Field(None, gt=0, description="Default: half the image width times the resolution.")
+    gps_columns: PohangGpsColumns = Field(default_factory=PohangGpsColumns)
+    baseline_columns: list[str] = Field(
+        ["t", "x", "y", "z", "qx", "qy", "qz", "qw"],
+        description="Meaning of the 8 values of navigation/baseline.txt (unverified).")
+    baseline_max_rms_m: float = Field(
+        10.0, gt=0, description="baseline.txt becomes ground truth only if a rigid fit to GPS leaves RMS below this.")
+
 
 class DatasetConfig(Section):
     """How a dataset folder is read. ``None`` means: take it from the data (or the format's default)."""
 
-    format: str = Field("auto", description="Reader name, or 'auto' to detect it from the folder.")
+    format: str = Field("auto", description="Reader name (moana, pohang, rosbag, folder), or 'auto' to detect it.")
     resolution_m: float | None = Field(None, gt=0, description="Metres per pixel of the Cartesian image.")
     max_range_m: float | None = Field(None, gt=0)
     min_range_m: float | None = Field(None, ge=0, description="Blind zone radius.")
-    inverted: bool | None = Field(None, description="Echoes dark on a bright background.")
+    inverted: bool | None = Field(None, description="Echoes dark on a bright background (Pohang default: true).")
     max_frames: int | None = Field(None, gt=0, description="Read only the first N frames.")
+    rotate_deg: Literal[0, 90, 180, 270] | None = Field(
+        None, description="Rotate every image clockwise on load (native orientation not heading-up).")
+    flip_lr: bool | None = Field(None, description="Mirror every image left-right on load (after rotate_deg).")
+    moana_type: Literal["auto", "island", "port"] = Field(
+        "auto", description="MOANA radar settings: Island (3.25 m/px) or Port (2.44 m/px); auto: folder name.")
+    stamp_unit: StampUnit = Field(
+        "auto", description="Unit of timestamps in plain-folder file names / timestamps.csv without a unit header.")
+    radar_topic: str | None = Field(None, description="Bag topic of the radar images; None: the only image topic.")
+    gps_topic: str | None = Field(None, description="Bag topic of sensor_msgs/NavSatFix; None: the only one.")
+    stamp_source: Literal["header", "bag"] = Field(
+        "header", description="Bag message time: header.stamp (sensor time) or the recording time.")
+    pohang: PohangConfig = Field(default_factory=PohangConfig)

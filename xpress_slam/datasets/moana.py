@@ -2,15 +2,21 @@
 
 ::
 
-    <Sequence>/sensor_data/X_band_radar/<stamp_ns>.png   heading-up Cartesian X-band frames
+    <Sequence>/sensor_data/X_band_radar/<stamp_ns>.png   heading-up Cartesian X-band frames (8 or 16 bit)
     <Sequence>/data_stamp.csv                            optional rows "stamp_ns,sensor_folder_name"
     <Sequence>/gt_pose.csv                               rows stamp_ns,lat,lon,alt + 9 covariance values
+                                                         (a header line is allowed; 4 columns also accepted)
     <Sequence>/radar_meta.yaml                           optional: radar settings, geodetic origin (ours)
     <Sequence>/true_pose.csv                             optional: stamp_ns,x_m,y_m,yaw_rad (simulator)
 
 The simulator writes this layout, so one reader serves simulated and real sequences. Radar settings
 come from, in order of precedence: the config's ``dataset`` section, ``radar_meta.yaml``, the folder
-name ("port" -> Port settings, else Island), and the image size.
+name or the config's ``moana_type`` ("port" -> Port settings, else Island), and the image size
+(a size other than 2048 px keeps the range and scales the resolution).
+
+Frame order: the X_band_radar rows of ``data_stamp.csv`` when present, merged with the image file
+names (a listed stamp without an image keeps its slot and raises ``FrameReadError`` when read; an
+image not listed is read by its file name); the file names alone otherwise.
 """
 
 from __future__ import annotations
@@ -25,8 +31,9 @@ import yaml
 
 from ..errors import DataError, XpressSlamError
 from ..types import GpsTrack, RadarSettings, Trajectory
-from .base import (ImageFolderSequence, apply_overrides, check_sorted, image_size_of, parse_rows, to_float,
-                   to_int)
+from .base import (ImageFolderSequence, apply_overrides, check_gps_overlap, check_lat_lon, check_sorted,
+                   image_size_of, limit_frames, orientation_from, parse_rows, read_yaml_mapping, sorted_gps,
+                   stamp_to_ns, to_float, to_int)
 from .config import DatasetConfig
 
 log = logging.getLogger(__name__)
@@ -63,19 +70,17 @@ def read_gt_pose(path: Path) -> GpsTrack:
     vals = np.empty((n, 3))
     cov = np.full((n, 3, 3), np.nan)
     for i, (line, f) in enumerate(rows):
-        stamps[i] = to_int(f[0].split(".")[0], path, line, "stamp_ns")
+        stamps[i] = stamp_to_ns(f[0], "ns", path, line, "stamp_ns")
         lat, lon = to_float(f[1], path, line, "lat"), to_float(f[2], path, line, "lon")
-        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
-            raise DataError(f"lat/lon out of range: {lat}, {lon}", path, line)
+        check_lat_lon(lat, lon, path, line)
         vals[i] = (lat, lon, to_float(f[3], path, line, "alt"))
         if len(f) == 13:
             cov[i] = np.array([to_float(v, path, line, "covariance") for v in f[4:]]).reshape(3, 3)
     if stamps.max() < 10**15:
         log.warning("%s: stamps look like seconds, not nanoseconds (max %d)", path, stamps.max())
-    order = check_sorted(stamps, path, [r[0] for r in rows], "GPS stamps")
     has_cov = not np.isnan(cov).all()
-    return GpsTrack(stamps[order], vals[order, 0], vals[order, 1], vals[order, 2],
-                    cov[order] if has_cov else None)
+    return sorted_gps(stamps, vals[:, 0], vals[:, 1], vals[:, 2], cov if has_cov else None, path,
+                      [r[0] for r in rows])
 
 
 def read_true_pose(path: Path) -> Trajectory:
@@ -95,18 +100,25 @@ def _read_data_stamp(path: Path) -> tuple[np.ndarray, list[int]]:
 
 
 def _read_meta(path: Path) -> dict[str, Any]:
-    try:
-        meta = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise DataError(f"not valid YAML ({exc})", path) from None
-    if not isinstance(meta, dict):
-        raise DataError("expected a mapping", path)
-    return meta
+    return read_yaml_mapping(path)
 
 
-def default_settings(root: Path, image_size_px: int) -> RadarSettings:
-    """Island or Port settings from the folder name, scaled to the image size."""
-    base = PORT if "port" in root.name.lower() else ISLAND
+def sequence_type(root: Path, config: DatasetConfig | None = None) -> str:
+    """'island' or 'port': from the config when set, else from the folder name (or its parent's)."""
+    if config is not None and config.moana_type != "auto":
+        return config.moana_type
+    for name in (root.name, root.parent.name):
+        low = name.lower()
+        if "port" in low:
+            return "port"
+        if "island" in low:
+            return "island"
+    return "island"
+
+
+def default_settings(root: Path, image_size_px: int, kind: str | None = None) -> RadarSettings:
+    """Island or Port settings (from ``kind`` or the folder name), scaled to the image size."""
+    base = PORT if (kind or sequence_type(root)) == "port" else ISLAND
     if image_size_px == base.image_size_px:
         return base
     # keep the range, derive the resolution from a radius of half the image
@@ -128,26 +140,37 @@ class MoanaSequence(ImageFolderSequence):
         stamps = np.array([_stamp_of(p) for p in files], np.int64)
         order = check_sorted(stamps, radar_dir, None, "frame stamps")
         files, stamps = [files[i] for i in order], stamps[order]
+        order_source = "file names"
 
         stamp_file = root / STAMP_FILE
+        n_missing = 0
         if stamp_file.is_file():
             listed, lines = _read_data_stamp(stamp_file)
             if len(listed):
-                check_sorted(listed, stamp_file, lines, "X_band_radar stamps")
+                keep = check_sorted(listed, stamp_file, lines, "X_band_radar stamps")
+                listed = listed[keep]
                 missing = np.setdiff1d(listed, stamps)
                 extra = np.setdiff1d(stamps, listed)
                 if len(missing):
-                    line = lines[int(np.flatnonzero(listed == missing[0])[0])]
-                    log.warning("%s:%d: %d listed X_band_radar stamps have no image (first %d)", stamp_file, line,
-                                len(missing), missing[0])
+                    line = lines[int(keep[np.flatnonzero(listed == missing[0])[0]])]
+                    log.warning("%s:%d: %d listed X_band_radar stamps have no image (first %d); their frames "
+                                "keep their slots and count as unreadable", stamp_file, line, len(missing),
+                                missing[0])
                 if len(extra):
                     log.warning("%s: %d radar images are not listed (first %d.png); they are read by file name",
                                 stamp_file, len(extra), extra[0])
+                by_stamp = {int(s): p for s, p in zip(stamps, files)}
+                stamps = np.union1d(listed, stamps).astype(np.int64)
+                files = [by_stamp.get(int(s), radar_dir / f"{int(s)}.png") for s in stamps]
+                n_missing = int(len(missing))
+                order_source = STAMP_FILE
 
         meta = _read_meta(root / META_FILE) if (root / META_FILE).is_file() else {}
         radar_meta = meta.get("radar", {}) or {}
-        size = int(radar_meta.get("image_size_px") or image_size_of(files[0]))
-        settings = default_settings(root, size)
+        first_readable = next((p for p in files if p.is_file()), files[0])
+        size = int(radar_meta.get("image_size_px") or image_size_of(first_readable))
+        kind = sequence_type(root, config)
+        settings = default_settings(root, size, kind)
         known = set(RadarSettings.__dataclass_fields__)
         unknown = set(radar_meta) - known
         if unknown:
@@ -155,17 +178,22 @@ class MoanaSequence(ImageFolderSequence):
         if radar_meta:
             settings = RadarSettings(**{**settings.__dict__, **radar_meta})
         settings = apply_overrides(settings, config)
+        rotate_deg, flip_lr = orientation_from(config)
 
         gps = read_gt_pose(root / GT_FILE) if (root / GT_FILE).is_file() else None
         if gps is None:
             log.warning("%s: no %s; the run has no GPS reference", root, GT_FILE)
+        check_gps_overlap(stamps, gps, root / GT_FILE)
         truth = read_true_pose(root / TRUE_POSE_FILE) if (root / TRUE_POSE_FILE).is_file() else None
         origin = meta.get("geodetic_origin")
-        if config is not None and config.max_frames is not None:
-            files, stamps = files[: config.max_frames], stamps[: config.max_frames]
+        n = limit_frames(config, len(files))
+        files, stamps = files[:n], stamps[:n]
+        metadata = {k: v for k, v in meta.items() if k != "radar"}
+        metadata.update({"frame_order": order_source, "listed_without_image": n_missing, "sequence_type": kind,
+                         "settings_source": META_FILE if radar_meta else f"{kind} defaults"})
         super().__init__(root.name, files, stamps, settings, gps=gps, ground_truth=truth,
-                         geodetic_origin=tuple(origin) if origin else None,
-                         metadata={k: v for k, v in meta.items() if k != "radar"})
+                         geodetic_origin=tuple(origin) if origin else None, metadata=metadata,
+                         rotate_deg=rotate_deg, flip_lr=flip_lr)
 
 
 class MoanaWriter:

@@ -29,7 +29,7 @@ def register_format(name: str, detect: Callable[[Path], bool], opener: Callable[
 
 
 def guess_format(path: str | Path) -> str:
-    """The name of the first registered format whose detector accepts the folder."""
+    """The name of the first registered format whose detector accepts the folder (or bag file)."""
     path = Path(path)
     if not path.exists():
         raise DataError("dataset path does not exist", path)
@@ -54,10 +54,16 @@ def open_sequence(path: str | Path, config: DatasetConfig | None = None, format:
 
 
 def _register_builtin() -> None:
-    from . import moana
+    from . import folder, moana, pohang, rosbag
 
     register_format("moana", moana.is_moana, moana.MoanaSequence,
                     "MOANA layout: sensor_data/X_band_radar/<stamp_ns>.png + gt_pose.csv (also the simulator's)")
+    register_format("pohang", pohang.is_pohang, pohang.PohangSequence,
+                    "Pohang Canal: radar/images/*.png + radar/timestamp.txt + navigation/gps.txt")
+    register_format("rosbag", rosbag.is_rosbag, rosbag.RosbagSequence,
+                    "ROS1 .bag or ROS2 bag folder: sensor_msgs/Image|CompressedImage + NavSatFix, radar.yaml beside")
+    register_format("folder", folder.is_folder, folder.FolderSequence,
+                    "plain folder: radar.yaml + images/<stamp>.png (or timestamps.csv) + gps.csv")
 
 
 _register_builtin()

@@ -1,0 +1,194 @@
+"""Plain folder for users' own radars: timestamped images, an optional GPS CSV, a small YAML.
+
+::
+
+    <folder>/radar.yaml          radar settings (resolution_m required, see below)
+    <folder>/images/<stamp>.png  one square heading-up Cartesian image per antenna turn; the file name
+                                 is its Unix time (ns, us, ms or s, detected from the magnitude or set
+                                 by stamp_unit); images directly in <folder> work too
+    <folder>/timestamps.csv      optional, instead of stamps in the names: header "file,stamp_ns" (or
+                                 stamp_us / stamp_ms / stamp_s), one row per image
+    <folder>/gps.csv             optional: header "stamp_ns,lat_deg,lon_deg[,alt_m]" (or stamp_s, ...)
+
+``radar.yaml`` keys: ``resolution_m`` (required unless ``dataset.resolution_m`` is set),
+``max_range_m`` (default: half the image width), ``min_range_m`` (default 75), ``rotation_rpm``,
+``inverted`` (echoes dark), ``rotate_deg`` / ``flip_lr`` (turn the images heading-up, starboard
+right), ``stamp_unit``, ``geodetic_origin: [lat, lon]``, and for bags ``radar_topic`` / ``gps_topic``.
+The config's ``dataset`` section overrides every one of them.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import DataError
+from ..types import GpsTrack, RadarSettings
+from .base import (ImageFolderSequence, STAMP_FACTORS_NS, check_gps_overlap, check_lat_lon, check_sorted,
+                   image_size_of, limit_frames, orientation_from, read_header_table, read_yaml_mapping, sorted_gps,
+                   stamp_to_ns, stamps_to_ns, to_float)
+from .config import DatasetConfig
+
+log = logging.getLogger(__name__)
+
+SIDE_FILE = "radar.yaml"
+IMAGES_DIR = "images"
+STAMPS_FILE = "timestamps.csv"
+GPS_FILE = "gps.csv"
+IMAGE_SUFFIXES = (".png", ".tif", ".tiff")
+
+_SETTING_KEYS = {"resolution_m", "max_range_m", "min_range_m", "rotation_rpm", "inverted"}
+_OPTION_KEYS = {"rotate_deg", "flip_lr", "stamp_unit", "geodetic_origin", "radar_topic", "gps_topic", "name"}
+
+
+def is_folder(path: Path) -> bool:
+    return Path(path).is_dir() and (Path(path) / SIDE_FILE).is_file()
+
+
+def settings_from_side_file(path: Path | None, config: DatasetConfig | None,
+                            where: Path | str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """radar.yaml + config overrides -> (RadarSettings fields without the image size, reader options)."""
+    data = read_yaml_mapping(path) if path is not None else {}
+    unknown = set(data) - _SETTING_KEYS - _OPTION_KEYS
+    if unknown:
+        raise DataError(f"unknown keys {sorted(unknown)} (known: {sorted(_SETTING_KEYS | _OPTION_KEYS)})", path)
+    settings = {k: data[k] for k in _SETTING_KEYS if data.get(k) is not None}
+    if config is not None:
+        settings.update({k: getattr(config, k) for k in ("resolution_m", "max_range_m", "min_range_m", "inverted")
+                         if getattr(config, k) is not None})
+    if "resolution_m" not in settings:
+        raise DataError(f"the radar resolution is unknown: write 'resolution_m: <metres per pixel>' in {SIDE_FILE} "
+                        "beside the data, or set dataset.resolution_m in the config", where)
+    for key in ("resolution_m", "max_range_m", "min_range_m", "rotation_rpm"):
+        if key in settings:
+            try:
+                settings[key] = float(settings[key])
+            except (TypeError, ValueError):
+                raise DataError(f"{key} must be a number, got {settings[key]!r}", path or where) from None
+            if settings[key] < 0 or (key == "resolution_m" and settings[key] == 0):
+                raise DataError(f"{key} must be positive, got {settings[key]}", path or where)
+    if "inverted" in settings:
+        settings["inverted"] = bool(settings["inverted"])
+    rotate, flip = orientation_from(config, int(data.get("rotate_deg", 0) or 0), bool(data.get("flip_lr", False)))
+    options = {"rotate_deg": rotate, "flip_lr": flip, "radar_topic": data.get("radar_topic"),
+               "gps_topic": data.get("gps_topic"), "name": data.get("name"),
+               "stamp_unit": (config.stamp_unit if config is not None and config.stamp_unit != "auto"
+                              else data.get("stamp_unit", "auto"))}
+    if options["stamp_unit"] not in ("auto", *STAMP_FACTORS_NS):
+        raise DataError(f"stamp_unit must be auto, ns, us, ms or s, got {options['stamp_unit']!r}", path)
+    origin = data.get("geodetic_origin")
+    if origin is not None:
+        if not (isinstance(origin, (list, tuple)) and len(origin) == 2):
+            raise DataError("geodetic_origin must be [lat, lon]", path)
+        options["geodetic_origin"] = (float(origin[0]), float(origin[1]))
+    return settings, options
+
+
+_TIME_COLUMNS = {f"stamp_{u}": u for u in STAMP_FACTORS_NS} | {f"time_{u}": u for u in STAMP_FACTORS_NS}
+_LAT = ("lat_deg", "lat", "latitude")
+_LON = ("lon_deg", "lon", "longitude")
+_ALT = ("alt_m", "alt", "altitude")
+
+
+def _column(header: list[str], names: tuple[str, ...] | list[str]) -> int | None:
+    return next((header.index(n) for n in names if n in header), None)
+
+
+def read_gps_csv(path: Path) -> GpsTrack:
+    """gps.csv with a header: stamp_ns (or stamp_us/ms/s), lat_deg, lon_deg, optional alt_m."""
+    header, rows = read_header_table(path)
+    t_col = _column(header, list(_TIME_COLUMNS))
+    lat_col, lon_col, alt_col = _column(header, _LAT), _column(header, _LON), _column(header, _ALT)
+    if t_col is None or lat_col is None or lon_col is None:
+        raise DataError(f"header {header} must name a time column ({'/'.join(_TIME_COLUMNS)[:60]}...), "
+                        "lat_deg and lon_deg", path, 1)
+    unit = _TIME_COLUMNS[header[t_col]]
+    if not rows:
+        raise DataError("no GPS rows", path)
+    stamps = np.array([stamp_to_ns(f[t_col], unit, path, line, header[t_col]) for line, f in rows], np.int64)
+    lat = np.array([to_float(f[lat_col], path, line, "lat_deg") for line, f in rows])
+    lon = np.array([to_float(f[lon_col], path, line, "lon_deg") for line, f in rows])
+    for la, lo, (line, _) in zip(lat, lon, rows):
+        check_lat_lon(float(la), float(lo), path, line)
+    alt = np.array([to_float(f[alt_col], path, line, "alt_m") for line, f in rows]) if alt_col is not None else None
+    return sorted_gps(stamps, lat, lon, alt, None, path, [line for line, _ in rows])
+
+
+def _image_dir(root: Path) -> Path:
+    return root / IMAGES_DIR if (root / IMAGES_DIR).is_dir() else root
+
+
+class FolderSequence(ImageFolderSequence):
+    format_name = "folder"
+
+    def __init__(self, root: str | Path, config: DatasetConfig | None = None):
+        root = Path(root)
+        side = root / SIDE_FILE
+        if not side.is_file():
+            raise DataError(f"no {SIDE_FILE} with the radar settings (resolution_m at least)", root)
+        settings, opts = settings_from_side_file(side, config, root)
+        image_dir = _image_dir(root)
+        on_disk = sorted(p for p in image_dir.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        stamps_file = root / STAMPS_FILE
+        n_missing = 0
+        if stamps_file.is_file():
+            header, rows = read_header_table(stamps_file)
+            f_col, t_col = _column(header, ("file", "filename", "image")), _column(header, list(_TIME_COLUMNS) + ["stamp"])
+            if f_col is None or t_col is None:
+                raise DataError(f"header {header} must be 'file,stamp_ns' (or stamp_us / stamp_ms / stamp_s)",
+                                stamps_file, 1)
+            if not rows:
+                raise DataError("no rows", stamps_file)
+            lines = [line for line, _ in rows]
+            unit = _TIME_COLUMNS.get(header[t_col], opts["stamp_unit"])
+            stamps, unit = stamps_to_ns([f[t_col] for _, f in rows], unit, stamps_file, lines, header[t_col])
+            files = [image_dir / f[f_col] for _, f in rows]
+            keep = check_sorted(stamps, stamps_file, lines, "image stamps")
+            stamps, files, lines = stamps[keep], [files[i] for i in keep], [lines[i] for i in keep]
+            missing = [i for i, p in enumerate(files) if not p.is_file()]
+            if missing:
+                log.warning("%s:%d: %d listed images do not exist (first %s); they keep their slots and count as "
+                            "unreadable", stamps_file, lines[missing[0]], len(missing), files[missing[0]].name)
+            unlisted = sorted(set(on_disk) - set(files))
+            if unlisted:
+                log.warning("%s: %d images are not listed in %s (first %s) and are not used", image_dir,
+                            len(unlisted), STAMPS_FILE, unlisted[0].name)
+            n_missing, source = len(missing), STAMPS_FILE
+        else:
+            if not on_disk:
+                raise DataError(f"no images ({', '.join(IMAGE_SUFFIXES)})", image_dir)
+            bad = [p for p in on_disk if not _is_stamp(p.stem)]
+            if bad:
+                raise DataError(f"image file names must be timestamps (or add {STAMPS_FILE}); e.g. {bad[0].name}",
+                                image_dir)
+            stamps, unit = stamps_to_ns([p.stem for p in on_disk], opts["stamp_unit"], image_dir, None,
+                                        "file-name stamp")
+            keep = check_sorted(stamps, image_dir, None, "file-name stamps")
+            stamps, files = stamps[keep], [on_disk[i] for i in keep]
+            source = "file names"
+        first = next((p for p in files if p.is_file()), None)
+        if first is None:
+            raise DataError("none of the listed images exists", root)
+        size = image_size_of(first)
+        radar = RadarSettings(**{**settings, "image_size_px": size,
+                                 "max_range_m": settings.get("max_range_m") or settings["resolution_m"] * size / 2})
+        gps = read_gps_csv(root / GPS_FILE) if (root / GPS_FILE).is_file() else None
+        if gps is None:
+            log.warning("%s: no %s; the run has no GPS reference", root, GPS_FILE)
+        check_gps_overlap(stamps, gps, root / GPS_FILE)
+        n = limit_frames(config, len(files))
+        super().__init__(opts["name"] or root.name, files[:n], stamps[:n], radar, gps=gps,
+                         geodetic_origin=opts.get("geodetic_origin"),
+                         metadata={"frame_order": source, "stamp_unit": unit, "listed_without_image": n_missing},
+                         rotate_deg=opts["rotate_deg"], flip_lr=opts["flip_lr"])
+
+
+def _is_stamp(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True

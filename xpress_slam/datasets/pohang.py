@@ -1,0 +1,261 @@
+"""Pohang Canal dataset layout (Chung et al., IJRR 2023): reader.
+
+::
+
+    <Sequence>/radar/images/<seq>.png        radar scans, e.g. 000014.png
+    <Sequence>/radar/timestamp.txt           rows "<unix_seconds.fraction>\\t<seq>" (column order detected)
+    <Sequence>/navigation/gps.txt            11 tab-separated values per row (columns: config, unverified)
+    <Sequence>/navigation/baseline.txt       optional: 8 values per row, a fused reference trajectory
+                                             (t x y z qx qy qz qw: unverified)
+
+Assumptions, each configurable in the ``dataset`` config section because none could be checked on
+real files:
+
+* Images are square Cartesian scans, heading-up, bow at the top, starboard to the right, own ship at
+  the centre (``dataset.rotate_deg`` / ``dataset.flip_lr`` fix another orientation).
+* Echoes are dark on a bright background, so images are inverted on load (``dataset.inverted``).
+* 0.81 m/px (``dataset.pohang.resolution_m``; ``dataset.resolution_m`` overrides every format).
+* ``gps.txt`` columns after a third-party reader: ``time gps_time lat N/S lon E/W heading quality
+  n_sat hdop alt`` (``dataset.pohang.gps_columns``); latitude/longitude in NMEA ``ddmm.mmmm`` are
+  detected by their range and converted.
+* ``baseline.txt`` is in an unknown local metric frame. It becomes ``ground_truth`` only when a
+  rigid 2-D fit to the GPS track (in the ENU frame of the first GPS fix) leaves an RMS residual below
+  ``dataset.pohang.baseline_max_rms_m``; otherwise it is kept as ``metadata["baseline"]`` only.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DataError
+from ..geodesy import LocalFrame
+from ..geometry import quaternion_to_yaw, wrap_angle
+from ..types import GpsTrack, RadarSettings, Trajectory
+from .base import (ImageFolderSequence, apply_overrides, check_gps_overlap, check_lat_lon, check_sorted,
+                   image_size_of, limit_frames, orientation_from, parse_rows, sorted_gps, stamp_to_ns, to_float,
+                   to_int)
+from .config import DatasetConfig, PohangConfig
+
+log = logging.getLogger(__name__)
+
+IMAGES_DIR = Path("radar") / "images"
+STAMP_FILE = Path("radar") / "timestamp.txt"
+GPS_FILE = Path("navigation") / "gps.txt"
+BASELINE_FILE = Path("navigation") / "baseline.txt"
+MIN_RANGE_M = 20.0
+"""Blind zone used for Pohang (unverified; override with dataset.min_range_m)."""
+
+
+def is_pohang(path: Path) -> bool:
+    return (Path(path) / IMAGES_DIR).is_dir()
+
+
+def _delimiter_of(path: Path) -> str | None:
+    """Tab when the file uses tabs, else any whitespace."""
+    with path.open("r", encoding="utf-8", errors="replace") as fh:
+        head = fh.read(4096)
+    return "\t" if "\t" in head else None
+
+
+def read_radar_stamps(path: Path) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """radar/timestamp.txt -> (stamps_ns, seq numbers, line numbers), rows in file order.
+
+    The documented order is ``<unix_seconds>\\t<seq>``; the dataset's own player reads other
+    timestamp files as ``<seq>\\t<time>``, so the column that holds Unix seconds is detected.
+    """
+    rows = parse_rows(path, 2, delimiter=_delimiter_of(path))
+    if not rows:
+        raise DataError("no rows", path)
+    first_line, first = rows[0]
+    time_col = 0 if "." in first[0] or to_float(first[0], path, first_line, "value") > 1e8 else 1
+    if time_col == 1 and not ("." in first[1] or to_float(first[1], path, first_line, "value") > 1e8):
+        raise DataError("neither column looks like Unix seconds (expected '<unix_seconds>\\t<seq>')", path,
+                        first_line)
+    stamps = np.array([stamp_to_ns(f[time_col], "s", path, line, "unix seconds") for line, f in rows], np.int64)
+    seqs = np.array([to_int(f[1 - time_col].split(".")[0], path, line, "sequence number") for line, f in rows])
+    return stamps, seqs, [line for line, _ in rows]
+
+
+def _nmea_to_deg(value: np.ndarray) -> np.ndarray:
+    """NMEA ddmm.mmmm (or dddmm.mmmm) -> decimal degrees."""
+    v = np.abs(value)
+    deg = np.floor(v / 100.0)
+    return np.sign(value) * (deg + (v - deg * 100.0) / 60.0)
+
+
+def read_pohang_gps(path: Path, cfg: PohangConfig) -> GpsTrack | None:
+    """navigation/gps.txt -> GpsTrack, with the columns of ``cfg.gps_columns``; None if no valid fix."""
+    cols = cfg.gps_columns
+    used = [c for c in (cols.time, cols.lat, cols.lon, cols.lat_hemisphere, cols.lon_hemisphere, cols.alt,
+                        cols.quality) if c is not None]
+    if max(used) >= cols.n_columns:
+        raise DataError(f"dataset.pohang.gps_columns name column {max(used)} but n_columns is {cols.n_columns}", path)
+    rows = parse_rows(path, cols.n_columns, delimiter=_delimiter_of(path))
+    stamps, lat, lon, alt, lines = [], [], [], [], []
+    dropped = 0
+    for line, f in rows:
+        if cols.quality is not None:
+            q = to_float(f[cols.quality], path, line, "fix quality")
+            if q < cols.min_quality:
+                dropped += 1
+                continue
+        stamps.append(stamp_to_ns(f[cols.time], "s", path, line, "unix seconds"))
+        la, lo = to_float(f[cols.lat], path, line, "latitude"), to_float(f[cols.lon], path, line, "longitude")
+        if cols.lat_hemisphere is not None and f[cols.lat_hemisphere].upper() == "S":
+            la = -la
+        if cols.lon_hemisphere is not None and f[cols.lon_hemisphere].upper() == "W":
+            lo = -lo
+        lat.append(la)
+        lon.append(lo)
+        alt.append(to_float(f[cols.alt], path, line, "altitude") if cols.alt is not None else 0.0)
+        lines.append(line)
+    if dropped:
+        log.warning("%s: dropped %d of %d rows with fix quality below %d", path, dropped, len(rows), cols.min_quality)
+    if not stamps:
+        log.warning("%s: no GPS fix with quality >= %d; the run has no GPS reference", path, cols.min_quality)
+        return None
+    lat_a, lon_a = np.array(lat), np.array(lon)
+    if np.any(np.abs(lat_a) > 90.0) or np.any(np.abs(lon_a) > 180.0):
+        log.warning("%s: latitude/longitude look like NMEA ddmm.mmmm; converting to degrees", path)
+        lat_a, lon_a = _nmea_to_deg(lat_a), _nmea_to_deg(lon_a)
+    for la, lo, line in zip(lat_a, lon_a, lines):
+        check_lat_lon(float(la), float(lo), path, line)
+    return sorted_gps(np.array(stamps, np.int64), lat_a, lon_a, np.array(alt), None, path, lines)
+
+
+def read_baseline(path: Path, cfg: PohangConfig) -> Trajectory:
+    """navigation/baseline.txt -> planar Trajectory in the file's own frame (frame='pohang_baseline')."""
+    names = list(cfg.baseline_columns)
+    need = {"t", "x", "y"}
+    if not need <= set(names):
+        raise DataError(f"dataset.pohang.baseline_columns must name t, x and y, got {names}", path)
+    rows = parse_rows(path, len(names), delimiter=_delimiter_of(path))
+    if not rows:
+        raise DataError("no rows", path)
+    col = {n: i for i, n in enumerate(names)}
+    stamps = np.array([stamp_to_ns(f[col["t"]], "s", path, line, "unix seconds") for line, f in rows], np.int64)
+    vals = {n: np.array([to_float(f[col[n]], path, line, n) for line, f in rows])
+            for n in ("x", "y", "qx", "qy", "qz", "qw") if n in col}
+    if {"qx", "qy", "qz", "qw"} <= set(vals):
+        yaw = quaternion_to_yaw(np.stack([vals["qx"], vals["qy"], vals["qz"], vals["qw"]], axis=-1))
+    elif "yaw" in col:
+        yaw = np.array([to_float(f[col["yaw"]], path, line, "yaw") for line, f in rows])
+    else:
+        yaw = np.zeros(len(rows))
+    order = check_sorted(stamps, path, [r[0] for r in rows], "baseline stamps")
+    return Trajectory(stamps[order], vals["x"][order], vals["y"][order], yaw[order], frame="pohang_baseline")
+
+
+def _fit_rigid_2d(src: np.ndarray, dst: np.ndarray, allow_reflection: bool) -> tuple[np.ndarray, np.ndarray, float]:
+    """Least-squares R, t with dst ~ R @ src + t (Kabsch); R may be a reflection when allowed. Returns RMS too."""
+    mu_s, mu_d = src.mean(0), dst.mean(0)
+    h = (src - mu_s).T @ (dst - mu_d)
+    u, _, vt = np.linalg.svd(h)
+    d = np.eye(2)
+    if not allow_reflection and np.linalg.det(vt.T @ u.T) < 0:
+        d[1, 1] = -1.0
+    r = vt.T @ d @ u.T
+    t = mu_d - r @ mu_s
+    rms = float(np.sqrt(np.mean(np.sum((src @ r.T + t - dst) ** 2, axis=1))))
+    return r, t, rms
+
+
+def place_baseline(baseline: Trajectory, gps: GpsTrack, frame: LocalFrame,
+                   max_rms_m: float) -> tuple[Trajectory | None, dict]:
+    """The baseline in the ENU frame of ``frame`` by a rigid 2-D fit to the GPS, if the fit is good.
+
+    A mirrored fit (e.g. a north-east-down file) is accepted too and undone. Returns the placed
+    trajectory (or None) and a record of the fit for the metadata.
+    """
+    inside = (gps.stamps_ns >= baseline.stamps_ns[0]) & (gps.stamps_ns <= baseline.stamps_ns[-1])
+    if inside.sum() < 3:
+        return None, {"placed": False, "reason": "fewer than 3 GPS fixes inside the baseline's time span"}
+    enu = frame.to_local(gps.lat_deg[inside], gps.lon_deg[inside])
+    at = baseline.interpolate(gps.stamps_ns[inside])
+    src = at.xy
+    if np.ptp(src, axis=0).max() < 1.0:
+        return None, {"placed": False, "reason": "the baseline does not move; its frame cannot be fitted"}
+    fits = [(_fit_rigid_2d(src, enu, False), False), (_fit_rigid_2d(src, enu, True), True)]
+    (r, t, rms), mirrored = min(fits, key=lambda f: f[0][2])
+    record = {"placed": bool(rms <= max_rms_m), "fit_rms_m": round(rms, 3), "mirrored": mirrored,
+              "rotation_deg": round(float(np.degrees(np.arctan2(r[1, 0], r[0, 0]))), 3),
+              "fit_fixes": int(inside.sum())}
+    if rms > max_rms_m:
+        record["reason"] = f"rigid fit to GPS leaves RMS {rms:.1f} m > {max_rms_m} m"
+        return None, record
+    xy = baseline.xy @ r.T + t
+    angle = np.arctan2(r[1, 0], r[0, 0])
+    yaw = wrap_angle(angle - baseline.yaw) if mirrored else wrap_angle(angle + baseline.yaw)
+    return Trajectory(baseline.stamps_ns, xy[:, 0], xy[:, 1], yaw, frame="enu"), record
+
+
+class PohangSequence(ImageFolderSequence):
+    format_name = "pohang"
+
+    def __init__(self, root: str | Path, config: DatasetConfig | None = None):
+        root = Path(root)
+        cfg = (config or DatasetConfig()).pohang
+        images_dir = root / IMAGES_DIR
+        if not images_dir.is_dir():
+            raise DataError(f"not a Pohang Canal sequence: no {IMAGES_DIR}/ folder", root)
+        stamp_file = root / STAMP_FILE
+        if not stamp_file.is_file():
+            raise DataError(f"no {STAMP_FILE} (rows '<unix_seconds>\\t<seq>'); the frames have no times", root)
+        stamps, seqs, lines = read_radar_stamps(stamp_file)
+        keep = check_sorted(stamps, stamp_file, lines, "radar stamps")
+        stamps, seqs, lines = stamps[keep], seqs[keep], [lines[i] for i in keep]
+
+        on_disk: dict[int, Path] = {}
+        for p in images_dir.iterdir():
+            if p.suffix.lower() == ".png":
+                try:
+                    on_disk[int(p.stem)] = p
+                except ValueError:
+                    log.warning("%s: file name is not a sequence number; ignored", p)
+        if not on_disk:
+            raise DataError("no .png radar images", images_dir)
+        width = max(len(p.stem) for p in on_disk.values())
+        files = [on_disk.get(int(s), images_dir / f"{int(s):0{width}d}.png") for s in seqs]
+        missing = [i for i, s in enumerate(seqs) if int(s) not in on_disk]
+        if missing:
+            log.warning("%s:%d: %d listed frames have no image (first %s); they keep their slots and count as "
+                        "unreadable", stamp_file, lines[missing[0]], len(missing), files[missing[0]].name)
+        unlisted = sorted(set(on_disk) - set(int(s) for s in seqs))
+        if unlisted:
+            log.warning("%s: %d images have no timestamp row (first %s) and are not used", images_dir,
+                        len(unlisted), on_disk[unlisted[0]].name)
+
+        first = next((p for p in files if p.is_file()), None)
+        if first is None:
+            raise DataError("none of the listed frames has an image", stamp_file)
+        size = image_size_of(first)
+        settings = RadarSettings(resolution_m=cfg.resolution_m,
+                                 max_range_m=cfg.max_range_m or cfg.resolution_m * size / 2.0,
+                                 min_range_m=MIN_RANGE_M, image_size_px=size, inverted=True)
+        settings = apply_overrides(settings, config)
+        rotate_deg, flip_lr = orientation_from(config)
+
+        gps = read_pohang_gps(root / GPS_FILE, cfg) if (root / GPS_FILE).is_file() else None
+        if gps is None and not (root / GPS_FILE).is_file():
+            log.warning("%s: no %s; the run has no GPS reference", root, GPS_FILE)
+        check_gps_overlap(stamps, gps, root / GPS_FILE)
+        origin = (float(gps.lat_deg[0]), float(gps.lon_deg[0])) if gps is not None else None
+
+        metadata: dict = {"listed_without_image": len(missing), "images_without_stamp": len(unlisted)}
+        truth = None
+        if (root / BASELINE_FILE).is_file():
+            baseline = read_baseline(root / BASELINE_FILE, cfg)
+            metadata["baseline"] = baseline
+            if gps is not None and origin is not None:
+                truth, record = place_baseline(baseline, gps, LocalFrame(*origin), cfg.baseline_max_rms_m)
+            else:
+                record = {"placed": False, "reason": "no GPS to fit the baseline's frame to"}
+            metadata["baseline_fit"] = record
+            if truth is None:
+                log.warning("%s: kept as metadata only, not ground truth: %s", root / BASELINE_FILE, record["reason"])
+        n = limit_frames(config, len(files))
+        super().__init__(root.name, files[:n], stamps[:n], settings, gps=gps, ground_truth=truth,
+                         geodetic_origin=origin, metadata=metadata, rotate_deg=rotate_deg, flip_lr=flip_lr)
