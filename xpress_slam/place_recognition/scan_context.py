@@ -68,14 +68,14 @@ class _RingKeyStore:
 
     def add(self, frame_id: int, key: np.ndarray) -> None:
         self.ids.append(int(frame_id))
-        self._keys.append(np.asarray(key, np.float32))
+        self._keys.append(np.asarray(key, np.float64))
         self._mat = None
 
     def _arrays(self) -> tuple[np.ndarray, np.ndarray]:
         if self._mat is None:
-            self._mat = np.stack(self._keys) if self._keys else np.zeros((0, 1), np.float32)
+            self._mat = np.stack(self._keys) if self._keys else np.zeros((0, 1))
             self._ids_arr = np.asarray(self.ids, np.int64)
-            self._sq = np.sum(self._mat.astype(np.float64) ** 2, axis=1)
+            self._sq = np.sum(self._mat ** 2, axis=1)
         return self._mat, self._ids_arr
 
     def nearest(self, key: np.ndarray, k: int, max_id: int | None) -> tuple[np.ndarray, np.ndarray]:
@@ -84,7 +84,7 @@ class _RingKeyStore:
         if len(ids) == 0:
             return np.zeros(0, np.int64), np.zeros(0)
         key = np.asarray(key, np.float64)
-        d2 = self._sq - 2.0 * (mat @ key.astype(np.float32)) + key @ key
+        d2 = self._sq - 2.0 * (mat @ key) + key @ key
         if max_id is not None:
             d2 = np.where(ids <= max_id, d2, np.inf)
         rows = top_k(-d2, k)

@@ -1,0 +1,123 @@
+"""The place-recognition metrics on hand-computed examples, and the experiment end to end."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from xpress_slam.evaluation.place_recognition import (match_is_correct, pr_curves, pr_metrics,
+                                                      revisit_ground_truth)
+from xpress_slam.place_recognition import PlaceRecognitionConfig, make_place_recognizer
+from xpress_slam.place_recognition.config import PrEvaluationConfig
+from xpress_slam.place_recognition.experiment import evaluate, run_inter_session, run_intra_session
+from xpress_slam.types import RadarFrame, RadarSettings
+
+# five queries: scores, top-1 correct, and whether a revisit existed (query 4 got no match)
+SCORES = np.array([0.9, 0.8, 0.7, 0.6, np.nan])
+CORRECT = np.array([True, False, True, False, False])
+HAS_REVISIT = np.array([True, True, True, False, True])
+
+
+def test_counts_per_threshold_by_hand():
+    c = pr_curves(SCORES, CORRECT, HAS_REVISIT)
+    np.testing.assert_array_equal(c.thresholds, [np.inf, 0.9, 0.8, 0.7, 0.6])
+    np.testing.assert_array_equal(c.tp, [0, 1, 1, 2, 2])
+    np.testing.assert_array_equal(c.fp, [0, 0, 1, 1, 2])
+    np.testing.assert_array_equal(c.fn, [4, 3, 2, 1, 1])
+    np.testing.assert_array_equal(c.tn, [1, 1, 1, 1, 0])
+    np.testing.assert_allclose(c.precision, [1, 1, 0.5, 2 / 3, 0.5])
+    np.testing.assert_allclose(c.recall, [0, 0.25, 1 / 3, 2 / 3, 2 / 3])
+    np.testing.assert_allclose(c.fpr, [0, 0, 0.5, 0.5, 1.0])
+
+
+def test_metrics_by_hand():
+    m, _ = pr_metrics(SCORES, CORRECT, HAS_REVISIT)
+    # PR trapezoids: 0.25*1 + (1/12)*0.75 + (1/3)*(0.5+2/3)/2 + 0
+    assert m.pr_auc == pytest.approx(0.25 + 0.0625 + (1 / 3) * (7 / 12))
+    # ROC trapezoids: 0 + 0.5*(0.25+1/3)/2 + 0 + 0.5*(2/3)
+    assert m.roc_auc == pytest.approx(0.5 * (7 / 12) / 2 + 1 / 3)
+    assert m.max_f1 == pytest.approx(2 / 3) and m.f1_threshold == pytest.approx(0.7)
+    assert m.recall_at_1 == pytest.approx(0.5)
+    assert (m.n_queries, m.n_with_revisit, m.n_correct_top1) == (5, 4, 2)
+
+
+def test_ties_share_one_threshold_and_a_perfect_ranking_scores_one():
+    c = pr_curves(np.array([0.5, 0.5, 0.2]), np.array([True, False, False]), np.array([True, True, False]))
+    np.testing.assert_array_equal(c.tp, [0, 1, 1])
+    np.testing.assert_array_equal(c.fp, [0, 1, 2])
+    m, _ = pr_metrics(np.array([0.9, 0.8, 0.1, 0.05]), np.array([True, True, False, False]),
+                      np.array([True, True, False, False]))
+    assert m.pr_auc == pytest.approx(1.0) and m.roc_auc == pytest.approx(1.0) and m.max_f1 == pytest.approx(1.0)
+
+
+def test_revisit_ground_truth_respects_radius_and_the_eligible_prefix():
+    db = np.array([[0.0, 0.0], [50.0, 0.0], [200.0, 0.0], [np.nan, np.nan]])
+    q = np.array([[10.0, 0.0], [140.0, 0.0], [180.0, 0.0], [1000.0, 0.0]])
+    np.testing.assert_array_equal(revisit_ground_truth(q, db, None, 100.0), [True, True, True, False])
+    np.testing.assert_array_equal(revisit_ground_truth(q, db, np.array([0, 0, 1, 3]), 100.0),
+                                  [True, False, False, False])
+    np.testing.assert_array_equal(match_is_correct(q[:2], db[[0, 3]], 100.0), [True, False])
+
+
+class _LoopSequence:
+    """An in-memory sequence: a ship circling an island of blobs twice, with known positions."""
+
+    def __init__(self, n: int = 80, size: int = 256, seed: int = 0, name: str = "loop"):
+        self.name = name
+        self.settings = RadarSettings(resolution_m=10.0, max_range_m=size / 2 * 10.0, min_range_m=40.0,
+                                      image_size_px=size)
+        rng = np.random.default_rng(seed)
+        self.world = rng.uniform(-900, 900, (70, 2))
+        self.world = self.world[np.hypot(*self.world.T) > 150]
+        self.sizes = rng.integers(1, 4, len(self.world))
+        t = np.linspace(0, 4 * np.pi, n, endpoint=False)
+        self.xy = np.stack([500 * np.cos(t), 500 * np.sin(t)], axis=1)
+        self.yaw = t + np.pi / 2
+        self.stamps_ns = np.arange(n, dtype=np.int64) * 2_500_000_000
+        self.size = size
+
+    def __len__(self) -> int:
+        return len(self.xy)
+
+    def __getitem__(self, i: int) -> RadarFrame:
+        c, s = np.cos(self.yaw[i]), np.sin(self.yaw[i])
+        rel = self.world - self.xy[i]
+        fwd, port = rel @ np.array([c, s]), rel @ np.array([-s, c])
+        img = np.zeros((self.size, self.size), np.uint8)
+        cc = (self.size - 1) / 2
+        for f, p, r in zip(fwd, port, self.sizes):
+            cv2.circle(img, (int(round(cc - p / 10.0)), int(round(cc - f / 10.0))), int(r), 255, -1)
+        return RadarFrame(int(self.stamps_ns[i]), img, self.settings, i)
+
+
+def test_intra_session_experiment_finds_the_second_lap():
+    seq = _LoopSequence()
+    cfg = PlaceRecognitionConfig()
+    cfg.evaluation.exclude_recent_frames = 10
+    recs = {"xpress": make_place_recognizer("xpress", cfg), "scancontext": make_place_recognizer("scancontext", cfg)}
+    exp = run_intra_session(seq, recs, seq.xy, cfg.evaluation)
+    run = exp.runs["xpress"]
+    np.testing.assert_array_equal(run.query_index, np.arange(10, 80, 5))
+    assert np.all(run.match_index <= run.query_index - 10)
+    res = evaluate(exp, 100.0)
+    m, _ = res["xpress"]
+    # the second lap (frames >= 40) revisits the first; its queries must find it
+    second = run.query_index >= 40
+    assert m.n_with_revisit == int(second.sum())
+    assert m.roc_auc > 0.9 and m.recall_at_1 > 0.8
+    assert np.all(exp.cluster_counts >= 0)
+
+
+def test_inter_session_experiment_and_radius_changes_only_the_ground_truth():
+    db, q = _LoopSequence(n=40, name="db"), _LoopSequence(n=40, name="q")
+    q.xy = q.xy + 20.0  # a slightly different track through the same world
+    cfg = PlaceRecognitionConfig()
+    recs = {"xpress": make_place_recognizer("xpress", cfg), "referee": make_place_recognizer("referee", cfg)}
+    exp = run_inter_session(db, q, recs, db.xy, q.xy, PrEvaluationConfig())
+    assert exp.runs["xpress"].max_db_index is None
+    wide = evaluate(exp, 100.0)["xpress"][0]
+    narrow = evaluate(exp, 10.0)["xpress"][0]
+    assert wide.n_with_revisit == len(exp.runs["xpress"].query_index)
+    assert narrow.n_with_revisit == 0
+    assert wide.recall_at_1 > 0.8

@@ -1,0 +1,142 @@
+"""XPRESS descriptor and its cluster-count database, against known answers."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from xpress_slam.place_recognition import PlaceRecognitionConfig, make_place_recognizer, xpress_descriptor
+from xpress_slam.place_recognition.config import XpressConfig
+from xpress_slam.place_recognition.database import ClusterCountIndex
+from xpress_slam.place_recognition.xpress import binarize, cluster_ellipses
+from xpress_slam.types import RadarFrame, RadarSettings
+
+
+def _angle_diff_deg(a: float, b: float) -> float:
+    """Difference of two axis orientations (mod 180 degrees)."""
+    d = (np.degrees(a) - b + 90.0) % 180.0 - 90.0
+    return abs(d)
+
+
+@pytest.mark.parametrize("angle_deg", [0.0, 30.0, 75.0, 120.0, -40.0])
+def test_ellipse_of_a_drawn_rotated_blob(angle_deg):
+    img = np.zeros((512, 512), np.uint8)
+    cv2.ellipse(img, (300, 200), (40, 15), angle_deg, 0, 360, 255, -1)
+    e = cluster_ellipses(binarize(img, 128), 4)
+    assert e.shape == (1, 5)
+    xc, yc, a, b, theta = e[0]
+    assert abs(xc - 300) < 1 and abs(yc - 200) < 1
+    # a = 2 sqrt(lambda_1) is the semi-axis of a uniformly filled ellipse
+    assert abs(a - 40) < 1 and abs(b - 15) < 1
+    assert _angle_diff_deg(theta, angle_deg) < 1.0
+
+
+def test_cluster_count_of_known_blobs_small_ones_dropped_diagonal_touch_joins():
+    img = np.zeros((512, 512), np.uint8)
+    centres = [(80, 80), (200, 90), (400, 100), (90, 400), (250, 420), (420, 380)]
+    for c in centres:
+        cv2.circle(img, c, 6, 255, -1)
+    img[300, 300] = img[302, 150] = 255  # single-pixel specks: below min_cluster_size_px
+    img[150:152, 420:422] = 255  # a 4-pixel square: exactly the minimum size, kept
+    # two 3x3 squares touching only at a corner: one cluster under 8-connectivity
+    img[250:253, 100:103] = 255
+    img[253:256, 103:106] = 255
+    d = xpress_descriptor(img, XpressConfig(min_cluster_size_px=4))
+    assert d.cluster_count == len(centres) + 2
+    assert d.ellipses.shape == (d.cluster_count, 5)
+
+
+def test_blind_zone_is_masked():
+    img = np.zeros((512, 512), np.uint8)
+    cv2.circle(img, (256, 256), 5, 255, -1)  # at the own ship
+    cv2.circle(img, (256, 60), 5, 255, -1)
+    assert xpress_descriptor(img, blind_radius_px=20).cluster_count == 1
+    assert xpress_descriptor(img, XpressConfig(mask_blind_zone=False), blind_radius_px=20).cluster_count == 2
+
+
+def _scene(rng: np.random.Generator, size: int = 1024, n: int = 60) -> np.ndarray:
+    img = np.zeros((size, size), np.uint8)
+    c = (size - 1) / 2
+    for _ in range(n):
+        r, phi = rng.uniform(0.1, 0.45) * size, rng.uniform(0, 2 * np.pi)
+        x, y = int(c + r * np.cos(phi)), int(c + r * np.sin(phi))
+        cv2.ellipse(img, (x, y), (int(rng.integers(3, 25)), int(rng.integers(2, 10))),
+                    float(rng.uniform(0, 180)), 0, 360, 255, -1)
+    return img
+
+
+def _rotate(img: np.ndarray, angle_deg: float) -> np.ndarray:
+    c = (img.shape[1] - 1) / 2.0
+    m = cv2.getRotationMatrix2D((c, c), angle_deg, 1.0)
+    return cv2.warpAffine(img, m, img.shape[::-1], flags=cv2.INTER_NEAREST)
+
+
+def _cos(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
+
+
+@pytest.mark.parametrize("angle_deg", [37.0, 90.0, 211.0])
+def test_descriptor_is_rotation_invariant_and_discriminative(angle_deg):
+    rng = np.random.default_rng(1)
+    img = _scene(rng)
+    d0 = xpress_descriptor(img)
+    d1 = xpress_descriptor(_rotate(img, angle_deg))
+    assert d0.histogram.shape == (100,)  # the paper's default N
+    assert _cos(d0.histogram, d1.histogram) > 0.99
+    assert abs(d0.cluster_count - d1.cluster_count) <= 1
+    other = xpress_descriptor(_scene(np.random.default_rng(2)))
+    assert _cos(d0.histogram, other.histogram) < 0.95
+
+
+def test_prefilter_returns_exactly_the_frames_within_p():
+    rng = np.random.default_rng(0)
+    counts = rng.integers(0, 60, 900)
+    index = ClusterCountIndex(tolerance=3, min_tail=50)
+    for i, c in enumerate(counts):
+        index.add(i, int(c), rng.normal(size=8).astype(np.float32))
+        if i in (100, 400, 899):
+            for q in (0, 17, 59, 70):
+                for max_id in (None, i // 2):
+                    expected = np.flatnonzero(np.abs(counts[: i + 1] - q) <= 3)
+                    if max_id is not None:
+                        expected = expected[expected <= max_id]
+                    assert np.array_equal(index.candidates(q, max_id), expected)
+
+
+def test_kdtree_and_brute_force_give_the_same_top_k():
+    rng = np.random.default_rng(3)
+    vecs = rng.random((3000, 20)).astype(np.float32)
+    vecs /= np.linalg.norm(vecs, axis=1, keepdims=True)
+    counts = rng.integers(0, 10, len(vecs))
+    brute, tree = ClusterCountIndex(2, brute_force_max=10 ** 9), ClusterCountIndex(2, brute_force_max=0)
+    for i in range(len(vecs)):
+        brute.add(i, int(counts[i]), vecs[i])
+        tree.add(i, int(counts[i]), vecs[i])
+    for q in range(20):
+        v = rng.random(20).astype(np.float32)
+        v /= np.linalg.norm(v)
+        for max_id in (None, 1500):
+            ib, sb = brute.query(v, q % 10, k=5, max_id=max_id)
+            it, st = tree.query(v, q % 10, k=5, max_id=max_id)
+            assert np.array_equal(ib, it)
+            np.testing.assert_allclose(sb, st, rtol=1e-5)
+            # and they are the true best among the allowed candidates
+            ok = np.abs(counts - q % 10) <= 2
+            if max_id is not None:
+                ok &= np.arange(len(vecs)) <= max_id
+            assert np.isclose(sb[0], np.max(vecs[ok] @ v), rtol=1e-5)
+
+
+def test_recognizer_finds_the_revisit_and_respects_max_id():
+    rng = np.random.default_rng(5)
+    scenes = [_scene(rng, 512, 30) for _ in range(6)]
+    settings = RadarSettings(image_size_px=512, min_range_m=20.0)
+    pr = make_place_recognizer("xpress", PlaceRecognitionConfig())
+    for i, s in enumerate(scenes):
+        pr.add(i, pr.describe(RadarFrame(i, s, settings)))
+    q = pr.describe(RadarFrame(0, _rotate(scenes[3], 50.0), settings))
+    best = pr.query(q, k=3)
+    assert best[0].frame_id == 3 and best[0].score > 0.99 and best[0].yaw_rad is None
+    assert all(best[i].score >= best[i + 1].score for i in range(len(best) - 1))
+    assert all(m.frame_id <= 2 for m in pr.query(q, k=3, max_id=2))
