@@ -1,1 +1,124 @@
-"""CLI commands of this stage (filled in by the stage's work)."""
+"""``xpress-slam odometry`` (radar odometry over a sequence, scored against GPS) and ``xpress-slam evaluate``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import typer
+from rich.table import Table
+
+from ..config import load_config
+from ..datasets.registry import open_sequence
+from ..errors import DataError
+from ..evaluation.trajectory import (EvaluationError, default_origin, evaluate_against_ground_truth,
+                                     evaluate_trajectory)
+from ..io.results import write_json, write_odometry_run
+from ..io.trajectory_files import read_tum
+from ..odometry import run_odometry
+from .app import app, console, out_dir_option, progress_bar
+
+
+def _fmt(v: float | None, digits: int = 2) -> str:
+    return "-" if v is None or not np.isfinite(v) else f"{v:.{digits}f}"
+
+
+def _metrics_rows(table: Table, label: str, m) -> None:
+    for name, s in m.ate_by_alignment.items():
+        table.add_row(f"{label}: ATE RMSE ({name})", f"{_fmt(s['rmse_m'])} m")
+    table.add_row(f"{label}: ATE mean / median / max ({m.alignment})",
+                  f"{_fmt(m.ate_mean_m)} / {_fmt(m.ate_median_m)} / {_fmt(m.ate_max_m)} m")
+    table.add_row(f"{label}: drift", f"{_fmt(m.drift_pct)} %  {_fmt(m.drift_deg_per_100m, 3)} deg/100 m")
+    segs = "  ".join(f"{s.length_m:.0f} m: {_fmt(s.drift_pct)} %" for s in m.segments if s.n_segments)
+    if segs:
+        table.add_row(f"{label}: drift by segment", segs)
+    table.add_row(f"{label}: frames used / without reference", f"{m.n_frames_used} / {m.n_frames_without_gps}")
+    table.add_row(f"{label}: distance", f"{m.path_length_m / 1000.0:.2f} km")
+
+
+@app.command("odometry")
+def odometry_cmd(
+    dataset_dir: Path = typer.Argument(..., help="Sequence folder (MOANA layout, the simulator's, ...)."),
+    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML file overriding the defaults."),
+    out: Path = out_dir_option(),
+    format: Optional[str] = typer.Option(None, "--format", "-f", help="Dataset reader; default: detect."),
+    max_frames: Optional[int] = typer.Option(None, "--max-frames", "-n", min=1, help="Use only the first N frames."),
+) -> None:
+    """Radar odometry (points -> KISS-ICP with a polar yaw prior) over a sequence, scored against GPS.
+
+    Writes poses (TUM, KITTI), the GPS reference in the same frames, metrics.json, the effective config
+    and plots into <out>/<sequence>/<time>/ (plus a 'latest' link).
+
+    Example: xpress-slam odometry data/single_island --out results
+    """
+    overrides = {"dataset": {"max_frames": max_frames}} if max_frames else None
+    cfg = load_config(config, overrides)
+    seq = open_sequence(dataset_dir, cfg.dataset, format)
+    with progress_bar(f"odometry {seq.name}", len(seq)) as advance:
+        result = run_odometry(seq, cfg, progress=advance)
+    metrics = gt_metrics = None
+    origin = None
+    if seq.gps is not None and len(seq.gps) >= 2:
+        origin = default_origin(seq.gps, seq.geodetic_origin)
+        try:
+            metrics = evaluate_trajectory(result.trajectory, seq.gps, origin, cfg.evaluation)
+        except EvaluationError as exc:
+            console.print(f"[yellow]no GPS evaluation: {exc}[/]")
+    if seq.ground_truth is not None and len(seq.ground_truth) >= 2:
+        try:
+            gt_metrics = evaluate_against_ground_truth(result.trajectory, seq.ground_truth, cfg.evaluation)
+        except EvaluationError as exc:
+            console.print(f"[yellow]no ground-truth evaluation: {exc}[/]")
+    run_dir = write_odometry_run(out, seq, result, cfg, metrics, gt_metrics, origin)
+
+    table = Table(title=f"odometry: {seq.name}", show_header=True, header_style="bold")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    s = result.summary()
+    table.add_row("frames / degenerate / skipped", f"{s['n_frames']} / {s['n_degenerate']} / {s['n_skipped']}")
+    table.add_row("points per frame (mean)", f"{s['mean_points']:.0f}")
+    table.add_row("ms per frame: points / yaw prior / ICP / total",
+                  " / ".join(_fmt(s.get(f"median_{k}_ms"), 1) for k in ("points", "rotation", "icp", "total")))
+    if metrics is not None:
+        _metrics_rows(table, "GPS", metrics)
+    if gt_metrics is not None:
+        _metrics_rows(table, "truth", gt_metrics)
+    console.print(table)
+    console.print(f"results in [bold]{run_dir}[/]")
+
+
+@app.command("evaluate")
+def evaluate_cmd(
+    est_tum: Path = typer.Argument(..., help="Estimated trajectory, TUM format (any tool's)."),
+    gps: Path = typer.Option(..., "--gps", help="Sequence folder whose GPS is the reference."),
+    align: str = typer.Option("umeyama", "--align", help="Headline alignment: umeyama | first."),
+    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML file overriding the defaults."),
+    format: Optional[str] = typer.Option(None, "--format", "-f", help="Dataset reader; default: detect."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the metrics to this JSON file."),
+) -> None:
+    """ATE (Umeyama and first-pose alignment) and KITTI-style drift of a TUM trajectory against a sequence's GPS.
+
+    Example: xpress-slam evaluate results/single_island/latest/odometry.tum --gps data/single_island
+    """
+    if align not in ("umeyama", "first"):
+        raise typer.BadParameter("--align must be 'umeyama' or 'first'")
+    cfg = load_config(config, {"evaluation": {"alignment": align}})
+    est = read_tum(est_tum)
+    seq = open_sequence(gps, cfg.dataset, format)
+    if seq.gps is None or len(seq.gps) < 2:
+        raise DataError("the sequence has no GPS (gt_pose.csv) to evaluate against", gps)
+    origin = default_origin(seq.gps, seq.geodetic_origin)
+    try:
+        m = evaluate_trajectory(est, seq.gps, origin, cfg.evaluation)
+    except EvaluationError as exc:
+        raise DataError(str(exc), est_tum) from None
+    table = Table(title=f"{est_tum.name} against the GPS of {seq.name}", header_style="bold")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    _metrics_rows(table, "GPS", m)
+    console.print(table)
+    if json_out is not None:
+        write_json(json_out, {"estimate": str(est_tum), "sequence": seq.name, "geodetic_origin": list(origin),
+                              "evaluation": {"gps": m.to_dict()}})
+        console.print(f"wrote {json_out}")

@@ -18,10 +18,13 @@ class EvaluationConfig(Section):
     max_gps_gap_s: float = Field(5.0, gt=0, description="A radar stamp gets a GPS position only when the fixes "
                                  "either side are at most this far apart; other frames are excluded and counted.")
     segment_lengths_m: list[float] = Field(
-        [100.0, 200.0, 400.0, 800.0, 1600.0], min_length=1,
-        description="Travelled-distance segments of the KITTI-style relative error (ship routes: 0.1-1.6 km).")
+        [200.0, 400.0, 800.0, 1600.0], min_length=1,
+        description="Travelled-distance segments of the KITTI-style relative error (ship routes: 0.2-1.6 km; "
+        "a ship makes ~15 m per antenna turn, and metre-level GPS noise dominates shorter segments).")
     segment_step_frames: int = Field(1, ge=1, description="A segment starts at every n-th frame.")
-    course_window_m: float = Field(30.0, gt=0, description="GPS has no heading: both trajectories' yaw is "
-                                   "replaced by the course over ground over this much travel for the segments.")
+    segment_fit_half_window_m: float = Field(200.0, gt=0, description="GPS has no heading: the estimate's "
+                                             "orientation at a segment start is fitted over +- this much travel.")
+    course_window_m: float = Field(50.0, gt=0, description="The GPS reference's yaw (written to TUM files) is "
+                                   "the course over ground over this much travel.")
     first_align_distance_m: float = Field(50.0, gt=0, description="First-pose alignment: the rotation maps the "
                                           "estimate's first displacement of this length onto the reference's.")

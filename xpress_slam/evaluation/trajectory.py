@@ -10,12 +10,15 @@
   estimate's first ``first_align_distance_m`` of travel points the way the reference's does (GPS
   has no heading to align a first pose with).
 * **ATE**: translation error per frame after alignment; RMSE, mean, median, max.
-* **Drift** (KITTI-style relative error): for every start frame and every segment length L, the
-  pose error ``inv(ref_i^-1 ref_j) (est_i^-1 est_j)`` where j is the first frame L metres (of
-  reference travel) further; translation error / L in %, yaw error / L in deg per 100 m, averaged.
-  GPS has no heading, so both trajectories' yaw is replaced by their own course over ground for
-  this step: a ship's heading and course differ by its drift angle, which would otherwise count as
-  error.
+* **Drift** (KITTI-style relative error): for every start frame i and every segment length L, j is
+  the first frame L metres (of reference travel) further; translation error / L in %, yaw error / L
+  in deg per 100 m, averaged over all segments. Against a reference with a true heading (the
+  simulator's ground truth) this is the KITTI error ``inv(ref_i^-1 ref_j) (est_i^-1 est_j)``. GPS has
+  no heading (and a ship's course differs from its heading by its drift angle), so against GPS the
+  estimate's orientation in the reference frame at i is a local rotation fit of the two tracks
+  over +-``segment_fit_half_window_m`` of travel; the estimate's displacement i -> j, turned by it,
+  is compared with the reference's, and the yaw error is the change of that rotation from i to j.
+  GPS noise puts a floor under this: about sqrt(2) x the fix noise over L.
 """
 
 from __future__ import annotations
@@ -186,19 +189,47 @@ class SegmentErrors:
                 "drift_deg_per_100m": _num(self.drift_deg_per_100m)}
 
 
+def local_rotation_offsets(est_xy: np.ndarray, ref_xy: np.ndarray, dist_m: np.ndarray,
+                           half_window_m: float) -> np.ndarray:
+    """Per frame i: the rotation (rad) that best turns the estimate onto the reference over the frames
+    within ``half_window_m`` of travel of i (a local 2-D Umeyama fit; the estimate's orientation in the
+    reference's frame when the reference has no heading)."""
+    p, q = np.asarray(est_xy, float), np.asarray(ref_xy, float)
+    n = len(p)
+    p0, q0 = p - p.mean(axis=0), q - q.mean(axis=0)  # better conditioned sums
+    cols = np.stack([np.ones(n), p0[:, 0], p0[:, 1], q0[:, 0], q0[:, 1], p0[:, 0] * q0[:, 0],
+                     p0[:, 1] * q0[:, 1], p0[:, 0] * q0[:, 1], p0[:, 1] * q0[:, 0]], axis=1)
+    cs = np.vstack([np.zeros((1, cols.shape[1])), np.cumsum(cols, axis=0)])
+    lo = np.searchsorted(dist_m, dist_m - half_window_m, side="left")
+    hi = np.searchsorted(dist_m, dist_m + half_window_m, side="right")
+    sums = cs[hi] - cs[lo]
+    cnt = sums[:, 0]
+    mpx, mpy, mqx, mqy = (sums[:, k] / cnt for k in (1, 2, 3, 4))
+    sxx = sums[:, 5] - cnt * mpx * mqx
+    syy = sums[:, 6] - cnt * mpy * mqy
+    sxy = sums[:, 7] - cnt * mpx * mqy  # sum p_x q_y
+    syx = sums[:, 8] - cnt * mpy * mqx  # sum p_y q_x
+    return np.arctan2(sxy - syx, sxx + syy)
+
+
 def segment_errors(est: Trajectory, ref: Trajectory, lengths_m: list[float], step_frames: int = 1,
-                   course_window_m: float | None = 30.0) -> list[SegmentErrors]:
+                   orientation: str = "local_fit", half_window_m: float = 200.0) -> list[SegmentErrors]:
     """Relative errors over travelled-distance segments (KITTI devkit style, lengths from ``ref``).
 
-    With ``course_window_m`` both trajectories' yaw is replaced by their course over ground
-    (GPS has no heading); with None the trajectories' own yaw is used.
+    ``orientation='yaw'``: the KITTI error ``inv(ref_i^-1 ref_j) (est_i^-1 est_j)`` with both
+    trajectories' own yaw (a reference with true heading). ``'local_fit'`` (GPS, no heading): the
+    estimate's displacement i -> j is turned by its local rotation offset to the reference at i
+    (``local_rotation_offsets``) and compared with the reference's; the yaw error is the change of
+    that offset from i to j.
     """
-    if course_window_m is not None:
-        est = Trajectory(est.stamps_ns, est.x, est.y, course_over_ground(est.xy, course_window_m))
-        ref = Trajectory(ref.stamps_ns, ref.x, ref.y, course_over_ground(ref.xy, course_window_m))
-    e_m, r_m = est.se2(), ref.se2()
     dist = ref.path_length_m()
     starts = np.arange(0, len(ref), step_frames)
+    if orientation == "yaw":
+        e_m, r_m = est.se2(), ref.se2()
+    elif orientation == "local_fit":
+        theta = local_rotation_offsets(est.xy, ref.xy, dist, half_window_m)
+    else:
+        raise ValueError(f"unknown segment orientation {orientation!r}")
     out = []
     for length in lengths_m:
         ends = np.searchsorted(dist, dist[starts] + length, side="left")
@@ -207,12 +238,18 @@ def segment_errors(est: Trajectory, ref: Trajectory, lengths_m: list[float], ste
         if len(i) == 0:
             out.append(SegmentErrors(float(length), 0, float("nan"), float("nan")))
             continue
-        err = relative_pose(relative_pose(r_m[i], r_m[j]), relative_pose(e_m[i], e_m[j]))
-        p = se2_params(err)
-        t_err = np.hypot(p[:, 0], p[:, 1]) / length
-        r_err = np.abs(wrap_angle(p[:, 2])) / length
-        out.append(SegmentErrors(float(length), int(len(i)), float(np.mean(t_err) * 100.0),
-                                 float(np.rad2deg(np.mean(r_err)) * 100.0)))
+        if orientation == "yaw":
+            p = se2_params(relative_pose(relative_pose(r_m[i], r_m[j]), relative_pose(e_m[i], e_m[j])))
+            t_err = np.hypot(p[:, 0], p[:, 1])
+            r_err = np.abs(wrap_angle(p[:, 2]))
+        else:
+            c, s = np.cos(theta[i]), np.sin(theta[i])
+            de = est.xy[j] - est.xy[i]
+            de_in_ref = np.stack([c * de[:, 0] - s * de[:, 1], s * de[:, 0] + c * de[:, 1]], axis=1)
+            t_err = np.hypot(*(de_in_ref - (ref.xy[j] - ref.xy[i])).T)
+            r_err = np.abs(wrap_angle(theta[j] - theta[i]))
+        out.append(SegmentErrors(float(length), int(len(i)), float(np.mean(t_err / length) * 100.0),
+                                 float(np.rad2deg(np.mean(r_err / length)) * 100.0)))
     return out
 
 
@@ -268,10 +305,12 @@ class TrajectoryMetrics:
 
 
 def evaluate_against_reference(est: Trajectory, ref: Trajectory, cfg: EvaluationConfig | None = None,
-                               n_frames: int | None = None, course_yaw: bool = True) -> TrajectoryMetrics:
+                               n_frames: int | None = None, reference_has_heading: bool = False
+                               ) -> TrajectoryMetrics:
     """Metrics of ``est`` against a reference trajectory; poses are matched by identical stamps.
 
-    ``course_yaw``: use course over ground instead of yaw for the drift (True for GPS references).
+    ``reference_has_heading``: the reference's yaw is a true heading (simulator ground truth), so
+    the drift is the plain KITTI error; otherwise (GPS) the segments use local rotation fits.
     """
     cfg = cfg or EvaluationConfig()
     common, ie, ir = np.intersect1d(est.stamps_ns, ref.stamps_ns, return_indices=True)
@@ -287,7 +326,7 @@ def evaluate_against_reference(est: Trajectory, ref: Trajectory, cfg: Evaluation
         transforms[name], errors[name], stats[name] = m, err, ate_stats(err)
     head = cfg.alignment
     segs = segment_errors(e, r, list(cfg.segment_lengths_m), cfg.segment_step_frames,
-                          cfg.course_window_m if course_yaw else None)
+                          "yaw" if reference_has_heading else "local_fit", cfg.segment_fit_half_window_m)
     valid = [s for s in segs if s.n_segments > 0]
     w = np.array([s.n_segments for s in valid], float)
     drift = float(np.average([s.drift_pct for s in valid], weights=w)) if valid else float("nan")
@@ -310,4 +349,16 @@ def evaluate_trajectory(est: Trajectory, gps: GpsTrack, origin: tuple[float, flo
     if len(ref) < 2:
         raise EvaluationError(f"only {len(ref)} of {len(est)} frames have a GPS fix within "
                               f"{cfg.max_gps_gap_s} s; nothing to evaluate")
-    return evaluate_against_reference(est, ref, cfg, n_frames=len(est), course_yaw=True)
+    return evaluate_against_reference(est, ref, cfg, n_frames=len(est), reference_has_heading=False)
+
+
+def evaluate_against_ground_truth(est: Trajectory, truth: Trajectory,
+                                  cfg: EvaluationConfig | None = None) -> TrajectoryMetrics:
+    """Metrics against true poses with heading (the simulator's), interpolated at the estimate's stamps
+    inside the truth's span; the drift is the plain KITTI error."""
+    cfg = cfg or EvaluationConfig()
+    t = np.asarray(est.stamps_ns, np.int64)
+    inside = (t >= truth.stamps_ns[0]) & (t <= truth.stamps_ns[-1]) if len(truth) else np.zeros(len(t), bool)
+    ref = truth.interpolate(t[inside])
+    ref.frame = truth.frame
+    return evaluate_against_reference(est, ref, cfg, n_frames=len(est), reference_has_heading=True)

@@ -1,0 +1,123 @@
+"""Writing a run's results into its run folder: trajectories (TUM + KITTI), GPS reference, metrics, config, plots.
+
+Layout written by ``write_odometry_run`` (``<out>/<sequence>/<time>/``, see ``io.run_folder``)::
+
+    odometry.tum, odometry.kitti, odometry_times.txt     the estimate in its own frame ('odom': first pose = origin)
+    gps_reference.tum/.kitti/_times.txt                  GPS at the radar stamps, in the odom frame (Umeyama)
+    odometry_enu.tum/.kitti/_times.txt                   the estimate aligned to ENU (Umeyama, no scale)
+    gps_reference_enu.tum/.kitti/_times.txt              GPS at the radar stamps in local ENU metres
+    ground_truth_enu.tum ...                             the simulator's true poses, when the sequence has them
+    metrics.json                                         counts, timings, ATE (both alignments), drift
+    config.yaml                                          the effective config
+    trajectory.png, error_over_distance.png
+
+The reference's yaw is its course over ground (GPS has no heading). The SLAM pipeline calls the same
+functions for its odometry / optimised trajectories (``write_trajectory``, ``write_evaluation``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..config import save_config
+from ..config_base import Section
+from ..geometry import se2_inverse
+from ..types import Sequence, Trajectory
+from .run_folder import create_run_dir
+from .trajectory_files import write_kitti, write_tum
+
+
+def write_trajectory(run_dir: str | Path, name: str, traj: Trajectory) -> dict[str, Path]:
+    """``<name>.tum``, ``<name>.kitti`` and ``<name>_times.txt`` (KITTI's side file of seconds)."""
+    run_dir = Path(run_dir)
+    tum = write_tum(run_dir / f"{name}.tum", traj)
+    kitti = write_kitti(run_dir / f"{name}.kitti", traj, run_dir / f"{name}_times.txt")
+    return {"tum": tum, "kitti": kitti, "times": run_dir / f"{name}_times.txt"}
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return None if not math.isfinite(float(value)) else float(value)
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def write_json(path: str | Path, data: dict[str, Any]) -> Path:
+    """JSON with NaN/inf as null and numpy values as plain numbers."""
+    path = Path(path)
+    path.write_text(json.dumps(_jsonable(data), indent=2) + "\n")
+    return path
+
+
+def write_effective_config(run_dir: str | Path, config: Section) -> Path:
+    return save_config(config, Path(run_dir) / "config.yaml")
+
+
+def write_evaluation(run_dir: str | Path, metrics: dict[str, Any], title: str = "",
+                     ground_truth: Trajectory | None = None) -> dict[str, Path]:
+    """For ``{name: TrajectoryMetrics}`` against the same GPS: ``<name>_enu`` aligned estimates, the
+    ENU GPS reference (of the first entry), ``trajectory.png`` and ``error_over_distance.png``."""
+    from ..plotting.trajectory import plot_error_over_distance, plot_trajectories
+
+    run_dir = Path(run_dir)
+    paths: dict[str, Path] = {}
+    if not metrics:
+        return paths
+    first = next(iter(metrics.values()))
+    paths["gps_reference_enu"] = write_trajectory(run_dir, "gps_reference_enu", first.reference)["tum"]
+    for name, m in metrics.items():
+        paths[f"{name}_enu"] = write_trajectory(run_dir, f"{name}_enu", m.aligned)["tum"]
+    estimates = {f"{name} ({m.alignment})": m.aligned for name, m in metrics.items()}
+    if ground_truth is not None:
+        estimates = {"ground truth": ground_truth, **estimates}
+    paths["trajectory_png"] = plot_trajectories(run_dir / "trajectory.png", first.reference, estimates, title)
+    series = {f"{name} ({m.alignment})": (m.distance_m, m.errors_m) for name, m in metrics.items()}
+    paths["error_png"] = plot_error_over_distance(run_dir / "error_over_distance.png", series, title)
+    return paths
+
+
+def reference_in_estimate_frame(metrics: Any) -> Trajectory:
+    """The GPS reference carried into the estimate's own frame (inverse of the Umeyama alignment)."""
+    return metrics.reference.transformed(se2_inverse(metrics.alignment_se2["umeyama"]))
+
+
+def write_odometry_run(out_root: str | Path, sequence: Sequence, result: Any, config: Section,
+                       metrics: Any | None = None, ground_truth_metrics: Any | None = None,
+                       origin: tuple[float, float] | None = None) -> Path:
+    """Write an odometry run (``OdometryResult`` + optional ``TrajectoryMetrics``) into a new run folder."""
+    run_dir = create_run_dir(out_root, sequence.name)
+    files: dict[str, Any] = {"odometry": write_trajectory(run_dir, "odometry", result.trajectory)["tum"]}
+    if metrics is not None:
+        files["gps_reference"] = write_trajectory(run_dir, "gps_reference",
+                                                  reference_in_estimate_frame(metrics))["tum"]
+        files.update(write_evaluation(run_dir, {"odometry": metrics}, title=f"{sequence.name}: radar odometry",
+                                      ground_truth=(ground_truth_metrics.reference
+                                                    if ground_truth_metrics is not None else None)))
+    if ground_truth_metrics is not None:
+        files["ground_truth_enu"] = write_trajectory(run_dir, "ground_truth_enu",
+                                                     ground_truth_metrics.reference)["tum"]
+    files["config"] = write_effective_config(run_dir, config)
+    data: dict[str, Any] = {"sequence": sequence.name, "n_frames": len(result.trajectory),
+                            "geodetic_origin": list(origin) if origin is not None else None,
+                            "odometry": result.summary(),
+                            "evaluation": {}, "files": {k: Path(v).name for k, v in files.items()}}
+    if metrics is not None:
+        data["evaluation"]["gps"] = metrics.to_dict()
+    if ground_truth_metrics is not None:
+        data["evaluation"]["ground_truth"] = ground_truth_metrics.to_dict()
+    write_json(run_dir / "metrics.json", data)
+    return run_dir

@@ -1,0 +1,1 @@
+"""Plots (matplotlib, Agg, no windows): trajectories, errors, curves, written as PNG."""
