@@ -121,3 +121,48 @@ def test_inter_session_experiment_and_radius_changes_only_the_ground_truth():
     assert wide.n_with_revisit == len(exp.runs["xpress"].query_index)
     assert narrow.n_with_revisit == 0
     assert wide.recall_at_1 > 0.8
+
+
+def _write_moana(seq: _LoopSequence, root) -> None:
+    from xpress_slam.datasets.moana import MoanaWriter
+    from xpress_slam.geodesy import LocalFrame
+    from xpress_slam.types import GpsTrack
+
+    origin = (35.0, 129.0)
+    lat, lon = LocalFrame(*origin).to_geodetic(seq.xy[:, 0], seq.xy[:, 1])
+    w = MoanaWriter(root)
+    for i in range(len(seq)):
+        w.add_frame(int(seq.stamps_ns[i]), seq[i].image)
+    w.finish(seq.settings, GpsTrack(seq.stamps_ns, lat, lon), geodetic_origin=origin)
+
+
+def test_cli_writes_the_tables_curves_and_figure(tmp_path):
+    import json
+
+    from xpress_slam.cli.app import main
+
+    data = tmp_path / "loop"
+    _write_moana(_LoopSequence(n=60), data)
+    out = tmp_path / "out"
+    code = main(["pr-eval", str(data), "--methods", "xpress,ringkey,fft-radvlad", "--out", str(out),
+                 "--figure-frame", "30", "--sweep", "--config", str(_small_config(tmp_path))])
+    assert code == 0
+    run = out / "loop" / "latest"
+    rows = json.loads((run / "results.json").read_text())["rows"]
+    assert [r["method"] for r in rows] == ["XPRESS", "RingKey", "FFT-RadVLAD"]
+    assert rows[0]["n_queries"] == len(range(10, 60, 5))
+    md = (run / "results.md").read_text()
+    assert "| XPRESS |" in md and "Recall@1" in md
+    for name in ("pr_curve.png", "roc_curve.png", "xpress_frame_30.png", "sweep.md", "queries_xpress.csv",
+                 "config.yaml", "curves.json"):
+        assert (run / name).is_file(), name
+    sweep = json.loads((run / "sweep.json").read_text())["rows"]
+    assert {r["parameter"] for r in sweep} == {"revisit_radius_m", "descriptor_size", "cluster_count_tolerance"}
+    assert main(["pr-eval", str(data), "--methods", "nope", "--out", str(out)]) == 1
+
+
+def _small_config(tmp_path):
+    path = tmp_path / "pr.yaml"
+    path.write_text("place_recognition:\n  evaluation:\n    exclude_recent_frames: 10\n"
+                    "  radvlad:\n    n_clusters: 8\n    n_range: 64\n")
+    return path

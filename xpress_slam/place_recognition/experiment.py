@@ -254,3 +254,52 @@ def sweep_recognizers(config: PlaceRecognitionConfig, methods: Iterable[str]) ->
         c.xpress.cluster_count_tolerance = int(p)
         recs[f"xpress[p={p}]"] = XpressRecognizer(c)
     return recs
+
+
+def summary_rows(exp: PrExperiment, results: dict[str, tuple[PrMetrics, PrCurves]], radius_m: float) -> list[dict]:
+    """One row per method, shaped like the paper's Tables I / II (plus counts and describe time)."""
+    from . import DISPLAY_NAMES
+
+    rows = []
+    for name, (m, _) in results.items():
+        run = exp.runs[name]
+        rows.append({
+            "method": DISPLAY_NAMES.get(name, name), "key": name, "query": exp.query_name,
+            "database": exp.database_name, "kind": exp.kind, "revisit_radius_m": radius_m,
+            "time_ms": run.query_ms, "describe_ms": run.describe_ms, "auc": m.pr_auc, "f1": m.max_f1,
+            "roc": m.roc_auc, "recall_at_1": m.recall_at_1, "f1_threshold": m.f1_threshold,
+            "n_queries": m.n_queries, "n_with_revisit": m.n_with_revisit, "n_correct_top1": m.n_correct_top1,
+            "n_database": run.n_database,
+        })
+    return rows
+
+
+def sweep_rows(exp: PrExperiment, config: PrEvaluationConfig, radius_methods: Iterable[str] = (
+        "referee", "ringkey", "xpress")) -> list[dict]:
+    """The ablation (paper Table III): revisit radius for the listed methods, descriptor size and
+    cluster threshold for XPRESS, each evaluated at the default radius unless it is the swept value."""
+    rows = []
+
+    def add(group: str, value: float, key: str, radius: float) -> None:
+        m, _ = evaluate_one(exp, key, radius)
+        rows.append({"parameter": group, "value": value, "method": key, "revisit_radius_m": radius,
+                     "auc": m.pr_auc, "f1": m.max_f1, "roc": m.roc_auc, "recall_at_1": m.recall_at_1})
+
+    for r in config.sweep_revisit_radii_m:
+        for key in radius_methods:
+            if key in exp.runs:
+                add("revisit_radius_m", r, key, r)
+    for n in config.sweep_descriptor_sizes:
+        if f"xpress[N={n}]" in exp.runs:
+            add("descriptor_size", n, f"xpress[N={n}]", config.revisit_radius_m)
+    for p in config.sweep_cluster_tolerances:
+        if f"xpress[p={p}]" in exp.runs:
+            add("cluster_count_tolerance", p, f"xpress[p={p}]", config.revisit_radius_m)
+    return rows
+
+
+def evaluate_one(exp: PrExperiment, key: str, radius_m: float) -> tuple[PrMetrics, PrCurves]:
+    """The metrics of one run of an experiment."""
+    sub = PrExperiment(exp.kind, exp.query_name, exp.database_name, exp.query_xy, exp.database_xy,
+                       {key: exp.runs[key]})
+    return evaluate(sub, radius_m)[key]
