@@ -25,13 +25,16 @@ class PohangGpsColumns(Section):
 
     n_columns: int = Field(11, gt=0, description="Values per row; other counts are an error naming the line.")
     time: int = Field(0, ge=0, description="Unix time in seconds (same clock as radar/timestamp.txt).")
-    lat: int = Field(2, ge=0, description="Latitude in degrees (NMEA ddmm.mmmm is detected and converted).")
+    lat: int = Field(2, ge=0, description="Latitude (decimal degrees, or NMEA ddmm.mmmm: see angle_format).")
     lat_hemisphere: int | None = Field(3, ge=0, description="Column holding N/S, or None.")
     lon: int = Field(4, ge=0)
     lon_hemisphere: int | None = Field(5, ge=0, description="Column holding E/W, or None.")
     alt: int | None = Field(10, ge=0)
     quality: int | None = Field(7, ge=0, description="GGA fix quality; rows below min_quality are dropped.")
     min_quality: int = Field(1, description="Smallest accepted fix quality (GGA: 0 = no fix).")
+    angle_format: Literal["auto", "deg", "nmea"] = Field(
+        "auto", description="Latitude/longitude as decimal degrees or NMEA ddmm.mmmm; auto: NMEA only when "
+        "every value is out of the degree range.")
 
 
 class PohangConfig(Section):

@@ -17,7 +17,7 @@ real files:
 * 0.81 m/px (``dataset.pohang.resolution_m``; ``dataset.resolution_m`` overrides every format).
 * ``gps.txt`` columns after a third-party reader: ``time gps_time lat N/S lon E/W heading quality
   n_sat hdop alt`` (``dataset.pohang.gps_columns``); latitude/longitude in NMEA ``ddmm.mmmm`` are
-  detected by their range and converted.
+  detected (every value out of the degree range) and converted, or forced by ``angle_format``.
 * ``baseline.txt`` is in an unknown local metric frame. It becomes ``ground_truth`` only when a
   rigid 2-D fit to the GPS track (in the ENU frame of the first GPS fix) leaves an RMS residual below
   ``dataset.pohang.baseline_max_rms_m``; otherwise it is kept as ``metadata["baseline"]`` only.
@@ -118,8 +118,13 @@ def read_pohang_gps(path: Path, cfg: PohangConfig) -> GpsTrack | None:
         log.warning("%s: no GPS fix with quality >= %d; the run has no GPS reference", path, cols.min_quality)
         return None
     lat_a, lon_a = np.array(lat), np.array(lon)
-    if np.any(np.abs(lat_a) > 90.0) or np.any(np.abs(lon_a) > 180.0):
-        log.warning("%s: latitude/longitude look like NMEA ddmm.mmmm; converting to degrees", path)
+    nmea = cols.angle_format == "nmea"
+    if cols.angle_format == "auto" and np.all(np.abs(lat_a) >= 100.0) and np.all(np.abs(lon_a) > 180.0):
+        # both out of the degree range everywhere: NMEA ddmm.mmmm (swapped columns fail the check below)
+        log.warning("%s: latitude/longitude look like NMEA ddmm.mmmm; converting to degrees "
+                    "(set dataset.pohang.gps_columns.angle_format to silence this)", path)
+        nmea = True
+    if nmea:
         lat_a, lon_a = _nmea_to_deg(lat_a), _nmea_to_deg(lon_a)
     for la, lo, line in zip(lat_a, lon_a, lines):
         check_lat_lon(float(la), float(lo), path, line)
