@@ -60,6 +60,23 @@ def test_island_port_settings_by_name_and_config(tmp_path):
     assert (over.settings.resolution_m, over.settings.max_range_m) == (2.44, 312.0)
 
 
+def test_names_like_report_do_not_mean_port(tmp_path):
+    seq = open_sequence(write_moana(tmp_path / "report" / "seq1").path)
+    assert seq.metadata["sequence_type"] == "island"
+    seq = open_sequence(write_moana(tmp_path / "MOANA_Port" / "seq1").path)
+    assert seq.metadata["sequence_type"] == "port"
+
+
+def test_corrupt_first_frame_does_not_stop_opening(tmp_path, caplog):
+    lay = write_moana(tmp_path / "s")
+    (lay.path / "sensor_data" / "X_band_radar" / f"{lay.stamps_ns[0]}.png").write_bytes(b"\x89PNG broken")
+    with caplog.at_level(logging.WARNING):
+        seq = open_sequence(lay.path)
+    assert seq.settings.image_size_px == 256 and "looking for the image size" in caplog.text
+    with pytest.raises(FrameReadError):
+        seq[0]
+
+
 def test_full_size_port_settings(tmp_path):
     root = tmp_path / "port03" / "sensor_data" / "X_band_radar"
     root.mkdir(parents=True)

@@ -106,6 +106,19 @@ def test_baseline_is_placed_in_enu_by_a_fit_to_gps(tmp_path):
     assert gt is not None and gt.frame == "enu"
     np.testing.assert_allclose(gt.xy, lay.truth_xy, atol=0.01)
     np.testing.assert_allclose(wrap_angle(gt.yaw - lay.extra["yaw_enu"]), 0.0, atol=1e-6)
+    assert seq.metadata["baseline_fit"]["yaw_vs_course_deg"] < 5.0
+
+
+def test_mirrored_baseline_frame_is_recognised(tmp_path):
+    lay = write_pohang(tmp_path / "p", baseline=True, baseline_rotation_deg=0.0)
+    b = lay.path / "navigation" / "baseline.txt"
+    rows = [r.split("\t") for r in b.read_text().splitlines()]
+    for r in rows:  # x north, y east (a north-east-down style file): swap x and y
+        r[1], r[2] = r[2], r[1]
+    b.write_text("".join("\t".join(r) + "\n" for r in rows))
+    seq = open_sequence(lay.path)
+    assert seq.metadata["baseline_fit"]["mirrored"]
+    np.testing.assert_allclose(seq.ground_truth.xy, lay.truth_xy, atol=0.01)
 
 
 def test_baseline_that_does_not_fit_gps_stays_metadata(tmp_path, caplog):

@@ -87,6 +87,16 @@ def image_size_of(path: Path) -> int:
     return read_image_u8(path).shape[0]
 
 
+def first_image_size(paths: list[Path], where: Path | str, tries: int = 20) -> int:
+    """Side length of the first readable image among ``paths`` (a corrupt first frame is skipped)."""
+    for path in paths[:tries]:
+        try:
+            return image_size_of(path)
+        except FrameReadError as exc:
+            log.warning("%s (looking for the image size)", exc)
+    raise DataError(f"none of the first {min(tries, len(paths))} radar images can be read", where)
+
+
 # ----------------------------------------------------------------------------------------------- tables
 
 def parse_rows(path: Path, n_cols: int | tuple[int, ...], delimiter: str | None = ",",

@@ -28,7 +28,7 @@ import numpy as np
 from ..errors import DataError
 from ..types import GpsTrack, RadarSettings
 from .base import (ImageFolderSequence, STAMP_FACTORS_NS, check_gps_overlap, check_lat_lon, check_sorted,
-                   image_size_of, limit_frames, orientation_from, read_header_table, read_yaml_mapping, sorted_gps,
+                   first_image_size, limit_frames, orientation_from, read_header_table, read_yaml_mapping, sorted_gps,
                    stamp_to_ns, stamps_to_ns, to_float)
 from .config import DatasetConfig
 
@@ -169,10 +169,10 @@ class FolderSequence(ImageFolderSequence):
             keep = check_sorted(stamps, image_dir, None, "file-name stamps")
             stamps, files = stamps[keep], [on_disk[i] for i in keep]
             source = "file names"
-        first = next((p for p in files if p.is_file()), None)
-        if first is None:
+        present = [p for p in files if p.is_file()]
+        if not present:
             raise DataError("none of the listed images exists", root)
-        size = image_size_of(first)
+        size = first_image_size(present, image_dir)
         radar = RadarSettings(**{**settings, "image_size_px": size,
                                  "max_range_m": settings.get("max_range_m") or settings["resolution_m"] * size / 2})
         gps = read_gps_csv(root / GPS_FILE) if (root / GPS_FILE).is_file() else None

@@ -22,6 +22,7 @@ image not listed is read by its file name); the file names alone otherwise.
 from __future__ import annotations
 
 import logging
+import re
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +33,7 @@ import yaml
 from ..errors import DataError, XpressSlamError
 from ..types import GpsTrack, RadarSettings, Trajectory
 from .base import (ImageFolderSequence, apply_overrides, check_gps_overlap, check_lat_lon, check_sorted,
-                   image_size_of, limit_frames, orientation_from, parse_rows, read_yaml_mapping, sorted_gps,
+                   first_image_size, limit_frames, orientation_from, parse_rows, read_yaml_mapping, sorted_gps,
                    stamp_to_ns, to_float, to_int)
 from .config import DatasetConfig
 
@@ -103,17 +104,19 @@ def _read_meta(path: Path) -> dict[str, Any]:
     return read_yaml_mapping(path)
 
 
+def _name_says(name: str) -> str | None:
+    low = name.lower()
+    for kind in ("port", "island"):
+        if re.search(rf"(?<![a-z]){kind}", low):  # "Port_01", "moana-port3", not "report"
+            return kind
+    return None
+
+
 def sequence_type(root: Path, config: DatasetConfig | None = None) -> str:
-    """'island' or 'port': from the config when set, else from the folder name (or its parent's)."""
+    """'island' or 'port': from the config when set, else from the folder name (or its parent's), else island."""
     if config is not None and config.moana_type != "auto":
         return config.moana_type
-    for name in (root.name, root.parent.name):
-        low = name.lower()
-        if "port" in low:
-            return "port"
-        if "island" in low:
-            return "island"
-    return "island"
+    return _name_says(root.name) or _name_says(root.parent.name) or "island"
 
 
 def default_settings(root: Path, image_size_px: int, kind: str | None = None) -> RadarSettings:
@@ -138,6 +141,9 @@ class MoanaSequence(ImageFolderSequence):
         if not files:
             raise DataError("no .png radar frames", radar_dir)
         stamps = np.array([_stamp_of(p) for p in files], np.int64)
+        if stamps.max() < 10**15:
+            log.warning("%s: file names look like seconds or a counter, not Unix nanoseconds (max %d)", radar_dir,
+                        stamps.max())
         order = check_sorted(stamps, radar_dir, None, "frame stamps")
         files, stamps = [files[i] for i in order], stamps[order]
         order_source = "file names"
@@ -167,8 +173,7 @@ class MoanaSequence(ImageFolderSequence):
 
         meta = _read_meta(root / META_FILE) if (root / META_FILE).is_file() else {}
         radar_meta = meta.get("radar", {}) or {}
-        first_readable = next((p for p in files if p.is_file()), files[0])
-        size = int(radar_meta.get("image_size_px") or image_size_of(first_readable))
+        size = int(radar_meta.get("image_size_px") or first_image_size(files, radar_dir))
         kind = sequence_type(root, config)
         settings = default_settings(root, size, kind)
         known = set(RadarSettings.__dataclass_fields__)

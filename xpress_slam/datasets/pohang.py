@@ -35,7 +35,7 @@ from ..geodesy import LocalFrame
 from ..geometry import quaternion_to_yaw, wrap_angle
 from ..types import GpsTrack, RadarSettings, Trajectory
 from .base import (ImageFolderSequence, apply_overrides, check_gps_overlap, check_lat_lon, check_sorted,
-                   image_size_of, limit_frames, orientation_from, parse_rows, sorted_gps, stamp_to_ns, to_float,
+                   first_image_size, limit_frames, orientation_from, parse_rows, sorted_gps, stamp_to_ns, to_float,
                    to_int)
 from .config import DatasetConfig, PohangConfig
 
@@ -194,7 +194,27 @@ def place_baseline(baseline: Trajectory, gps: GpsTrack, frame: LocalFrame,
     xy = baseline.xy @ r.T + t
     angle = np.arctan2(r[1, 0], r[0, 0])
     yaw = wrap_angle(angle - baseline.yaw) if mirrored else wrap_angle(angle + baseline.yaw)
-    return Trajectory(baseline.stamps_ns, xy[:, 0], xy[:, 1], yaw, frame="enu"), record
+    placed = Trajectory(baseline.stamps_ns, xy[:, 0], xy[:, 1], yaw, frame="enu")
+    off = yaw_vs_course_deg(placed)
+    record["yaw_vs_course_deg"] = None if off is None else round(off, 1)
+    if off is not None and off > 45.0:
+        log.warning("baseline yaw differs from the course over ground by %.0f deg (median, moving parts); "
+                    "its quaternion convention may not be what dataset.pohang.baseline_columns says", off)
+    return placed, record
+
+
+def yaw_vs_course_deg(traj: Trajectory, min_speed_mps: float = 1.0) -> float | None:
+    """Median |yaw - course over ground| in degrees where the trajectory moves; None if it never does."""
+    if len(traj) < 3:
+        return None
+    dt = np.diff(traj.stamps_ns) * 1e-9
+    step = np.diff(traj.xy, axis=0)
+    moving = (dt > 0) & (np.hypot(step[:, 0], step[:, 1]) > min_speed_mps * np.maximum(dt, 1e-9))
+    if not moving.any():
+        return None
+    course = np.arctan2(step[moving, 1], step[moving, 0])
+    mid_yaw = traj.yaw[:-1][moving] + 0.5 * wrap_angle(traj.yaw[1:][moving] - traj.yaw[:-1][moving])
+    return float(np.degrees(np.median(np.abs(wrap_angle(mid_yaw - course)))))
 
 
 class PohangSequence(ImageFolderSequence):
@@ -233,10 +253,10 @@ class PohangSequence(ImageFolderSequence):
             log.warning("%s: %d images have no timestamp row (first %s) and are not used", images_dir,
                         len(unlisted), on_disk[unlisted[0]].name)
 
-        first = next((p for p in files if p.is_file()), None)
-        if first is None:
+        present = [p for p in files if p.is_file()]
+        if not present:
             raise DataError("none of the listed frames has an image", stamp_file)
-        size = image_size_of(first)
+        size = first_image_size(present, images_dir)
         settings = RadarSettings(resolution_m=cfg.resolution_m,
                                  max_range_m=cfg.max_range_m or cfg.resolution_m * size / 2.0,
                                  min_range_m=MIN_RANGE_M, image_size_px=size, inverted=True)
