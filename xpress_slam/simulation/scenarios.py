@@ -1,0 +1,167 @@
+"""Scenario presets after the paper's routes (MOANA Island sequences, Pohang Canal).
+
+``single_island``, ``twins_island``, ``complex_island`` and ``island_expedition`` (and the short
+``demo`` and ``small_loop``) are parts of ONE archipelago (``ARCHIPELAGO``, world seed 2023, off
+Busan): they differ in route and session, so anchored vessels are re-drawn between them while the
+islands stay put - the inter-session setting. ``canal`` is its own world: a narrow channel with
+repeated quays, strong multipath and sidelobes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..config import _deep_merge
+from ..errors import ConfigError
+from .config import (AnchorageSpec, CanalSpec, ClutterConfig, GpsConfig, IslandSpec, PierSpec, RouteConfig,
+                     SensorConfig, SimulationConfig, WorldConfig)
+from .world import canal_centerline
+
+ARCHIPELAGO = WorldConfig(
+    seed=2023,
+    origin_lat_deg=34.99,
+    origin_lon_deg=129.10,
+    islands=[
+        # "single": one clear island with a rock off its north-east side
+        IslandSpec(center_m=(0.0, 0.0), radius_m=380.0, roughness=0.3, peak_height_m=75.0),
+        IslandSpec(center_m=(600.0, 520.0), radius_m=60.0, roughness=0.2, peak_height_m=15.0),
+        # "twins": two small, low islands in open water
+        IslandSpec(center_m=(7200.0, -600.0), radius_m=230.0, roughness=0.25, peak_height_m=45.0),
+        IslandSpec(center_m=(7800.0, -250.0), radius_m=200.0, roughness=0.25, peak_height_m=40.0),
+        # "complex": a cluster of islands with channels between them
+        IslandSpec(center_m=(0.0, 4600.0), radius_m=400.0, roughness=0.35, elongation=1.6, orientation_deg=30.0,
+                   peak_height_m=90.0),
+        IslandSpec(center_m=(1400.0, 5200.0), radius_m=300.0, roughness=0.3, peak_height_m=60.0),
+        IslandSpec(center_m=(2600.0, 4500.0), radius_m=350.0, roughness=0.3, elongation=2.0, orientation_deg=-20.0,
+                   peak_height_m=70.0),
+        IslandSpec(center_m=(1000.0, 6400.0), radius_m=250.0, roughness=0.3, peak_height_m=50.0),
+        IslandSpec(center_m=(2800.0, 6000.0), radius_m=200.0, roughness=0.3, peak_height_m=35.0),
+        IslandSpec(center_m=(-1200.0, 5600.0), radius_m=220.0, roughness=0.3, peak_height_m=40.0),
+    ],
+    anchorages=[
+        AnchorageSpec(center_m=(-1200.0, -1900.0), radius_m=500.0, n_vessels=12),
+        AnchorageSpec(center_m=(4300.0, 3200.0), radius_m=700.0, n_vessels=22),
+        AnchorageSpec(center_m=(9000.0, -2300.0), radius_m=500.0, n_vessels=6),
+    ],
+    piers=[PierSpec(start_m=(150.0, -250.0), end_m=(330.0, -520.0)),
+           PierSpec(start_m=(1500.0, 9500.0), end_m=(1500.0, 8400.0), width_m=20.0),
+           PierSpec(start_m=(-200.0, 4300.0), end_m=(-420.0, 3950.0))],
+    coast_y_m=9000.0,
+    n_buoys=30,
+    n_moving_vessels=5,
+    extent_m=(-5000.0, -6000.0, 12000.0, 12000.0),
+)
+
+
+def _ellipse(center: tuple[float, float], a: float, b: float, n: int = 16, orientation_deg: float = 0.0,
+             clockwise: bool = False) -> list[tuple[float, float]]:
+    t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    if clockwise:
+        t = -t
+    o = np.deg2rad(orientation_deg)
+    x, y = a * np.cos(t), b * np.sin(t)
+    return [(float(center[0] + np.cos(o) * xi - np.sin(o) * yi), float(center[1] + np.sin(o) * xi + np.cos(o) * yi))
+            for xi, yi in zip(x, y)]
+
+
+COMPLEX_LAP = [(800.0, 3600.0), (2000.0, 3700.0), (3500.0, 4000.0), (3600.0, 5300.0), (2000.0, 5800.0),
+               (1900.0, 6900.0), (100.0, 7200.0), (-300.0, 5800.0), (-1500.0, 4400.0), (-600.0, 3800.0)]
+
+EXPEDITION = [(0.0, -900.0), (2500.0, -1300.0), (5500.0, -1400.0), (7500.0, -1400.0), (8800.0, -600.0),
+              (7800.0, 600.0), (6000.0, 1500.0), (4800.0, 2400.0), (3600.0, 4100.0), (3600.0, 5300.0),
+              (2000.0, 5800.0), (1900.0, 6900.0), (100.0, 7200.0), (-300.0, 5800.0), (-1500.0, 4400.0),
+              (-1300.0, 2500.0), (-900.0, 800.0), (-700.0, -300.0)]
+
+CANAL = CanalSpec(start_m=(0.0, -3000.0), length_m=6000.0, heading_deg=0.0, width_m=220.0)
+
+
+def _canal_route(spec: CanalSpec, s0_m: float, s1_m: float, offset_m: float = 40.0) -> list[tuple[float, float]]:
+    """Up the channel on its starboard side, turn, and back on the other side."""
+    c = canal_centerline(spec, step_m=200.0)
+    s = np.arange(len(c)) * 200.0
+    c = c[(s >= s0_m) & (s <= s1_m)]
+    t = np.gradient(c, axis=0)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    n = np.stack([t[:, 1], -t[:, 0]], axis=1)  # starboard of the heading
+    out = c + offset_m * n
+    back = (c - offset_m * n)[::-1]
+    return [tuple(map(float, p)) for p in np.concatenate([out, back])]
+
+
+def _island(name: str, description: str, route: RouteConfig, salt: int, n_frames: int | None = None,
+            sensor: SensorConfig | None = None, clutter: ClutterConfig | None = None) -> SimulationConfig:
+    return SimulationConfig(name=name, description=description, n_frames=n_frames, session_salt=salt,
+                            world=ARCHIPELAGO, route=route, sensor=sensor or SensorConfig(),
+                            clutter=clutter or ClutterConfig(), gps=GpsConfig())
+
+
+SCENARIOS: dict[str, SimulationConfig] = {
+    "single_island": _island(
+        "single_island", "Clear radar, two laps round one island (MOANA Single Island).",
+        RouteConfig(waypoints_m=_ellipse((0.0, 0.0), 720.0, 720.0), repeat=2, speed_mps=7.5, corner_radius_m=100.0),
+        salt=1, clutter=ClutterConfig(sea_state=1.5)),
+    "twins_island": _island(
+        "twins_island", "Noisy, open water, two small islands, few static echoes (MOANA Twins Island).",
+        RouteConfig(waypoints_m=_ellipse((7500.0, -425.0), 800.0, 550.0, orientation_deg=30.0), repeat=2,
+                    speed_mps=7.0, corner_radius_m=100.0),
+        salt=2, sensor=SensorConfig(fluctuation=0.9),
+        clutter=ClutterConfig(sea_state=4.0, rain_cells=2, clutter_texture=1.3)),
+    "complex_island": _island(
+        "complex_island", "A long route with many loops through an island cluster, mixed clutter "
+                          "(MOANA Complex Island).",
+        RouteConfig(waypoints_m=COMPLEX_LAP, repeat=2, speed_mps=7.5, corner_radius_m=200.0),
+        salt=3, clutter=ClutterConfig(sea_state=3.0, rain_cells=1)),
+    "island_expedition": _island(
+        "island_expedition", "One long route through the places of the three island routes, anchored vessels "
+                             "re-drawn (MOANA Island Expedition, inter-session).",
+        RouteConfig(waypoints_m=EXPEDITION, repeat=1, speed_mps=8.0, corner_radius_m=250.0,
+                    start_stamp_ns=1_693_548_000_000_000_000),
+        salt=4, clutter=ClutterConfig(sea_state=2.0)),
+    "canal": SimulationConfig(
+        name="canal", description="A narrow winding channel, quays and moored boats repeating, multipath "
+                                  "(Pohang Canal).",
+        session_salt=5,
+        world=WorldConfig(seed=77, origin_lat_deg=36.01, origin_lon_deg=129.38, canal=CANAL, n_buoys=0,
+                          n_moving_vessels=0, extent_m=(-4000.0, -5000.0, 4000.0, 5000.0), raster_cell_m=2.0),
+        route=RouteConfig(waypoints_m=_canal_route(CANAL, 800.0, 4400.0), repeat=1, speed_mps=5.0,
+                          corner_radius_m=40.0, cross_track_sigma_m=8.0, yaw_jitter_deg=1.0,
+                          start_stamp_ns=1_635_000_000_000_000_000),
+        sensor=SensorConfig(resolution_m=0.8125, max_range_m=832.0, min_range_m=20.0, pulse_length_m=8.0),
+        clutter=ClutterConfig(sea_state=1.0, multipath_db=10.0, sidelobe_db=30.0),
+        gps=GpsConfig(white_sigma_m=1.2, walk_sigma_m=2.5, dropouts_per_hour=3.0)),
+    "demo": _island(
+        "demo", "Short looped route by the single island for the demo (full 2048 px frames).",
+        RouteConfig(waypoints_m=_ellipse((0.0, -1100.0), 600.0, 220.0), repeat=2, speed_mps=7.0,
+                    corner_radius_m=60.0),
+        salt=6, n_frames=200, clutter=ClutterConfig(sea_state=1.5)),
+    "small_loop": _island(
+        "small_loop", "Tiny test sequence: 80 frames of 512 px, about 1.4 laps by the single island.",
+        RouteConfig(waypoints_m=_ellipse((0.0, -950.0), 230.0, 130.0), repeat=2, speed_mps=8.0,
+                    corner_radius_m=30.0, cross_track_sigma_m=10.0),
+        salt=7, n_frames=80,
+        sensor=SensorConfig(image_size_px=512, resolution_m=6.5, max_range_m=1664.0, n_azimuth=1024),
+        clutter=ClutterConfig(sea_state=1.5)),
+}
+
+DEFAULT_SCENARIO = "demo"
+
+
+def get_scenario(name_or_config: str | SimulationConfig, overrides: dict[str, Any] | None = None) -> SimulationConfig:
+    """A preset by name (or a config), with a nested dict of overrides merged over it."""
+    if isinstance(name_or_config, SimulationConfig):
+        cfg = name_or_config
+    else:
+        if name_or_config not in SCENARIOS:
+            raise ConfigError(f"unknown scenario {name_or_config!r} (known: {', '.join(SCENARIOS)})")
+        cfg = SCENARIOS[name_or_config]
+    if not overrides:
+        return cfg
+    from pydantic import ValidationError
+
+    try:
+        return SimulationConfig.model_validate(_deep_merge(cfg.model_dump(), overrides))
+    except ValidationError as err:
+        parts = [f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in err.errors()]
+        raise ConfigError(f"invalid simulation overrides: {'; '.join(parts)}") from None

@@ -1,0 +1,352 @@
+"""The X-band radar model: one antenna turn seen from one pose, as a heading-up image.
+
+Per frame, in the polar domain (rows = bearings clockwise from the bow, columns = range bins):
+
+1. sample the static world raster (heights, textures) along every bearing through the pose, and
+   splat the discrete targets (buoys, anchored and moving vessels) into the same grid;
+2. shadowing: a cell returns only if its elevation angle seen from the antenna is not below the
+   highest one met before it on that bearing (first hit of each bearing, back slopes and anything
+   low behind an island stay dark);
+3. echo power from the land's texture and slope (faces towards the radar are bright) and each
+   target's reflectivity, with a per-scan fluctuation (a smooth random field over the echoes plus a
+   Swerling draw per target) so shapes and sizes change from turn to turn;
+4. the antenna's two-way beam pattern smears echoes in azimuth (wider in metres with range) and the
+   pulse stretches them outward in range;
+5. sea clutter (strong near the ship, falling off with range, strongest upwind, shadowed too),
+   optional rain, multipath ghosts and sidelobes; correlated Rayleigh speckle; thermal noise;
+6. a log receiver and a display threshold to 8 bits, the blind zone and everything beyond the
+   maximum range set to 0, and the one ``polar_to_cartesian`` to the heading-up image.
+
+The radar sees the world from the ship's pose at the frame's stamp; the ship's motion during the
+2.5 s turn is ignored.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..radar.polar import polar_to_cartesian, range_mask
+from ..types import RadarSettings
+from .config import ClutterConfig, SensorConfig
+from .world import RainCells, Targets, WorldRaster
+
+DB_TO_LN = np.log(10.0) / 10.0
+SPECKLE_BANK = 3
+"""Pre-drawn speckle fields; each frame views one at a random azimuth shift (saves the draws)."""
+NO_ECHO_DB = -60.0
+COARSE = (4, 4)
+"""Azimuth and range steps of the coarse polar grid of the smooth fields (texture, clutter, rain)."""
+
+
+@dataclass
+class Footprints:
+    """Sample points covering each target's hull, so that big vessels fill several cells."""
+
+    x_m: np.ndarray
+    y_m: np.ndarray
+    target: np.ndarray
+    """Index of the target each point belongs to."""
+
+
+def footprints(targets: Targets, spacing_m: float) -> Footprints:
+    """Points on a rounded-hull outline filled at ``spacing_m`` (at least one per target)."""
+    xs, ys, ids = [], [], []
+    for k in range(len(targets)):
+        length, width = float(targets.length_m[k]), float(targets.width_m[k])
+        u = np.arange(-length / 2.0, length / 2.0 + 1e-9, spacing_m) if length > spacing_m else np.zeros(1)
+        v = np.arange(-width / 2.0, width / 2.0 + 1e-9, spacing_m) if width > spacing_m else np.zeros(1)
+        uu, vv = np.meshgrid(u, v)
+        keep = (2 * uu / max(length, 1e-6)) ** 4 + (2 * vv / max(width, 1e-6)) ** 2 <= 1.0 + 1e-9
+        if not keep.any():
+            keep[:] = False
+            keep.flat[len(keep.flat) // 2] = True
+        uu, vv = uu[keep], vv[keep]
+        c, s = np.cos(targets.heading_rad[k]), np.sin(targets.heading_rad[k])
+        xs.append(targets.x_m[k] + c * uu - s * vv)
+        ys.append(targets.y_m[k] + s * uu + c * vv)
+        ids.append(np.full(len(uu), k))
+    if not xs:
+        return Footprints(np.zeros(0), np.zeros(0), np.zeros(0, int))
+    return Footprints(np.concatenate(xs), np.concatenate(ys), np.concatenate(ids))
+
+
+def _circular_gaussian_rows(sigma: float) -> np.ndarray:
+    half = max(int(np.ceil(3.0 * sigma)), 1)
+    x = np.arange(-half, half + 1, dtype=np.float32)
+    return np.exp(-0.5 * (x / sigma) ** 2).astype(np.float32)
+
+
+class RadarSensor:
+    """Renders heading-up frames of a world; built once per simulation (caches maps and speckle)."""
+
+    def __init__(self, sensor: SensorConfig, clutter: ClutterConfig, antenna_height_m: float = 12.0,
+                 seed: int | np.random.SeedSequence = 0):
+        self.cfg, self.clutter = sensor, clutter
+        self.antenna_height_m = float(antenna_height_m)
+        self.n_az = sensor.n_azimuth
+        self.n_r = sensor.n_range or max(16, int(round(sensor.max_range_m / sensor.resolution_m)))
+        self.dr_m = sensor.max_range_m / self.n_r
+        self.range_m = ((np.arange(self.n_r) + 0.5) * self.dr_m).astype(np.float32)
+        self.bearing_rad = 2.0 * np.pi * np.arange(self.n_az) / self.n_az
+        self.settings = RadarSettings(resolution_m=sensor.resolution_m, max_range_m=sensor.max_range_m,
+                                      min_range_m=sensor.min_range_m, image_size_px=sensor.image_size_px,
+                                      rotation_rpm=sensor.rotation_rpm)
+        self.blind_bins = int(np.ceil(sensor.min_range_m / self.dr_m))
+        r_km = np.maximum(self.range_m, 1.0) / 1000.0
+        self.range_gain_db = (-10.0 * sensor.range_loss_exponent * np.log10(r_km)).astype(np.float32)
+        # two-way beam: the one-way -3 dB width becomes a Gaussian of sigma = width / sqrt(16 ln 2)
+        bins_per_rad = self.n_az / (2.0 * np.pi)
+        self.beam_sigma_bins = np.deg2rad(sensor.beam_width_deg) / np.sqrt(16.0 * np.log(2.0)) * bins_per_rad
+        self.beam_kernel = _circular_gaussian_rows(self.beam_sigma_bins) if self.beam_sigma_bins > 0.3 else None
+        self.pulse_bins = max(1, int(round(sensor.pulse_length_m / self.dr_m)))
+        sea = clutter.sea_clutter_db_calm + clutter.sea_state * clutter.sea_clutter_db_per_state
+        ratio = np.maximum(self.range_m, 200.0) / 200.0
+        self.sea_profile = (np.exp(sea * DB_TO_LN) * ratio ** (-clutter.sea_clutter_falloff)).astype(np.float32)
+        self.sea_profile[: self.blind_bins] = 0.0
+        self.cart_mask = range_mask(sensor.image_size_px, sensor.resolution_m, sensor.min_range_m,
+                                    sensor.max_range_m).astype(np.uint8)
+        self._seed = seed
+        self._speckle: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ speckle
+
+    def _speckle_bank(self) -> np.ndarray:
+        """(K, 2 n_az, n_r) mean-1 exponential fields, correlated over one resolution cell."""
+        if self._speckle is None:
+            rng = np.random.default_rng(self._seed)
+            shape = (SPECKLE_BANK, self.n_az, self.n_r)
+            re = rng.standard_normal(shape, dtype=np.float32)
+            im = rng.standard_normal(shape, dtype=np.float32)
+            bank = np.empty(shape, np.float32)
+            for k in range(SPECKLE_BANK):
+                # the coherent sum over a resolution cell: smear the complex field, take its power
+                fr, fi = self._smear(re[k], amplitude=True), self._smear(im[k], amplitude=True)
+                p = fr * fr + fi * fi
+                bank[k] = p / p.mean()
+            self._speckle = np.concatenate([bank, bank], axis=1)
+        return self._speckle
+
+    def _speckle_view(self, rng: np.random.Generator) -> np.ndarray:
+        bank = self._speckle_bank()
+        k, shift = int(rng.integers(SPECKLE_BANK)), int(rng.integers(self.n_az))
+        return bank[k, shift:shift + self.n_az]
+
+    # ------------------------------------------------------------------ smear
+
+    def _smear(self, power: np.ndarray, amplitude: bool = False) -> np.ndarray:
+        """Beam (circular in azimuth) and pulse (outward in range) smear; peak-normalised kernels."""
+        out = power
+        if self.beam_kernel is not None:
+            kern = np.sqrt(self.beam_kernel) if amplitude else self.beam_kernel
+            half = len(kern) // 2
+            padded = cv2.copyMakeBorder(out, half, half, 0, 0, cv2.BORDER_WRAP)
+            out = cv2.sepFilter2D(padded, cv2.CV_32F, np.ones(1, np.float32), kern,
+                                  borderType=cv2.BORDER_CONSTANT)[half:half + self.n_az]
+        if self.pulse_bins > 1:
+            out = cv2.boxFilter(out, cv2.CV_32F, (self.pulse_bins, 1), anchor=(self.pulse_bins - 1, 0),
+                                normalize=False, borderType=cv2.BORDER_CONSTANT)
+        return out
+
+    # ------------------------------------------------------------------ geometry
+
+    def _world_angles(self, yaw_rad: float) -> tuple[np.ndarray, np.ndarray]:
+        """cos, sin of the ENU direction of every bearing (bearings run clockwise from the bow)."""
+        phi = yaw_rad - self.bearing_rad
+        return np.cos(phi).astype(np.float32), np.sin(phi).astype(np.float32)
+
+    def _sample_raster(self, raster: WorldRaster, x_m: float, y_m: float, cos_phi: np.ndarray,
+                       sin_phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Heights (dm, float32, full polar grid) and texture (dB, coarse polar grid) along every bearing."""
+        c0, r0 = raster.to_cell(x_m, y_m)
+        r_cells = self.range_m / np.float32(raster.cell_m)
+        map_x = np.float32(c0) + cos_phi[:, None] * r_cells[None, :]
+        map_y = np.float32(r0) + sin_phi[:, None] * r_cells[None, :]
+        height = cv2.remap(raster.height_dm, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                           borderValue=0)
+        # the texture is smooth (tens of metres): sample it on a coarse grid
+        a, r = COARSE
+        cx, cy = map_x[::a, ::r], map_y[::a, ::r]
+        texture = cv2.remap(raster.texture, np.ascontiguousarray(cx), np.ascontiguousarray(cy), cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_CONSTANT, borderValue=128)
+        return height.astype(np.float32), texture.astype(np.float32) - np.float32(128.0)
+
+    def _splat_targets(self, pts: Footprints, targets: Targets, x_m: float, y_m: float, yaw_rad: float,
+                       echo_db: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Flat polar cells hit by targets, with the highest height (dm) and strongest echo (dB) per cell."""
+        if not len(pts.x_m):
+            return np.zeros(0, np.int64), np.zeros(0, np.float32), np.zeros(0, np.float32)
+        dx, dy = pts.x_m - x_m, pts.y_m - y_m
+        rb = np.floor(np.hypot(dx, dy) / self.dr_m).astype(np.int64)
+        ok = rb < self.n_r
+        bearing = (yaw_rad - np.arctan2(dy[ok], dx[ok])) % (2.0 * np.pi)
+        az = np.rint(bearing * (self.n_az / (2.0 * np.pi))).astype(np.int64) % self.n_az
+        flat = az * self.n_r + rb[ok]
+        k = pts.target[ok]
+        cells, inv = np.unique(flat, return_inverse=True)
+        height = np.zeros(len(cells), np.float32)
+        db = np.full(len(cells), NO_ECHO_DB, np.float32)
+        np.maximum.at(height, inv, (targets.height_m[k] * 10.0).astype(np.float32))
+        np.maximum.at(db, inv, echo_db[k].astype(np.float32))
+        return cells, height, db
+
+    # ------------------------------------------------------------------ render
+
+    def render_polar(self, pose: np.ndarray, raster: WorldRaster | None, targets: Targets, pts: Footprints,
+                     rng: np.random.Generator, rain: RainCells | None = None) -> np.ndarray:
+        """One turn as a uint8 polar image (n_azimuth, n_range) seen from pose (x, y, yaw)."""
+        cfg, clutter = self.cfg, self.clutter
+        x_m, y_m, yaw = float(pose[0]), float(pose[1]), float(pose[2])
+        cos_phi, sin_phi = self._world_angles(yaw)
+        shape = (self.n_az, self.n_r)
+        coarse_shape = (len(range(0, self.n_az, COARSE[0])), len(range(0, self.n_r, COARSE[1])))
+        if raster is not None:
+            h_land, texture = self._sample_raster(raster, x_m, y_m, cos_phi, sin_phi)
+        else:
+            h_land, texture = np.zeros(shape, np.float32), np.zeros(coarse_shape, np.float32)
+
+        # per-scan echo fluctuation of every target (Swerling: few scatterers fluctuate more)
+        dof = np.where(targets.length_m > 10.0, 2.0, 1.0) if len(targets) else np.zeros(0)
+        swerling = rng.gamma(dof, 1.0 / np.maximum(dof, 1.0)) if cfg.fluctuation > 0 else np.ones(len(targets))
+        echo_db = targets.reflectivity_db + 10.0 * np.log10(np.maximum(swerling, 1e-6))
+        cells, h_cells, db_cells = self._splat_targets(pts, targets, x_m, y_m, yaw, echo_db)
+
+        # shadowing: a cell is seen when its elevation angle reaches the highest one before it
+        inv_r = (np.float32(0.1) / self.range_m)[None, :]
+        ha_dm = np.float32(10.0 * self.antenna_height_m)
+        h_all = h_land.copy()
+        h_flat = h_all.reshape(-1)
+        h_flat[cells] = np.maximum(h_flat[cells], h_cells)
+        tan = h_all - ha_dm
+        tan *= inv_r
+        prev = np.empty_like(tan)
+        prev[:, 0] = -np.inf
+        np.maximum.accumulate(tan[:, :-1], axis=1, out=prev[:, 1:])
+        seen = tan >= prev
+        land = h_land > 0
+        sea_seen = seen & ~land
+        # targets are shadowed by the land only (not by themselves or other targets)
+        rows = np.unique(cells // self.n_r)
+        tgt_seen = np.zeros(len(cells), bool)
+        if len(rows):
+            t_land = (h_land[rows] - ha_dm) * inv_r
+            p_land = np.empty_like(t_land)
+            p_land[:, 0] = -np.inf
+            np.maximum.accumulate(t_land[:, :-1], axis=1, out=p_land[:, 1:])
+            row_of = np.searchsorted(rows, cells // self.n_r)
+            col = cells % self.n_r
+            tan_t = (h_cells - ha_dm) * inv_r[0, col]
+            tgt_seen = tan_t >= p_land[row_of, col]
+            sea_seen.reshape(-1)[cells] = False
+
+        # echo power: land texture, faces towards the radar, targets; fluctuating from turn to turn
+        db_coarse = texture + np.float32(cfg.land_reflectivity_db)
+        if cfg.fluctuation > 0:
+            fluct = self._fluctuation_field(rng, coarse_shape)
+            db_coarse += fluct
+        db = cv2.resize(db_coarse, (self.n_r, self.n_az), interpolation=cv2.INTER_LINEAR)
+        db += self.range_gain_db[None, :]
+        facing = np.empty_like(h_land)
+        facing[:, 0] = 0.0
+        np.subtract(h_land[:, 1:], h_land[:, :-1], out=facing[:, 1:])
+        facing *= np.float32(0.15 / self.dr_m)  # 1.5 x slope, heights in dm
+        facing += np.float32(0.15)
+        np.clip(facing, 0.1, 1.5, out=facing)
+        facing *= seen & land
+        signal = cv2.exp(db * np.float32(DB_TO_LN))
+        signal *= facing
+        if len(cells):
+            sig_flat, db_flat = signal.reshape(-1), db.reshape(-1)
+            col = cells % self.n_r
+            t_db = db_cells + self.range_gain_db[col]
+            if cfg.fluctuation > 0:
+                t_db += db_flat[cells] - np.float32(cfg.land_reflectivity_db) - self.range_gain_db[col]
+            t_sig = np.where(tgt_seen, np.exp(t_db * DB_TO_LN), 0.0).astype(np.float32)
+            sig_flat[cells] = np.maximum(sig_flat[cells], t_sig)
+        echo = self._smear(signal)
+
+        if clutter.multipath_db is not None:  # a second trip via the own ship: a ghost at twice the range
+            half = np.arange(self.n_r) // 2
+            ghost = echo[:, half] * np.float32(10.0 ** (-clutter.multipath_db / 10.0))
+            ghost[:, : 2 * self.blind_bins] = 0.0
+            echo += ghost
+        if clutter.sidelobe_db is not None:  # strong echoes leak through the sidelobes at every bearing
+            leak = echo.max(axis=0) * np.float32(10.0 ** (-clutter.sidelobe_db / 10.0))
+            echo += leak[None, :]
+
+        power = echo
+        if clutter.sea_state > 0:
+            sea = self._sea_clutter(rng, cos_phi, sin_phi, coarse_shape)
+            sea *= sea_seen
+            power += sea
+        if rain is not None and len(rain):
+            power += self._rain(rain, x_m, y_m, cos_phi, sin_phi, coarse_shape)
+        noise = np.float32(10.0 ** (cfg.noise_floor_db / 10.0))
+        if cfg.speckle:
+            power *= self._speckle_view(rng)
+            power += noise * self._speckle_view(rng)
+        else:
+            power += noise
+        level = cv2.log(power)  # natural log; the display maps dB over the threshold to 1..255
+        scale = np.float32(254.0 / cfg.display_range_db / DB_TO_LN)
+        level -= np.float32(cfg.display_threshold_db * DB_TO_LN)
+        level *= scale
+        level += np.float32(1.0)
+        polar = np.clip(level, 0.0, 255.0, out=level).astype(np.uint8)
+        polar[:, : self.blind_bins] = 0
+        return polar
+
+    def to_cartesian(self, polar: np.ndarray) -> np.ndarray:
+        """Polar uint8 turn -> heading-up Cartesian image, zero in the blind zone and beyond max range."""
+        cfg = self.cfg
+        cart = polar_to_cartesian(polar, cfg.resolution_m, cfg.image_size_px, cfg.max_range_m)
+        np.multiply(cart, self.cart_mask, out=cart)
+        return cart
+
+    def render(self, pose: np.ndarray, raster: WorldRaster | None, targets: Targets, rng: np.random.Generator,
+               pts: Footprints | None = None, rain: RainCells | None = None) -> np.ndarray:
+        """One heading-up Cartesian frame (uint8) seen from pose (x, y, yaw)."""
+        if pts is None:
+            pts = footprints(targets, self.footprint_spacing_m)
+        return self.to_cartesian(self.render_polar(pose, raster, targets, pts, rng, rain))
+
+    @property
+    def footprint_spacing_m(self) -> float:
+        return float(min(self.dr_m, 3.0) * 0.8)
+
+    # ------------------------------------------------------------------ clutter
+
+    def _fluctuation_field(self, rng: np.random.Generator, coarse_shape: tuple[int, int]) -> np.ndarray:
+        """Per-turn echo fluctuation in dB on the coarse polar grid, correlated over ~fluctuation_scale_m."""
+        step_r = max(1, int(round(self.cfg.fluctuation_scale_m / (self.dr_m * COARSE[1]))))
+        g = rng.standard_normal((coarse_shape[0], coarse_shape[1] // step_r + 2)).astype(np.float32)
+        g = cv2.resize(g, (coarse_shape[1], coarse_shape[0]), interpolation=cv2.INTER_LINEAR)
+        return g * np.float32(1.6 * self.cfg.fluctuation / DB_TO_LN)
+
+    def _sea_clutter(self, rng: np.random.Generator, cos_phi: np.ndarray, sin_phi: np.ndarray,
+                     coarse_shape: tuple[int, int]) -> np.ndarray:
+        """Mean sea clutter power per cell: range profile x wind direction x slow K-like texture."""
+        c = self.clutter
+        a, r = COARSE
+        up = np.deg2rad(c.upwind_deg)  # compass direction the wind comes from -> ENU unit vector
+        direction = 1.0 + 0.6 * (cos_phi[::a] * np.sin(up) + sin_phi[::a] * np.cos(up))
+        base = direction[:, None].astype(np.float32) * self.sea_profile[None, ::r]
+        if c.clutter_texture > 0:
+            g = rng.standard_normal(coarse_shape).astype(np.float32) * np.float32(c.clutter_texture)
+            base *= cv2.exp(g - np.float32(0.5 * c.clutter_texture ** 2))
+        return cv2.resize(base, (self.n_r, self.n_az), interpolation=cv2.INTER_LINEAR)
+
+    def _rain(self, rain: RainCells, x_m: float, y_m: float, cos_phi: np.ndarray, sin_phi: np.ndarray,
+              coarse_shape: tuple[int, int]) -> np.ndarray:
+        """Diffuse rain returns (not shadowed: rain fills the air above the islands too)."""
+        a, r = COARSE
+        rr = self.range_m[::r]
+        xs = x_m + cos_phi[::a, None] * rr[None, :]
+        ys = y_m + sin_phi[::a, None] * rr[None, :]
+        acc = np.zeros(coarse_shape, np.float32)
+        for (cx, cy), rad, p_db in zip(rain.center_m, rain.radius_m, rain.power_db):
+            d2 = (xs - cx) ** 2 + (ys - cy) ** 2
+            acc += (10.0 ** (p_db / 10.0) * np.exp(-0.5 * d2 / rad ** 2)).astype(np.float32)
+        return cv2.resize(acc, (self.n_r, self.n_az), interpolation=cv2.INTER_LINEAR)

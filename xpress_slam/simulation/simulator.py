@@ -1,0 +1,138 @@
+"""``simulate``: a scenario config and a seed -> an in-memory sequence rendered lazily.
+
+Every random stream comes from ``SeedSequence([session_salt, seed, ...])`` (the world from the
+world seed alone), and every frame from its own stream, so a frame's bytes depend only on the
+config, the seed and its index - not on which frames were rendered before.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import OrderedDict
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..geodesy import LocalFrame
+from ..types import GpsTrack, RadarFrame, RadarSettings, Trajectory
+from .config import SimulationConfig
+from .gps import simulate_gps
+from .route import RouteStats, ShipMotion, default_frame_count, route_stats, simulate_motion
+from .sensor import Footprints, RadarSensor, footprints
+from .world import Session, StaticWorld, Targets, WorldRaster, cached_raster, draw_session
+
+log = logging.getLogger(__name__)
+
+FRAME_CACHE = 4
+
+
+class SimulatedSequence:
+    """A simulated sequence: satisfies ``xpress_slam.types.Sequence``; frames are rendered on access."""
+
+    def __init__(self, config: SimulationConfig, seed: int, n_frames: int | None = None):
+        self.config = config
+        self.seed = int(seed)
+        self.name = config.name
+        root = np.random.SeedSequence([config.session_salt & 0xFFFFFFFF, self.seed & 0xFFFFFFFF, 7])
+        s_motion, s_session, s_gps, s_speckle, self._frame_root = root.spawn(5)
+        sensor = config.sensor
+        self.period_s = 60.0 / sensor.rotation_rpm
+        n = n_frames or config.n_frames or default_frame_count(config.route, self.period_s)
+        if n < 1:
+            raise ConfigError("a simulation needs at least one frame")
+        self.n_frames = int(n)
+        self.duration_s = (self.n_frames - 1) * self.period_s
+        period_ns = int(round(self.period_s * 1e9))
+        t0 = config.route.start_stamp_ns
+        self.stamps_ns = t0 + np.arange(self.n_frames, dtype=np.int64) * period_ns
+        self.motion: ShipMotion = simulate_motion(config.route, self.duration_s + 5.0,
+                                                  np.random.default_rng(s_motion))
+        poses = self.motion.pose_at((self.stamps_ns - t0) * 1e-9)
+        self.ground_truth = Trajectory(self.stamps_ns, poses[:, 0], poses[:, 1], poses[:, 2], frame="enu")
+        self.geodetic_origin = (config.world.origin_lat_deg, config.world.origin_lon_deg)
+        self.local_frame = LocalFrame(*self.geodetic_origin)
+        self.gps: GpsTrack
+        self.gps, self.gps_error_m = simulate_gps(config.gps, self.motion, t0, self.duration_s, self.local_frame,
+                                                  np.random.default_rng(s_gps))
+        # the world the radar can see from this route
+        r = sensor.max_range_m + 200.0
+        xy = self.motion.pose_at(np.linspace(0.0, self.duration_s, 400))[:, :2]
+        ex = config.world.extent_m
+        region = (max(float(xy[:, 0].min() - r), ex[0]), max(float(xy[:, 1].min() - r), ex[1]),
+                  min(float(xy[:, 0].max() + r), ex[2]), min(float(xy[:, 1].max() + r), ex[3]))
+        region = (float(np.floor(region[0] / 100.0) * 100.0), float(np.floor(region[1] / 100.0) * 100.0),
+                  float(np.ceil(region[2] / 100.0) * 100.0), float(np.ceil(region[3] / 100.0) * 100.0))
+        self.static_world: StaticWorld
+        self.raster: WorldRaster
+        self.static_world, self.raster = cached_raster(config.world.model_dump_json(), region)
+        self.session: Session = draw_session(config.world, config.clutter, self.static_world,
+                                             np.random.default_rng(s_session), region)
+        self.sensor = RadarSensor(sensor, config.clutter, config.route.antenna_height_m, s_speckle)
+        self.settings: RadarSettings = self.sensor.settings
+        self._fixed = Targets.concat([self.static_world.static_targets, self.session.anchored])
+        self._fixed_pts: Footprints = footprints(self._fixed, self.sensor.footprint_spacing_m)
+        self._cache: OrderedDict[int, np.ndarray] = OrderedDict()
+        self.stats: RouteStats = route_stats(self.ground_truth, self.motion.lap_length_m)
+        self.metadata: dict[str, Any] = {
+            "simulator": {
+                "scenario": config.name, "seed": self.seed, "n_frames": self.n_frames,
+                "route_length_m": round(self.stats.length_m, 1), "lap_length_m": round(self.motion.lap_length_m, 1),
+                "laps": round(self.stats.laps, 2), "revisits": self.stats.revisits,
+                "revisit_fraction": round(self.stats.revisit_fraction, 3), "world_seed": config.world.seed,
+                "n_anchored_vessels": len(self.session.anchored), "n_moving_vessels": len(self.session.moving),
+                "intra_scan_motion": "ignored (each turn is seen from the pose at its stamp)",
+            },
+            "simulation_config": config.model_dump(mode="json"),
+        }
+
+    def __len__(self) -> int:
+        return self.n_frames
+
+    def __repr__(self) -> str:
+        return f"SimulatedSequence(name={self.name!r}, seed={self.seed}, frames={self.n_frames})"
+
+    def _moving_at(self, index: int) -> Targets:
+        """Vessels under way at frame ``index``; their elliptical tracks may cross land: hide them there."""
+        moving = self.session.moving.at(index * self.period_s)
+        afloat = self.raster.height_at(moving.x_m, moving.y_m) <= 0
+        if afloat.all():
+            return moving
+        cols = ("x_m", "y_m", "length_m", "width_m", "heading_rad", "height_m", "reflectivity_db")
+        return Targets(**{c: getattr(moving, c)[afloat] for c in cols},
+                       kind=[k for k, a in zip(moving.kind, afloat) if a])
+
+    def targets_at(self, index: int) -> Targets:
+        """Every discrete target (static, anchored, moving) at frame ``index``."""
+        return Targets.concat([self._fixed, self._moving_at(index)])
+
+    def render(self, index: int) -> np.ndarray:
+        """The Cartesian image of frame ``index`` (uint8, heading-up)."""
+        if index in self._cache:
+            self._cache.move_to_end(index)
+            return self._cache[index]
+        rng = np.random.default_rng(np.random.SeedSequence(self._frame_root.entropy,
+                                                           spawn_key=self._frame_root.spawn_key + (index,)))
+        moving = self._moving_at(index)
+        targets = Targets.concat([self._fixed, moving])
+        move_pts = footprints(moving, self.sensor.footprint_spacing_m)
+        pts = Footprints(np.concatenate([self._fixed_pts.x_m, move_pts.x_m]),
+                         np.concatenate([self._fixed_pts.y_m, move_pts.y_m]),
+                         np.concatenate([self._fixed_pts.target, move_pts.target + len(self._fixed)]))
+        pose = self.ground_truth.params[index]
+        image = self.sensor.render(pose, self.raster, targets, rng, pts=pts, rain=self.session.rain)
+        self._cache[index] = image
+        while len(self._cache) > FRAME_CACHE:
+            self._cache.popitem(last=False)
+        return image
+
+    def __getitem__(self, index: int) -> RadarFrame:
+        if not -len(self) <= index < len(self):
+            raise IndexError(index)
+        index = index % len(self)
+        return RadarFrame(int(self.stamps_ns[index]), self.render(index), self.settings, index)
+
+
+def simulate(config: SimulationConfig, seed: int = 0, n_frames: int | None = None) -> SimulatedSequence:
+    """Simulate a scenario in memory; frames are rendered lazily (a few cached)."""
+    return SimulatedSequence(config, seed, n_frames)
