@@ -73,6 +73,12 @@ def top_k(scores: np.ndarray, k: int) -> np.ndarray:
     return part[order]
 
 
+def dot_rows(mat: np.ndarray, vec: np.ndarray) -> np.ndarray:
+    """mat @ vec without BLAS threads: einsum's single-threaded loop is several times faster than
+    a threaded BLAS matrix-vector product for one query on a busy machine (see benchmarks/)."""
+    return np.einsum("ij,j->i", mat, vec)
+
+
 def l2_normalize(v: np.ndarray, axis: int = -1) -> np.ndarray:
     """v / ||v|| along axis; zero vectors stay zero."""
     v = np.asarray(v, np.float32)
@@ -138,6 +144,6 @@ class VectorDatabase:
         vecs, ids = self.vectors[rows], self.ids[rows]
         if len(ids) == 0:
             return ids, np.zeros(0)
-        scores = vecs @ np.asarray(vec, np.float32).ravel()
+        scores = dot_rows(vecs, np.asarray(vec, np.float32).ravel())
         best = top_k(scores, k)
         return ids[best], scores[best].astype(float)

@@ -30,7 +30,7 @@ class XpressConfig(Section):
     """Azimuth rows of the polar transform of I_cart (V_ESS sums over them)."""
     cluster_count_tolerance: int = Field(10, ge=0)
     """p: candidates satisfy |l_F - l_Q| <= p. Ablation: 1 / 10 / 100 -> 10 is best."""
-    brute_force_max: int = Field(4096, ge=0)
+    brute_force_max: int = Field(16384, ge=0)
     """Candidate sets up to this size are scored by one matrix product, larger ones by the
     per-cluster-count KD-trees (same exact answer; whichever is faster)."""
     rebuild_fraction: float = Field(0.1, gt=0.0)

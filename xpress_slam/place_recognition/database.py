@@ -13,13 +13,13 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .base import top_k
+from .base import dot_rows, top_k
 
 
 class ClusterCountIndex:
     """Incremental (frame_id, cluster_count, unit vector) store with prefiltered top-k cosine queries."""
 
-    def __init__(self, tolerance: int = 10, brute_force_max: int = 4096, rebuild_fraction: float = 0.1,
+    def __init__(self, tolerance: int = 10, brute_force_max: int = 16384, rebuild_fraction: float = 0.1,
                  min_tail: int = 256):
         self.tolerance = int(tolerance)
         self.brute_force_max = int(brute_force_max)
@@ -124,7 +124,7 @@ class ClusterCountIndex:
                 kk = min(size, kk * 4)
             rows_all.append(idx)
         rows = np.concatenate(rows_all) if rows_all else np.zeros(0, np.int64)
-        return self._s_ids[rows], self._s_vecs[rows] @ q
+        return self._s_ids[rows], dot_rows(self._s_vecs[rows], q)
 
     def query(self, vector: np.ndarray, cluster_count: int, k: int = 1, max_id: int | None = None,
               tolerance: int | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -137,7 +137,7 @@ class ClusterCountIndex:
         lo, hi = self._slice(cluster_count, p)
         if hi - lo <= self.brute_force_max:
             ids = self._s_ids[lo:hi]
-            scores = self._s_vecs[lo:hi] @ q
+            scores = dot_rows(self._s_vecs[lo:hi], q)
             if max_id is not None:
                 ok = ids <= max_id
                 ids, scores = ids[ok], scores[ok]
@@ -149,6 +149,6 @@ class ClusterCountIndex:
             if max_id is not None:
                 ok &= self._ids[t] <= max_id
             ids = np.concatenate([ids, self._ids[t][ok]])
-            scores = np.concatenate([scores, self._vecs[t][ok] @ q])
+            scores = np.concatenate([scores, dot_rows(self._vecs[t][ok], q)])
         best = top_k(scores, k)
         return ids[best], scores[best].astype(float)

@@ -71,24 +71,22 @@ def cluster_ellipses(binary: np.ndarray, min_cluster_size_px: int = 1) -> np.nda
     if n_labels <= 1:
         return np.zeros((0, 5))
     pts = cv2.findNonZero(binary).reshape(-1, 2)  # (x, y) of the echo pixels only, not the whole image
-    x = pts[:, 0].astype(np.float64)
-    y = pts[:, 1].astype(np.float64)
-    lab = labels[pts[:, 1], pts[:, 0]]
+    lab = labels.ravel().take(pts[:, 1].astype(np.int64) * binary.shape[1] + pts[:, 0])
     count = np.bincount(lab, minlength=n_labels).astype(np.float64)
     keep = np.flatnonzero(count >= min_cluster_size_px)
     keep = keep[keep > 0]  # label 0 is the background
     if keep.size == 0:
         return np.zeros((0, 5))
+    x = pts[:, 0].astype(np.float64)
+    y = pts[:, 1].astype(np.float64)
+    # raw moments per cluster in one bincount pass each; float64 keeps the central moments exact
+    # to ~1e-9 px^2 for images of a few thousand pixels
     n = count[keep]
-    mean_x = np.bincount(lab, x, n_labels) / np.maximum(count, 1)
-    mean_y = np.bincount(lab, y, n_labels) / np.maximum(count, 1)
-    xc, yc = mean_x[keep], mean_y[keep]
-    # central second moments (coordinates taken about each cluster's centroid: no cancellation)
-    dx = x - mean_x[lab]
-    dy = y - mean_y[lab]
-    c11 = np.bincount(lab, dx * dx, n_labels)[keep] / n
-    c22 = np.bincount(lab, dy * dy, n_labels)[keep] / n
-    c12 = np.bincount(lab, dx * dy, n_labels)[keep] / n
+    xc = np.bincount(lab, x, n_labels)[keep] / n
+    yc = np.bincount(lab, y, n_labels)[keep] / n
+    c11 = np.maximum(np.bincount(lab, x * x, n_labels)[keep] / n - xc * xc, 0.0)
+    c22 = np.maximum(np.bincount(lab, y * y, n_labels)[keep] / n - yc * yc, 0.0)
+    c12 = np.bincount(lab, x * y, n_labels)[keep] / n - xc * yc
     half_trace = 0.5 * (c11 + c22)
     root = 0.5 * np.sqrt((c11 - c22) ** 2 + 4.0 * c12 ** 2)
     lam1 = half_trace + root

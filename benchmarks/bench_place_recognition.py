@@ -1,0 +1,134 @@
+"""Place-recognition speed: XPRESS retrieval vs database size, and descriptor extraction per frame.
+
+    .venv/bin/python benchmarks/bench_place_recognition.py [--frame PNG] [--sizes 1000,10000,100000]
+
+Retrieval uses synthetic descriptors (N = 100 unit vectors, cluster counts uniform in 0..300, p = 10):
+the time of one ``XpressRecognizer.query`` (k = 1) through the cluster-count index, with and without an
+id bound (the intra-session recent-window exclusion), by matrix product and through the KD-trees.
+Extraction runs on a synthetic 2048 x 2048 radar-like frame (islands, vessels, speckle) or the PNG given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import cv2
+import numpy as np
+
+from xpress_slam.place_recognition import PlaceRecognitionConfig, make_place_recognizer
+from xpress_slam.place_recognition.database import ClusterCountIndex
+from xpress_slam.place_recognition.xpress import (binarize, cluster_ellipses, draw_ellipses, range_histogram,
+                                                  xpress_descriptor)
+from xpress_slam.types import RadarFrame, RadarSettings
+
+
+def machine() -> str:
+    cpu = platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            cpu = next((l.split(":", 1)[1].strip() for l in fh if l.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return (f"{platform.platform()} | {cpu} | {os.cpu_count()} cores | python {platform.python_version()} | "
+            f"numpy {np.__version__} | opencv {cv2.__version__} ({cv2.getNumThreads()} threads)")
+
+
+def synthetic_frame(size: int = 2048, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    img = np.zeros((size, size), np.uint8)
+    c = size // 2
+    for _ in range(25):  # islands: large irregular blobs
+        pts = rng.normal(0, 1, (12, 2)) * rng.uniform(10, 60) + rng.integers(150, size - 150, 2)
+        cv2.fillPoly(img, [cv2.convexHull(pts.astype(np.int32))], int(rng.integers(160, 255)))
+    for _ in range(200):  # vessels
+        x, y = rng.integers(50, size - 50, 2)
+        cv2.ellipse(img, (int(x), int(y)), (int(rng.integers(2, 8)), int(rng.integers(1, 4))),
+                    float(rng.uniform(0, 180)), 0, 360, int(rng.integers(140, 255)), -1)
+    speckle = rng.random((size, size)) < 0.003
+    img[speckle] = rng.integers(100, 255, int(speckle.sum()))
+    yy, xx = np.ogrid[:size, :size]
+    img[(xx - c) ** 2 + (yy - c) ** 2 > (size // 2) ** 2] = 0
+    return img
+
+
+def bench(fn, repeat: int) -> float:
+    fn()
+    t0 = time.perf_counter()
+    for _ in range(repeat):
+        fn()
+    return (time.perf_counter() - t0) / repeat * 1e3
+
+
+def retrieval(sizes: list[int], n_queries: int = 500) -> None:
+    print("\nXPRESS retrieval (ms per query, k = 1, N = 100, p = 10, cluster counts uniform in 0..300)")
+    print(f"{'database':>10} {'candidates':>10} {'auto':>8} {'auto+max_id':>12} {'brute':>8} {'kd-tree':>8}")
+    rng = np.random.default_rng(0)
+    for n in sizes:
+        vecs = rng.random((n, 100)).astype(np.float32) ** 4  # sparse-ish, positive like V_ESS
+        vecs /= np.linalg.norm(vecs, axis=1, keepdims=True)
+        counts = rng.integers(0, 301, n)
+        qs = rng.random((n_queries, 100)).astype(np.float32) ** 4
+        qs /= np.linalg.norm(qs, axis=1, keepdims=True)
+        qc = rng.integers(0, 301, n_queries)
+        times = {}
+        for label, bfm in (("auto", PlaceRecognitionConfig().xpress.brute_force_max), ("brute", 10 ** 9), ("kd", 0)):
+            idx = ClusterCountIndex(10, brute_force_max=bfm)
+            for i in range(n):
+                idx.add(i, int(counts[i]), vecs[i])
+            idx.rebuild()
+            for j in range(min(20, n_queries)):  # warm-up: builds the lazy KD-trees
+                idx.query(qs[j], int(qc[j]), 1)
+            t0 = time.perf_counter()
+            for j in range(n_queries):
+                idx.query(qs[j], int(qc[j]), 1)
+            times[label] = (time.perf_counter() - t0) / n_queries * 1e3
+            if label == "auto":
+                t0 = time.perf_counter()
+                for j in range(n_queries):
+                    idx.query(qs[j], int(qc[j]), 1, max_id=n - 50)
+                times["auto+max_id"] = (time.perf_counter() - t0) / n_queries * 1e3
+        cand = np.mean([np.sum(np.abs(counts - c) <= 10) for c in qc[:50]])
+        print(f"{n:>10} {cand:>10.0f} {times['auto']:>8.3f} {times['auto+max_id']:>12.3f} "
+              f"{times['brute']:>8.3f} {times['kd']:>8.3f}")
+
+
+def extraction(image: np.ndarray, repeat: int = 20) -> None:
+    cfg = PlaceRecognitionConfig()
+    x = cfg.xpress
+    settings = RadarSettings(image_size_px=image.shape[0])
+    blind = settings.min_range_m / settings.resolution_m
+    d = xpress_descriptor(image, x, blind)
+    print(f"\nDescriptor extraction on a {image.shape[0]} x {image.shape[1]} frame "
+          f"({d.cluster_count} clusters, {int((image >= x.binary_threshold).sum())} echo pixels), ms per frame")
+    binary = binarize(image, x.binary_threshold, blind)
+    ell = cluster_ellipses(binary, x.min_cluster_size_px)
+    shaped = draw_ellipses(ell, image.shape[0], x.ellipse_thickness_px)
+    print(f"  XPRESS total             {bench(lambda: xpress_descriptor(image, x, blind), repeat):8.2f}")
+    print(f"    binarise + blind zone  {bench(lambda: binarize(image, x.binary_threshold, blind), repeat):8.2f}")
+    print(f"    CCL + moments          {bench(lambda: cluster_ellipses(binary, x.min_cluster_size_px), repeat):8.2f}")
+    print(f"    draw ellipses          {bench(lambda: draw_ellipses(ell, image.shape[0], 1), repeat):8.2f}")
+    print(f"    polar + V_ESS          {bench(lambda: range_histogram(shaped, x.descriptor_size, x.n_azimuth), repeat):8.2f}")
+    frame = RadarFrame(0, image, settings)
+    for m in ("ringkey", "scancontext", "referee", "radvlad", "fft-radvlad"):
+        pr = make_place_recognizer(m, cfg)
+        print(f"  {m:<24} {bench(lambda: pr.describe(frame), max(3, repeat // 4)):8.2f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frame", help="a radar PNG to time the extraction on (default: synthetic)")
+    ap.add_argument("--sizes", default="1000,10000,100000")
+    args = ap.parse_args()
+    print(machine())
+    image = cv2.imread(args.frame, cv2.IMREAD_GRAYSCALE) if args.frame else synthetic_frame()
+    if image is None:
+        raise SystemExit(f"cannot read {args.frame}")
+    extraction(image)
+    retrieval([int(s) for s in args.sizes.split(",")])
+
+
+if __name__ == "__main__":
+    main()
