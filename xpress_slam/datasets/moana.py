@@ -194,8 +194,11 @@ class MoanaSequence(ImageFolderSequence):
         n = limit_frames(config, len(files))
         files, stamps = files[:n], stamps[:n]
         metadata = {k: v for k, v in meta.items() if k != "radar"}
+        source = META_FILE if radar_meta else f"{kind} defaults"
+        if apply_overrides(RadarSettings(), config) != RadarSettings():
+            source = f"config over {source}"
         metadata.update({"frame_order": order_source, "listed_without_image": n_missing, "sequence_type": kind,
-                         "settings_source": META_FILE if radar_meta else f"{kind} defaults"})
+                         "settings_source": source})
         super().__init__(root.name, files, stamps, settings, gps=gps, ground_truth=truth,
                          geodetic_origin=tuple(origin) if origin else None, metadata=metadata,
                          rotate_deg=rotate_deg, flip_lr=flip_lr)
