@@ -48,7 +48,7 @@ def target_positions(size: int) -> dict[str, tuple[int, int]]:
 
 
 def frame_index_of(image: np.ndarray) -> int:
-    """The index a helper encoded in the top-left corner block of a heading-up image."""
+    """The index (modulo 240) a helper encoded in the top-left corner block of a heading-up image."""
     return int(np.median(image[:CORNER_PX, :CORNER_PX])) - 10
 
 
@@ -59,7 +59,7 @@ def radar_image(size: int, index: int) -> np.ndarray:
     for key, value in (("bow", BOW_VALUE), ("starboard", STARBOARD_VALUE)):
         r, c = pos[key]
         img[r - 2:r + 3, c - 2:c + 3] = value
-    img[:CORNER_PX, :CORNER_PX] = 10 + index
+    img[:CORNER_PX, :CORNER_PX] = 10 + index % 240
     return img
 
 
@@ -196,8 +196,9 @@ def _bag_messages(typestore, ros1: bool, n: int, size: int, compressed: bool):
 
 def write_rosbag(path: Path, version: int = 1, n: int = 4, size: int = 128, compressed: bool = False,
                  gps: bool = True, radar_topic: str = "/radar/image", gps_topic: str = "/gps/fix",
-                 record_delay_ns: int = 50_000_000, resolution_m: float | None = 2.0) -> Layout:
-    """A ROS1 .bag (version 1) or ROS2 sqlite3 bag folder (version 2) written with rosbags.
+                 record_delay_ns: int = 50_000_000, resolution_m: float | None = 2.0,
+                 storage: str = "sqlite3") -> Layout:
+    """A ROS1 .bag (version 1) or ROS2 bag folder (version 2, ``storage`` sqlite3 or mcap) written with rosbags.
 
     Messages are recorded ``record_delay_ns`` after their header stamp. With ``resolution_m`` a
     radar.yaml is written beside the bag.
@@ -213,10 +214,11 @@ def write_rosbag(path: Path, version: int = 1, n: int = 4, size: int = 128, comp
         serialize = typestore.serialize_ros1
         writer = Writer(path)
     else:
-        from rosbags.rosbag2 import Writer
+        from rosbags.rosbag2 import StoragePlugin, Writer
         typestore = get_typestore(Stores.ROS2_HUMBLE)
         serialize = typestore.serialize_cdr
-        writer = Writer(path, version=8)
+        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+        writer = Writer(path, version=8, storage_plugin=plugin)
     stamps, images, radar, fixes, g = _bag_messages(typestore, version == 1, n, size, compressed)
     with writer:
         rc = writer.add_connection(radar_topic, msgtype, typestore=typestore)

@@ -33,6 +33,14 @@ def test_bag_frames_gps_and_orientation(tmp_path, version, compressed):
     assert seq.gps.covariance[0, 0, 0] == 4.0
 
 
+def test_ros2_mcap_storage(tmp_path):
+    lay = write_rosbag(tmp_path / "m", version=2, compressed=True, storage="mcap")
+    assert any(p.suffix == ".mcap" for p in lay.path.iterdir())
+    seq = open_sequence(tmp_path)
+    np.testing.assert_array_equal(seq.stamps_ns, lay.stamps_ns)
+    assert frame_index_of(seq[3].image) == 3 and len(seq.gps) == len(lay.gps_stamps_ns)
+
+
 def test_bag_time_instead_of_header_and_max_frames(tmp_path):
     lay = write_rosbag(tmp_path / "r.bag", record_delay_ns=50_000_000)
     seq = open_sequence(lay.path, DatasetConfig(stamp_source="bag", max_frames=3))
