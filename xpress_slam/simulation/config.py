@@ -52,7 +52,7 @@ class CanalSpec(Section):
     width_m: float = Field(220.0, gt=20)
     meander_amplitude_m: float = Field(250.0, ge=0)
     meander_wavelength_m: float = Field(3500.0, gt=0)
-    bank_height_m: float = Field(15.0, gt=0)
+    bank_height_m: float = Field(6.0, gt=0)
     structure_spacing_m: float = Field(160.0, gt=10, description="Spacing of repeated quay structures.")
 
 
@@ -109,14 +109,15 @@ class SensorConfig(Section):
     n_range: int | None = Field(None, ge=16, description="Range bins; None: max_range / resolution.")
     beam_width_deg: float = Field(1.5, ge=0, description="Horizontal -3 dB beam width (azimuth smear).")
     pulse_length_m: float = Field(22.0, ge=0, description="c * tau / 2: echoes stretch this far in range.")
-    land_reflectivity_db: float = Field(12.0, description="Backscatter of land faces over the noise floor.")
+    land_reflectivity_db: float = Field(
+        10.0, description="Backscatter per polar cell of land facing the radar, dB over the noise at 1 km.")
     fluctuation: float = Field(0.6, ge=0, description="Std (natural log) of the per-scan echo fluctuation.")
     fluctuation_scale_m: float = Field(40.0, gt=0, description="Correlation length of the fluctuation.")
     speckle: bool = Field(True, description="Exponential (Rayleigh power) speckle on every cell.")
     noise_floor_db: float = Field(0.0, description="Thermal noise power (the dB reference).")
     display_threshold_db: float = Field(9.0, description="Power above the noise floor that shows as 1.")
-    display_range_db: float = Field(30.0, gt=0, description="dB from the threshold to full brightness.")
-    range_loss_exponent: float = Field(2.0, ge=0, description="Echo power ~ (r / 1 km)^-n after the STC.")
+    display_range_db: float = Field(25.0, gt=0, description="dB from the threshold to full brightness.")
+    range_loss_exponent: float = Field(1.0, ge=0, description="Echo power ~ (r / 1 km)^-n after the STC.")
 
     @model_validator(mode="after")
     def _check_ranges(self) -> "SensorConfig":
@@ -135,7 +136,7 @@ class ClutterConfig(Section):
     upwind_deg: float = Field(45.0, description="Compass direction the wind comes from (clutter strongest).")
     clutter_texture: float = Field(1.0, ge=0, description="Std (log) of the slow clutter texture (K-like).")
     rain_cells: int = Field(0, ge=0, description="Rain cells drawn per session near the route.")
-    rain_db: float = Field(12.0)
+    rain_db: float = Field(9.0, description="Peak rain return over the noise floor.")
     rain_radius_m: tuple[float, float] = Field((400.0, 1200.0))
     multipath_db: float | None = Field(None, description="Ghosts at twice the range, this many dB down.")
     sidelobe_db: float | None = Field(None, description="Strong echoes leak into all bearings, dB down.")

@@ -56,8 +56,8 @@ def lap_length_m(cfg: RouteConfig) -> float:
 
 
 def default_frame_count(cfg: RouteConfig, period_s: float) -> int:
-    """Frames for sailing all laps once at the mean speed."""
-    return int(cfg.repeat * lap_length_m(cfg) / (cfg.speed_mps * period_s)) + 1
+    """Frames for sailing all laps at the mean speed, and 3 % more so that the route closes."""
+    return int(1.03 * cfg.repeat * lap_length_m(cfg) / (cfg.speed_mps * period_s)) + 1
 
 
 @dataclass

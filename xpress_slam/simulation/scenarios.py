@@ -17,6 +17,7 @@ from ..config import _deep_merge
 from ..errors import ConfigError
 from .config import (AnchorageSpec, CanalSpec, ClutterConfig, GpsConfig, IslandSpec, PierSpec, RouteConfig,
                      SensorConfig, SimulationConfig, WorldConfig)
+from .route import default_frame_count, route_stats, simulate_motion
 from .world import canal_centerline
 
 ARCHIPELAGO = WorldConfig(
@@ -112,11 +113,11 @@ SCENARIOS: dict[str, SimulationConfig] = {
         "complex_island", "A long route with many loops through an island cluster, mixed clutter "
                           "(MOANA Complex Island).",
         RouteConfig(waypoints_m=COMPLEX_LAP, repeat=2, speed_mps=7.5, corner_radius_m=200.0),
-        salt=3, clutter=ClutterConfig(sea_state=3.0, rain_cells=1)),
+        salt=3, n_frames=1100, clutter=ClutterConfig(sea_state=3.0, rain_cells=1)),
     "island_expedition": _island(
         "island_expedition", "One long route through the places of the three island routes, anchored vessels "
                              "re-drawn (MOANA Island Expedition, inter-session).",
-        RouteConfig(waypoints_m=EXPEDITION, repeat=1, speed_mps=8.0, corner_radius_m=250.0,
+        RouteConfig(waypoints_m=EXPEDITION, repeat=1, speed_mps=7.5, corner_radius_m=250.0,
                     start_stamp_ns=1_693_548_000_000_000_000),
         salt=4, clutter=ClutterConfig(sea_state=2.0)),
     "canal": SimulationConfig(
@@ -129,7 +130,7 @@ SCENARIOS: dict[str, SimulationConfig] = {
                           corner_radius_m=40.0, cross_track_sigma_m=8.0, yaw_jitter_deg=1.0,
                           start_stamp_ns=1_635_000_000_000_000_000),
         sensor=SensorConfig(resolution_m=0.8125, max_range_m=832.0, min_range_m=20.0, pulse_length_m=8.0),
-        clutter=ClutterConfig(sea_state=1.0, multipath_db=10.0, sidelobe_db=30.0),
+        clutter=ClutterConfig(sea_state=1.0, multipath_db=10.0, sidelobe_db=40.0),
         gps=GpsConfig(white_sigma_m=1.2, walk_sigma_m=2.5, dropouts_per_hour=3.0)),
     "demo": _island(
         "demo", "Short looped route by the single island for the demo (full 2048 px frames).",
@@ -165,3 +166,26 @@ def get_scenario(name_or_config: str | SimulationConfig, overrides: dict[str, An
     except ValidationError as err:
         parts = [f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in err.errors()]
         raise ConfigError(f"invalid simulation overrides: {'; '.join(parts)}") from None
+
+
+def scenario_summary(cfg: SimulationConfig, seed: int = 0) -> dict[str, Any]:
+    """Frames, route length, laps and revisits of a scenario, from its motion alone (no rendering)."""
+    from ..types import Trajectory
+
+    period_s = 60.0 / cfg.sensor.rotation_rpm
+    n = cfg.n_frames or default_frame_count(cfg.route, period_s)
+    root = np.random.SeedSequence([cfg.session_salt & 0xFFFFFFFF, seed & 0xFFFFFFFF, 7])
+    motion = simulate_motion(cfg.route, (n - 1) * period_s + 5.0, np.random.default_rng(root.spawn(1)[0]))
+    t = np.arange(n) * period_s
+    pose = motion.pose_at(t)
+    traj = Trajectory(np.rint(t * 1e9).astype(np.int64), pose[:, 0], pose[:, 1], pose[:, 2])
+    st = route_stats(traj, motion.lap_length_m)
+    s = cfg.sensor
+    return {"name": cfg.name, "frames": n, "image": f"{s.image_size_px} px @ {s.resolution_m:g} m",
+            "route_km": st.length_m / 1000.0, "laps": st.laps, "revisits": st.revisits,
+            "revisit_fraction": st.revisit_fraction, "duration_s": (n - 1) * period_s,
+            "description": cfg.description}
+
+
+def scenario_rows(scenarios: dict[str, SimulationConfig] | None = None) -> list[dict[str, Any]]:
+    return [scenario_summary(cfg) for cfg in (scenarios or SCENARIOS).values()]

@@ -95,6 +95,7 @@ class RadarSensor:
                                       min_range_m=sensor.min_range_m, image_size_px=sensor.image_size_px,
                                       rotation_rpm=sensor.rotation_rpm)
         self.blind_bins = int(np.ceil(sensor.min_range_m / self.dr_m))
+        self.look_down = (self.antenna_height_m / self.range_m).astype(np.float32)
         r_km = np.maximum(self.range_m, 1.0) / 1000.0
         self.range_gain_db = (-10.0 * sensor.range_loss_exponent * np.log10(r_km)).astype(np.float32)
         # two-way beam: the one-way -3 dB width becomes a Gaussian of sigma = width / sqrt(16 ln 2)
@@ -143,12 +144,14 @@ class RadarSensor:
             kern = np.sqrt(self.beam_kernel) if amplitude else self.beam_kernel
             half = len(kern) // 2
             padded = cv2.copyMakeBorder(out, half, half, 0, 0, cv2.BORDER_WRAP)
-            out = cv2.sepFilter2D(padded, cv2.CV_32F, np.ones(1, np.float32), kern,
-                                  borderType=cv2.BORDER_CONSTANT)[half:half + self.n_az]
+            out = cv2.filter2D(padded, cv2.CV_32F, kern.reshape(-1, 1), borderType=cv2.BORDER_CONSTANT)
+            out = out[half:half + self.n_az]
         if self.pulse_bins > 1:
-            out = cv2.boxFilter(out, cv2.CV_32F, (self.pulse_bins, 1), anchor=(self.pulse_bins - 1, 0),
-                                normalize=False, borderType=cv2.BORDER_CONSTANT)
-        return out
+            box = np.ones((1, self.pulse_bins), np.float32)
+            if amplitude:
+                box /= np.float32(np.sqrt(self.pulse_bins))
+            out = cv2.filter2D(out, cv2.CV_32F, box, anchor=(self.pulse_bins - 1, 0), borderType=cv2.BORDER_CONSTANT)
+        return np.ascontiguousarray(out)
 
     # ------------------------------------------------------------------ geometry
 
@@ -219,13 +222,17 @@ class RadarSensor:
         h_all = h_land.copy()
         h_flat = h_all.reshape(-1)
         h_flat[cells] = np.maximum(h_flat[cells], h_cells)
-        tan = h_all - ha_dm
-        tan *= inv_r
-        prev = np.empty_like(tan)
-        prev[:, 0] = -np.inf
-        np.maximum.accumulate(tan[:, :-1], axis=1, out=prev[:, 1:])
-        seen = tan >= prev
         land = h_land > 0
+        # bearings over open water see everything (the sea's elevation angle only grows with range)
+        busy = np.flatnonzero(h_all.max(axis=1) > 0)
+        seen = np.ones(shape, bool)
+        if len(busy):
+            tan = h_all[busy] - ha_dm
+            tan *= inv_r
+            prev = np.empty_like(tan)
+            prev[:, 0] = -np.inf
+            np.maximum.accumulate(tan[:, :-1], axis=1, out=prev[:, 1:])
+            seen[busy] = tan >= prev
         sea_seen = seen & ~land
         # targets are shadowed by the land only (not by themselves or other targets)
         rows = np.unique(cells // self.n_r)
@@ -251,9 +258,10 @@ class RadarSensor:
         facing = np.empty_like(h_land)
         facing[:, 0] = 0.0
         np.subtract(h_land[:, 1:], h_land[:, :-1], out=facing[:, 1:])
-        facing *= np.float32(0.15 / self.dr_m)  # 1.5 x slope, heights in dm
-        facing += np.float32(0.15)
-        np.clip(facing, 0.1, 1.5, out=facing)
+        # backscatter ~ sin(grazing angle): the local slope plus the look-down angle (flat land is dim)
+        facing *= np.float32(0.1 / self.dr_m)  # heights in dm
+        facing += self.look_down[None, :]
+        np.clip(facing, 0.02, 1.0, out=facing)
         facing *= seen & land
         signal = cv2.exp(db * np.float32(DB_TO_LN))
         signal *= facing
@@ -290,11 +298,11 @@ class RadarSensor:
         else:
             power += noise
         level = cv2.log(power)  # natural log; the display maps dB over the threshold to 1..255
-        scale = np.float32(254.0 / cfg.display_range_db / DB_TO_LN)
-        level -= np.float32(cfg.display_threshold_db * DB_TO_LN)
-        level *= scale
-        level += np.float32(1.0)
-        polar = np.clip(level, 0.0, 255.0, out=level).astype(np.uint8)
+        scale = 254.0 / cfg.display_range_db / DB_TO_LN
+        level = cv2.threshold(level, cfg.display_threshold_db * DB_TO_LN, 0.0, cv2.THRESH_TOZERO)[1]
+        # below the threshold -> 0; at it -> 1; display_range_db above it -> 255 (saturating)
+        polar = cv2.convertScaleAbs(level, alpha=scale, beta=1.0 - scale * cfg.display_threshold_db * DB_TO_LN)
+        polar[level <= 0] = 0
         polar[:, : self.blind_bins] = 0
         return polar
 

@@ -225,7 +225,7 @@ def _canal_world(spec: CanalSpec, rng: np.random.Generator) -> tuple[list[LandPo
     half = spec.width_m / 2.0
     for side in (+1.0, -1.0):
         shore = _offset_curve(center, side * half)
-        back = _offset_curve(center, side * (half + 2500.0))
+        back = _offset_curve(center, side * (half + 1000.0))
         land.append(LandPolygon(np.concatenate([shore, back[::-1]]), spec.bank_height_m, 60.0, 0.0, "bank"))
     targets = []
     tangent = np.gradient(center, axis=0)
@@ -254,7 +254,7 @@ def _canal_world(spec: CanalSpec, rng: np.random.Generator) -> tuple[list[LandPo
     return land, _targets_from_rows(targets)
 
 
-VESSEL_DB_AT_100M = 18.0
+VESSEL_DB_AT_100M = 14.0
 """Echo of a 100 m steel hull per cell, dB over the noise floor at 1 km; grows with the hull's size."""
 
 

@@ -1,0 +1,77 @@
+"""Preview of a simulated sequence: the world map with the route beside a few radar frames.
+
+A person should see at a glance that the frames look like a ship's X-band radar: islands as bright
+faces with shadows behind them, anchored vessels as blobs, sea clutter near the centre, nothing in
+the blind zone.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence as Seq
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon
+
+from ..simulation.simulator import SimulatedSequence
+
+
+def _frame_picks(n: int, k: int) -> list[int]:
+    return sorted({int(round(v)) for v in np.linspace(0, n - 1, k + 2)[1:-1]}) if n > k else list(range(n))
+
+
+def plot_simulation_preview(path: str | Path, sim: SimulatedSequence, frames: Seq[int] | None = None,
+                            dpi: int = 110) -> Path:
+    """Write a PNG: world map and route (left), four frames heading-up (right)."""
+    frames = list(frames) if frames is not None else _frame_picks(len(sim), 4)
+    fig = Figure(figsize=(17, 8.4))
+    grid = fig.add_gridspec(2, 3, width_ratios=[2.0, 1.0, 1.0], wspace=0.06, hspace=0.1)
+    ax = fig.add_subplot(grid[:, 0])
+    gt = sim.ground_truth
+    r = sim.settings.max_range_m
+    x0, x1 = gt.x.min() - r, gt.x.max() + r
+    y0, y1 = gt.y.min() - r, gt.y.max() + r
+    for poly in sim.static_world.land:
+        face = "0.35" if poly.kind in ("island", "coast", "bank") else "0.1"
+        ax.add_patch(Polygon(poly.outline_m, closed=True, facecolor=face, edgecolor="0.2", lw=0.5))
+    targets = sim.targets_at(frames[0] if frames else 0)
+    kinds = np.array(targets.kind)
+    styles = {"anchored": ("tab:orange", 9, "anchored vessels (this session)"), "buoy": ("tab:green", 10, "buoys"),
+              "moving": ("tab:purple", 14, "vessels under way"), "moored": ("tab:brown", 6, "moored boats"),
+              "post": ("tab:olive", 3, "posts")}
+    for kind, (color, size, label) in styles.items():
+        sel = kinds == kind
+        if sel.any():
+            ax.scatter(targets.x_m[sel], targets.y_m[sel], s=size, c=color, label=label, zorder=3)
+    for (cx, cy), rad in zip(sim.session.rain.center_m, sim.session.rain.radius_m):
+        ax.add_patch(Polygon(np.stack([cx + rad * np.cos(np.linspace(0, 2 * np.pi, 60)),
+                                       cy + rad * np.sin(np.linspace(0, 2 * np.pi, 60))], 1), closed=True,
+                             facecolor="tab:blue", alpha=0.12, edgecolor="none"))
+    ax.plot(gt.x, gt.y, "-", color="tab:red", lw=1.2, label="own ship (truth)")
+    ax.plot(gt.x[0], gt.y[0], "o", color="tab:red", ms=6)
+    for k, i in enumerate(frames):
+        ax.annotate(str(k + 1), (gt.x[i], gt.y[i]), color="white", fontsize=9, ha="center", va="center",
+                    bbox=dict(boxstyle="circle,pad=0.2", fc="tab:red", ec="none"), zorder=5)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_facecolor("#dfe9f3")
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    st = sim.stats
+    ax.set_title(f"{sim.name} (seed {sim.seed}): {len(sim)} frames, {st.length_m / 1000:.1f} km, "
+                 f"{st.laps:.1f} laps, {st.revisits} revisit stretch(es)", fontsize=10)
+    ax.legend(loc="lower left", fontsize=8, framealpha=0.8)
+    spots = [(0, 1), (0, 2), (1, 1), (1, 2)]
+    for k, i in enumerate(frames[:4]):
+        fa = fig.add_subplot(grid[spots[k]])
+        fa.imshow(sim[i].image, cmap="gray", vmin=0, vmax=255, interpolation="antialiased")
+        fa.set_title(f"{k + 1}: frame {i} (bow up, starboard right)", fontsize=8)
+        fa.set_xticks([])
+        fa.set_yticks([])
+    path = Path(path)
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=dpi, bbox_inches="tight")
+    return path
