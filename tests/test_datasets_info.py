@@ -59,7 +59,7 @@ def test_gps_gaps_and_coverage():
 def test_cli_info_on_each_layout(layouts, capsys):
     for name, path in layouts.items():
         assert main(["info", str(path)]) == 0
-        out = capsys.readouterr().out
+        out = " ".join(capsys.readouterr().out.split())  # rich wraps long lines
         assert name in out and "GPS coverage" in out and "100.0 % of frames" in out
 
 
@@ -67,10 +67,10 @@ def test_cli_info_check_counts_unreadable_frames(tmp_path, capsys):
     lay = write_moana(tmp_path / "s")
     (lay.path / "sensor_data" / "X_band_radar" / f"{lay.stamps_ns[3]}.png").write_bytes(b"")
     assert main(["info", str(lay.path), "--check", "--format", "moana"]) == 0
-    out = capsys.readouterr().out
+    out = " ".join(capsys.readouterr().out.split())
     assert "unreadable frames" in out and "unreadable frame 3" in out
 
 
 def test_cli_info_bad_input_is_one_line_and_exit_1(tmp_path, capsys):
     assert main(["info", str(tmp_path / "nope")]) == 1
-    assert "does not exist" in capsys.readouterr().err
+    assert "does not exist" in " ".join(capsys.readouterr().err.split())

@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         app(args=argv, prog_name="xpress-slam")
     except XpressSlamError as exc:
-        err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
+        err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
         return 1
     except SystemExit as exc:
         return int(exc.code or 0) if not isinstance(exc.code, str) else 1
