@@ -24,6 +24,23 @@ def test_each_layout_is_detected(layouts):
         assert guess_format(path) == name
 
 
+def test_every_reader_satisfies_the_sequence_protocol(layouts):
+    from xpress_slam.types import RadarFrame, Sequence
+
+    for name, path in layouts.items():
+        seq = open_sequence(path)
+        assert isinstance(seq, Sequence), name
+        assert isinstance(seq[0], RadarFrame) and seq[0].image.dtype == np.uint8
+        assert seq[-1].stamp_ns == seq.stamps_ns[-1]
+        with pytest.raises(IndexError):
+            seq[len(seq)]
+
+
+def test_pointing_inside_a_sequence_suggests_its_folder(layouts):
+    with pytest.raises(DataError, match="did you mean .*island01"):
+        guess_format(layouts["moana"] / "sensor_data" / "X_band_radar")
+
+
 def test_forcing_a_format(layouts, tmp_path):
     with pytest.raises(DataError, match="not a Pohang Canal sequence"):
         open_sequence(layouts["moana"], format="pohang")

@@ -12,7 +12,7 @@ Image convention (one for every reader, the simulator and every algorithm):
   clockwise from the bow (radar bearings), column j the range bin ``j`` of ``range_resolution_m``.
 
 Reading an image mirrored silently mirrors the trajectory, so readers that meet another convention
-convert to this one on load (see ``RadarSettings.flip_lr`` and ``orientation``).
+convert to this one on load (see ``DatasetConfig.rotate_deg`` and ``flip_lr``).
 """
 
 from __future__ import annotations

@@ -37,7 +37,12 @@ def guess_format(path: str | Path) -> str:
         if fmt.detect(path):
             return fmt.name
     known = ", ".join(FORMATS)
-    raise DataError(f"cannot tell the dataset format (known: {known}); pass --format", path)
+    hint = ""
+    for parent in list(path.resolve().parents)[:3]:  # pointed inside a sequence, e.g. at X_band_radar/
+        if any(fmt.detect(parent) for fmt in FORMATS.values()):
+            hint = f"; did you mean {parent}?"
+            break
+    raise DataError(f"cannot tell the dataset format (known: {known}); pass --format{hint}", path)
 
 
 def open_sequence(path: str | Path, config: DatasetConfig | None = None, format: str | None = None) -> Sequence:
