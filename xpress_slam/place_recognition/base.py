@@ -136,6 +136,19 @@ class VectorDatabase:
             return slice(0, int(np.searchsorted(self.ids, max_id, side="right")))
         return np.flatnonzero(self.ids <= max_id)
 
+    def l2_top_k(self, vec: np.ndarray, k: int, max_id: int | None) -> tuple[np.ndarray, np.ndarray]:
+        """(ids, Euclidean distances) of the k nearest vectors among ids <= max_id, nearest first."""
+        if self._n == 0:
+            return np.zeros(0, np.int64), np.zeros(0)
+        rows = self.eligible(max_id)
+        vecs, ids = self.vectors[rows], self.ids[rows]
+        if len(ids) == 0:
+            return ids, np.zeros(0)
+        diff = vecs - np.asarray(vec, np.float32).ravel()[None, :]
+        d2 = np.einsum("ij,ij->i", diff, diff)
+        best = top_k(-d2, k)
+        return ids[best], np.sqrt(d2[best].astype(float))
+
     def cosine_top_k(self, vec: np.ndarray, k: int, max_id: int | None) -> tuple[np.ndarray, np.ndarray]:
         """(ids, scores) of the k highest dot products with vec among ids <= max_id."""
         if self._n == 0:

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..geometry import wrap_angle
 from ..types import RadarFrame
-from .base import Match, PlaceRecognizer, l2_normalize, top_k
+from .base import Match, PlaceRecognizer, VectorDatabase, l2_normalize
 from .config import PlaceRecognitionConfig, RefereeConfig
 from .polar_input import frame_polar
 
@@ -80,10 +80,8 @@ class RefereeRecognizer(PlaceRecognizer):
         if isinstance(config, PlaceRecognitionConfig):
             config = config.referee
         self.config = config or RefereeConfig()
-        self._ids: list[int] = []
-        self._r: list[np.ndarray] = []
-        self._a: list[np.ndarray] = []
-        self._mat: np.ndarray | None = None
+        self._db = VectorDatabase()
+        self._a: dict[int, np.ndarray] = {}
 
     def describe(self, frame: RadarFrame) -> RefereeDescriptor:
         c = self.config
@@ -93,26 +91,16 @@ class RefereeRecognizer(PlaceRecognizer):
         return RefereeDescriptor(r, a)
 
     def add(self, frame_id: int, descriptor: RefereeDescriptor) -> None:
-        self._ids.append(int(frame_id))
-        self._r.append(descriptor.range_free)
-        self._a.append(descriptor.sector_free)
-        self._mat = None
+        self._db.add(frame_id, descriptor.range_free)
+        self._a[int(frame_id)] = descriptor.sector_free
 
     def query(self, descriptor: RefereeDescriptor, k: int = 1, max_id: int | None = None) -> list[Match]:
-        if not self._ids:
-            return []
-        if self._mat is None:
-            self._mat = np.stack(self._r).astype(np.float64)
-            self._ids_arr = np.asarray(self._ids, np.int64)
-        d2 = np.sum((self._mat - descriptor.range_free[None, :]) ** 2, axis=1)
-        if max_id is not None:
-            d2 = np.where(self._ids_arr <= max_id, d2, np.inf)
-        rows = [r for r in top_k(-d2, k) if np.isfinite(d2[r])]
+        ids, dist = self._db.l2_top_k(descriptor.range_free, k, max_id)
         out = []
-        for r in rows:
-            _, yaw = sector_shift_yaw(descriptor.sector_free, self._a[r])
-            out.append(Match(self._ids[r], -float(np.sqrt(d2[r])), yaw))
+        for i, d in zip(ids, dist):
+            _, yaw = sector_shift_yaw(descriptor.sector_free, self._a[int(i)])
+            out.append(Match(int(i), -float(d), yaw))
         return out
 
     def __len__(self) -> int:
-        return len(self._ids)
+        return len(self._db)

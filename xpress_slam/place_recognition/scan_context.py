@@ -16,7 +16,7 @@ import numpy as np
 
 from ..geometry import wrap_angle
 from ..types import RadarFrame
-from .base import Match, PlaceRecognizer, l2_normalize, top_k
+from .base import Match, PlaceRecognizer, VectorDatabase, l2_normalize
 from .config import PlaceRecognitionConfig, ScanContextConfig
 from .polar_input import frame_polar
 
@@ -57,41 +57,6 @@ def scan_context_similarity(q: ScanContextDescriptor, d: ScanContextDescriptor) 
     return float(sim[s]), float(wrap_angle(2.0 * np.pi * s / n))
 
 
-class _RingKeyStore:
-    """Ring keys in append order; brute-force L2 nearest neighbours with an id bound."""
-
-    def __init__(self) -> None:
-        self.ids: list[int] = []
-        self._keys: list[np.ndarray] = []
-        self._mat: np.ndarray | None = None
-        self._ids_arr = np.zeros(0, np.int64)
-
-    def add(self, frame_id: int, key: np.ndarray) -> None:
-        self.ids.append(int(frame_id))
-        self._keys.append(np.asarray(key, np.float64))
-        self._mat = None
-
-    def _arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        if self._mat is None:
-            self._mat = np.stack(self._keys) if self._keys else np.zeros((0, 1))
-            self._ids_arr = np.asarray(self.ids, np.int64)
-            self._sq = np.sum(self._mat ** 2, axis=1)
-        return self._mat, self._ids_arr
-
-    def nearest(self, key: np.ndarray, k: int, max_id: int | None) -> tuple[np.ndarray, np.ndarray]:
-        """(rows, L2 distances) of the k nearest keys among ids <= max_id."""
-        mat, ids = self._arrays()
-        if len(ids) == 0:
-            return np.zeros(0, np.int64), np.zeros(0)
-        key = np.asarray(key, np.float64)
-        d2 = self._sq - 2.0 * (mat @ key) + key @ key
-        if max_id is not None:
-            d2 = np.where(ids <= max_id, d2, np.inf)
-        rows = top_k(-d2, k)
-        rows = rows[np.isfinite(d2[rows])]
-        return rows, np.sqrt(np.maximum(d2[rows], 0.0))
-
-
 class RingKeyRecognizer(PlaceRecognizer):
     """The ring key alone as the descriptor, Euclidean distance (score = -distance)."""
 
@@ -101,7 +66,7 @@ class RingKeyRecognizer(PlaceRecognizer):
         if isinstance(config, PlaceRecognitionConfig):
             config = config.scan_context
         self.config = config or ScanContextConfig()
-        self._store = _RingKeyStore()
+        self._store = VectorDatabase()
 
     def describe(self, frame: RadarFrame) -> ScanContextDescriptor:
         c = self.config
@@ -113,11 +78,11 @@ class RingKeyRecognizer(PlaceRecognizer):
         self._store.add(frame_id, descriptor.ring_key)
 
     def query(self, descriptor: ScanContextDescriptor, k: int = 1, max_id: int | None = None) -> list[Match]:
-        rows, dist = self._store.nearest(descriptor.ring_key, k, max_id)
-        return [Match(self._store.ids[r], -float(d), None) for r, d in zip(rows, dist)]
+        ids, dist = self._store.l2_top_k(descriptor.ring_key, k, max_id)
+        return [Match(int(i), -float(d), None) for i, d in zip(ids, dist)]
 
     def __len__(self) -> int:
-        return len(self._store.ids)
+        return len(self._store)
 
 
 class ScanContextRecognizer(RingKeyRecognizer):
@@ -128,20 +93,20 @@ class ScanContextRecognizer(RingKeyRecognizer):
 
     def __init__(self, config: PlaceRecognitionConfig | ScanContextConfig | None = None):
         super().__init__(config)
-        self._spectra: list[tuple[np.ndarray, np.ndarray]] = []
+        self._spectra: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def add(self, frame_id: int, descriptor: ScanContextDescriptor) -> None:
         super().add(frame_id, descriptor)
-        self._spectra.append(_sector_spectrum(descriptor.context))
+        self._spectra[int(frame_id)] = _sector_spectrum(descriptor.context)
 
     def query(self, descriptor: ScanContextDescriptor, k: int = 1, max_id: int | None = None) -> list[Match]:
         n = descriptor.context.shape[0]
-        rows, _ = self._store.nearest(descriptor.ring_key, max(k, self.config.n_candidates), max_id)
+        ids, _ = self._store.l2_top_k(descriptor.ring_key, max(k, self.config.n_candidates), max_id)
         spec_q = _sector_spectrum(descriptor.context)
         found = []
-        for r in rows:
-            sim = shift_similarity(spec_q, self._spectra[r], n)
+        for i in ids:
+            sim = shift_similarity(spec_q, self._spectra[int(i)], n)
             s = int(np.argmax(sim))
-            found.append(Match(self._store.ids[r], float(sim[s]), float(wrap_angle(2.0 * np.pi * s / n))))
+            found.append(Match(int(i), float(sim[s]), float(wrap_angle(2.0 * np.pi * s / n))))
         found.sort(key=lambda m: -m.score)
         return found[:k]
