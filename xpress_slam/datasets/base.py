@@ -235,7 +235,8 @@ def check_sorted(stamps_ns: np.ndarray, path: Path, lines: list[int] | None = No
         line = lines[bad] if lines is not None else None
         kind = "duplicate" if d[bad - 1] == 0 else "out of order"
         n_dup = int(len(stamps_ns) - len(np.unique(stamps_ns)))
-        msg = f"{what} not strictly increasing ({kind} at row {bad + 1}; {n_dup} duplicates in all)"
+        at = "" if line is not None else f" at row {bad + 1}"
+        msg = f"{what} not strictly increasing (first {kind}{at}; {n_dup} duplicate stamps in all)"
         if strict:
             raise DataError(msg, path, line)
         where = f"{path}:{line}" if line is not None else str(path)

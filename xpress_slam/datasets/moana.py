@@ -95,7 +95,7 @@ def _read_data_stamp(path: Path) -> tuple[np.ndarray, list[int]]:
     stamps, lines = [], []
     for line, (stamp, sensor) in rows:
         if sensor == SENSOR_NAME:
-            stamps.append(to_int(stamp, path, line, "stamp_ns"))
+            stamps.append(stamp_to_ns(stamp, "ns", path, line, "stamp_ns"))
             lines.append(line)
     return np.array(stamps, np.int64), lines
 
