@@ -1,0 +1,216 @@
+"""The simulator as a whole: determinism, sessions, presets, GPS, the MOANA round trip and the CLI."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from xpress_slam.cli.app import main
+from xpress_slam.datasets import open_sequence
+from xpress_slam.errors import ConfigError, XpressSlamError
+from xpress_slam.geodesy import LocalFrame
+from xpress_slam.geometry import wrap_angle
+from xpress_slam.simulation import DEFAULT_SCENARIO, SCENARIOS, SimulationConfig, get_scenario, simulate, \
+    simulate_to_folder
+from xpress_slam.simulation.route import route_stats, simulate_motion
+from xpress_slam.types import Sequence
+
+SMALL = SCENARIOS["small_loop"]
+TINY = {"sensor": {"image_size_px": 256, "resolution_m": 13.0, "n_azimuth": 512}}
+
+
+def tiny(name: str = "small_loop", **extra) -> SimulationConfig:
+    return get_scenario(name, {**TINY, **extra})
+
+
+def test_presets_exist_and_validate():
+    for name in ("single_island", "twins_island", "complex_island", "island_expedition", "canal", "demo"):
+        assert isinstance(SCENARIOS[name], SimulationConfig)
+        assert SCENARIOS[name].name == name
+    assert DEFAULT_SCENARIO in SCENARIOS
+    # the four island presets are parts of one world: same world section, different sessions
+    islands = [SCENARIOS[n] for n in ("single_island", "twins_island", "complex_island", "island_expedition")]
+    assert all(c.world == islands[0].world for c in islands)
+    assert len({c.session_salt for c in islands}) == 4
+    assert SCENARIOS["canal"].clutter.multipath_db is not None
+
+
+def test_simulated_sequence_satisfies_the_protocol():
+    sim = simulate(tiny(), seed=0, n_frames=6)
+    assert isinstance(sim, Sequence)
+    assert len(sim) == 6
+    frame = sim[2]
+    assert frame.image.shape == (256, 256) and frame.image.dtype == np.uint8
+    assert frame.stamp_ns == sim.stamps_ns[2] and frame.index == 2
+    assert frame.settings.resolution_m == 13.0 and frame.settings.max_range_m == 1664.0
+    assert np.all(np.diff(sim.stamps_ns) == 2_500_000_000)  # 24 rpm
+    assert sim.ground_truth.frame == "enu" and len(sim.ground_truth) == 6
+    assert sim.geodetic_origin == (SMALL.world.origin_lat_deg, SMALL.world.origin_lon_deg)
+    with pytest.raises(IndexError):
+        sim[6]
+
+
+def test_same_seed_gives_identical_frames_in_any_order():
+    a = simulate(tiny(), seed=5, n_frames=8)
+    b = simulate(tiny(), seed=5, n_frames=8)
+    assert np.array_equal(a.render(7), b.render(7))  # b renders frame 7 first
+    assert all(np.array_equal(a.render(i), b.render(i)) for i in range(8))
+    assert np.array_equal(a.gps.lat_deg, b.gps.lat_deg)
+    assert np.array_equal(a.ground_truth.params, b.ground_truth.params)
+    c = simulate(tiny(), seed=6, n_frames=8)
+    assert not np.array_equal(a.render(3), c.render(3))
+
+
+def test_same_seed_gives_identical_bytes_on_disk(tmp_path):
+    digests = []
+    for k in range(2):
+        out = simulate_to_folder("small_loop", tmp_path / f"run{k}", seed=11, n_frames=3, overrides=TINY)
+        files = sorted(p for p in out.rglob("*") if p.is_file())
+        digests.append({p.relative_to(out).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest() for p in files})
+    assert digests[0] == digests[1]
+    assert len([k for k in digests[0] if k.endswith(".png")]) == 3
+
+
+def test_new_session_moves_anchored_vessels_not_islands():
+    a = simulate(tiny(), seed=0, n_frames=2)
+    b = simulate(tiny(), seed=1, n_frames=2)
+    # the islands and their raster are the same world
+    assert len(a.static_world.land) == len(b.static_world.land)
+    assert all(np.array_equal(p.outline_m, q.outline_m) for p, q in zip(a.static_world.land, b.static_world.land))
+    assert np.array_equal(a.raster.height_dm, b.raster.height_dm)
+    assert np.array_equal(a.static_world.static_targets.xy, b.static_world.static_targets.xy)  # buoys
+    # anchored vessels: re-drawn, similar density in every zone
+    pa, pb = a.session.anchored.xy, b.session.anchored.xy
+    assert len(pa) > 10 and len(pb) > 10
+    nearest = np.min(np.linalg.norm(pa[:, None] - pb[None], axis=-1), axis=1)
+    assert np.median(nearest) > 30.0
+    for zone in a.config.world.anchorages:
+        na = np.sum(np.linalg.norm(pa - zone.center_m, axis=1) <= zone.radius_m + 1)
+        nb = np.sum(np.linalg.norm(pb - zone.center_m, axis=1) <= zone.radius_m + 1)
+        assert abs(na - nb) <= max(2, 0.35 * zone.n_vessels)
+        assert na >= 0.8 * zone.n_vessels - 1
+
+
+def test_expedition_passes_the_places_of_the_three_island_routes():
+    period = 2.5
+    rng = np.random.default_rng(0)
+    exp = SCENARIOS["island_expedition"]
+    m = simulate_motion(exp.route, 1800 * period, rng)
+    exp_xy = np.stack([m.x_m, m.y_m], axis=1)[::20]
+    for name in ("single_island", "twins_island", "complex_island"):
+        cfg = SCENARIOS[name]
+        r = simulate_motion(cfg.route, 400 * period, rng)
+        xy = np.stack([r.x_m, r.y_m], axis=1)[::20]
+        d = np.min(np.linalg.norm(xy[:, None] - exp_xy[None], axis=-1), axis=1)
+        assert np.mean(d < 1500.0) > 0.3, name  # within half the radar's range for a good part of the route
+
+
+def test_route_speed_heading_and_revisits():
+    sim = simulate(tiny(), seed=2)
+    gt = sim.ground_truth
+    dt = np.diff(gt.stamps_ns) * 1e-9
+    speed = np.hypot(np.diff(gt.x), np.diff(gt.y)) / dt
+    assert speed.min() > 2.9 and speed.max() < 8.1
+    course = np.arctan2(np.diff(gt.y), np.diff(gt.x))
+    off = wrap_angle(gt.yaw[1:] - course)
+    assert np.degrees(np.std(off)) < 6.0  # heading follows the route, plus a few degrees of jitter
+    assert np.degrees(np.abs(np.diff(off)).max()) < 6.0  # smooth between antenna turns
+    st = route_stats(gt)
+    assert st.revisits >= 1 and st.revisit_fraction > 0.1
+    assert sim.stats.laps > 1.0
+
+
+def test_gps_rate_and_noise():
+    sim = simulate(tiny(gps={"rate_hz": 2.0, "walk_sigma_m": 1.5, "white_sigma_m": 0.8}), seed=3, n_frames=60)
+    gps = sim.gps
+    assert np.all(np.diff(gps.stamps_ns) == 500_000_000)
+    assert gps.stamps_ns[0] == sim.stamps_ns[0] and gps.stamps_ns[-1] <= sim.stamps_ns[-1]
+    enu = LocalFrame(*sim.geodetic_origin).to_local(gps.lat_deg, gps.lon_deg)
+    truth = sim.motion.pose_at((gps.stamps_ns - sim.stamps_ns[0]) * 1e-9)[:, :2]
+    err = np.linalg.norm(enu - truth, axis=1)
+    assert 0.5 < np.sqrt(np.mean(err ** 2)) < 6.0  # metre-level
+    assert np.allclose(enu - truth, sim.gps_error_m, atol=1e-3)
+    assert gps.covariance is not None and gps.covariance.shape == (len(gps), 3, 3)
+
+
+def test_gps_dropouts_remove_fixes():
+    sim = simulate(tiny(gps={"dropouts_per_hour": 200.0, "dropout_duration_s": (20.0, 30.0)}), seed=4,
+                   n_frames=80)
+    gaps = np.diff(sim.gps.stamps_ns) * 1e-9
+    assert gaps.max() >= 20.0
+    assert len(sim.gps) < 200 * 0.95
+
+
+def test_round_trip_through_the_moana_reader(small_sequence_dir, small_sequence):
+    seq = small_sequence
+    sim = simulate(SMALL, seed=0)
+    assert len(seq) == len(sim) == 80
+    assert np.array_equal(seq.stamps_ns, sim.stamps_ns)
+    assert seq.settings.resolution_m == 6.5 and seq.settings.image_size_px == 512
+    assert seq.settings.max_range_m == 1664.0 and seq.settings.min_range_m == 75.0
+    assert np.array_equal(seq.gps.stamps_ns, sim.gps.stamps_ns)
+    assert np.allclose(seq.gps.lat_deg, sim.gps.lat_deg, atol=1e-8)
+    assert np.allclose(seq.gps.lon_deg, sim.gps.lon_deg, atol=1e-8)
+    assert np.allclose(seq.ground_truth.params, sim.ground_truth.params, atol=1e-3)
+    assert seq.geodetic_origin == pytest.approx(sim.geodetic_origin)
+    assert seq.metadata["simulator"]["scenario"] == "small_loop"
+    assert seq.metadata["simulator"]["seed"] == 0
+    assert seq.metadata["simulator"]["revisits"] >= 1
+    assert np.array_equal(seq[0].image, sim.render(0))  # PNG is lossless
+    assert np.array_equal(seq[79].image, sim.render(79))
+    assert (Path(small_sequence_dir) / "data_stamp.csv").read_text().count("X_band_radar") == 80
+
+
+def test_fixture_sequence_revisits_and_shows_echoes(small_sequence):
+    seq = small_sequence
+    gt = seq.ground_truth
+    d = np.hypot(gt.x[-1] - gt.x[:30], gt.y[-1] - gt.y[:30]).min()
+    assert d < 60.0  # the end is back where the sequence started
+    lit = [np.count_nonzero(seq[i].image) for i in (0, 40, 79)]
+    assert min(lit) > 200
+
+
+def test_overrides_are_validated():
+    cfg = get_scenario("single_island", {"sensor": {"image_size_px": 1024, "resolution_m": 6.5}})
+    assert cfg.sensor.image_size_px == 1024 and cfg.sensor.max_range_m == 3328.0
+    assert cfg.route == SCENARIOS["single_island"].route
+    with pytest.raises(ConfigError, match="sensor.no_such_field"):
+        get_scenario("single_island", {"sensor": {"no_such_field": 1}})
+    with pytest.raises(ConfigError, match="route.speed_mps"):
+        get_scenario("single_island", {"route": {"speed_mps": 20.0}})
+    with pytest.raises(ConfigError, match="unknown scenario"):
+        get_scenario("atlantis")
+
+
+def test_simulate_to_folder_refuses_a_non_empty_folder(tmp_path):
+    out = tmp_path / "seq"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    with pytest.raises(XpressSlamError, match="not empty"):
+        simulate_to_folder("small_loop", out, n_frames=2)
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+
+
+def test_cli_simulate_scenarios_and_errors(tmp_path, capsys):
+    out = tmp_path / "cli_seq"
+    assert main(["simulate", "small_loop", "--out", str(out), "--frames", "4", "--seed", "2", "--preview"]) == 0
+    seq = open_sequence(out)
+    assert len(seq) == 4
+    assert (out / "preview.png").stat().st_size > 10_000
+    capsys.readouterr()
+    assert main(["simulate", "small_loop", "--out", str(out), "--frames", "4"]) == 1
+    err = capsys.readouterr().err
+    assert "not empty" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+    assert main(["simulate", "atlantis", "--out", str(tmp_path / "x")]) == 1
+    assert "unknown scenario" in capsys.readouterr().err
+    assert main(["scenarios"]) == 0
+    table = capsys.readouterr().out
+    assert "single_island" in table and "island_expedition" in table and "canal" in table
+    out2 = tmp_path / "small"
+    assert main(["simulate", "small_loop", "--out", str(out2), "--frames", "2", "--image-size", "256"]) == 0
+    seq2 = open_sequence(out2)
+    assert seq2.settings.image_size_px == 256 and seq2.settings.resolution_m == pytest.approx(13.0)
