@@ -79,7 +79,7 @@ def test_known_step_recovered_within_a_pixel_and_a_tenth_of_a_degree(world, step
     assert np.hypot(est[0] - dx, est[1] - dy) < SETTINGS.resolution_m
     assert abs(np.rad2deg(est[2]) - dyaw_deg) < 0.1
     if dyaw_deg:
-        assert abs(np.rad2deg(s1.yaw_prior_rad) - dyaw_deg) < 0.5  # the prior alone is close
+        assert abs(np.rad2deg(s1.yaw_prior_rad) - dyaw_deg) < 1.0  # the prior alone is close (no velocity yet)
 
 
 def test_estimate_moves_as_far_as_the_ship(world):

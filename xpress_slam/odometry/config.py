@@ -17,6 +17,11 @@ class OdometryConfig(Section):
 
     voxel_size_m: float | None = Field(None, gt=0, description="Map voxel; None = 4 x the image resolution "
                                        "(13 m on MOANA Island): about the azimuth spacing of points at mid range.")
+    source_voxel_m: float | None = Field(None, gt=0, description="Subsampling of the registered points; None = "
+                                         "the image resolution. (KISS-ICP's 1.5 x voxel keeps a few dozen of a "
+                                         "radar frame's few hundred edges and loses the precision.)")
+    map_point_spacing_m: float | None = Field(None, gt=0, description="Subsampling of the points added to the "
+                                              "map; None = the image resolution.")
     max_points_per_voxel: int = Field(8, ge=1, description="Map points kept per voxel.")
     map_max_distance_m: float | None = Field(None, gt=0, description="Map points farther than this from the "
                                              "ship are dropped; None = the radar's max range.")
@@ -33,8 +38,9 @@ class OdometryConfig(Section):
                                  "of consecutive polar images (radar.rotation) instead of constant velocity.")
     rotation_min_peak_ratio: float = Field(2.0, ge=1.0, description="Use the yaw prior only when its "
                                            "correlation peak stands this far above the rest.")
-    rotation_range_decimation: int = Field(4, ge=1, description="Range bins averaged before correlating "
-                                           "(speed; azimuth resolution is kept).")
+    rotation_downsample: int = Field(2, ge=1, description="The yaw prior works on frames downsampled by this "
+                                     "factor (area average; speed - the azimuth resolution is kept).")
+    rotation_range_weighting: bool = Field(True, description="Weight polar columns by range for the yaw prior.")
     min_points: int = Field(30, ge=3, description="Fewer points than this: the frame is degenerate and gets "
                             "a constant-velocity prediction.")
     max_threads: int = Field(1, ge=0, description="KISS-ICP registration threads (0 = all cores).")

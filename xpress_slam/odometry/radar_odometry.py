@@ -25,6 +25,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+import cv2
 import numpy as np
 from kiss_icp.mapping import VoxelHashMap
 from kiss_icp.pybind import kiss_icp_pybind
@@ -34,7 +35,8 @@ from kiss_icp.voxelization import voxel_down_sample
 from ..errors import FrameReadError
 from ..geometry import se2, se2_inverse, se2_params, se2_to_se3, se3_to_se2
 from ..radar.config import PointsConfig
-from ..radar.points import PolarGeometry, points_from_polar, polar_image
+from ..radar.points import points_from_polar, polar_image
+from ..radar.polar import cartesian_to_polar
 from ..radar.rotation import azimuth_spectrum, rotation_from_spectra
 from ..types import RadarFrame, RadarSettings, Sequence, Trajectory
 from .config import OdometryConfig
@@ -83,13 +85,15 @@ class RadarOdometry:
         self.n_frames = 0
         self.n_degenerate = 0
         self.n_missing = 0
-        self._last_spectrum: np.ndarray | None = None
+        self._last_small: np.ndarray | None = None
         self._registration = Registration(self.config.max_num_iterations, self.config.convergence_criterion,
                                           self.config.max_threads)
         self._map: VoxelHashMap | None = None
         self._threshold = None
         self._settings: RadarSettings | None = None
         self._voxel_m = 0.0
+        self._source_voxel_m = 0.0
+        self._map_voxel_m = 0.0
         self._min_sigma_m = 0.0
 
     # ------------------------------------------------------------------ set-up from the first frame
@@ -98,6 +102,8 @@ class RadarOdometry:
         res = settings.resolution_m
         self._settings = settings
         self._voxel_m = float(c.voxel_size_m or 4.0 * res)
+        self._source_voxel_m = float(c.source_voxel_m or res)
+        self._map_voxel_m = float(c.map_point_spacing_m or res)
         max_dist = float(c.map_max_distance_m or settings.max_range_m)
         self._map = VoxelHashMap(self._voxel_m, max_dist, c.max_points_per_voxel)
         self._min_sigma_m = float(c.min_threshold_m or res)
@@ -142,7 +148,7 @@ class RadarOdometry:
         self.last_stamp_ns = int(stamp_ns)
         self.n_missing += 1
         self.n_frames += 1
-        self._last_spectrum = None  # the next frame's yaw prior would span two turns
+        self._last_small = None  # the next frame's yaw prior would span two turns
         log.warning("frame at %d ns missing: constant-velocity prediction", int(stamp_ns))
         return new_pose.copy()
 
@@ -155,18 +161,19 @@ class RadarOdometry:
         points = points_from_polar(polar, geo, self.points_config)
         t1 = time.perf_counter()
 
+        dt = self._dt_s(frame.stamp_ns)
         yaw_prior, peak = float("nan"), 0.0
-        spectrum = None
+        small = None
         if self.config.rotation_prior:
-            spectrum = self._spectrum(polar, geo)
-            if self._last_spectrum is not None and self._last_spectrum.shape == spectrum.shape:
-                est = rotation_from_spectra(self._last_spectrum, spectrum, geo.n_azimuth)
+            small = self._prior_image(frame)
+            if self._last_small is not None and self._last_small.shape == small.shape:
+                t_pred = self.velocity[:2] * dt
+                est = self._yaw_prior(self._last_small, small, t_pred, frame.settings)
                 peak = est.peak_ratio
                 if peak >= self.config.rotation_min_peak_ratio:
                     yaw_prior = est.yaw_rad
         t2 = time.perf_counter()
 
-        dt = self._dt_s(frame.stamp_ns)
         first = self.n_frames == 0 or self._map.empty()
         guess_delta = self._predicted_delta(dt, None if np.isnan(yaw_prior) else yaw_prior)
         initial_guess = self.pose @ guess_delta
@@ -179,11 +186,11 @@ class RadarOdometry:
             self.n_degenerate += 1
         else:
             pts3 = _to3d(points)
-            map_points = voxel_down_sample(pts3, 0.5 * self._voxel_m)
+            map_points = voxel_down_sample(pts3, self._map_voxel_m)
             if first:
                 new_pose = self.pose.copy()
             else:
-                source = voxel_down_sample(map_points, 1.5 * self._voxel_m)
+                source = voxel_down_sample(pts3, self._source_voxel_m)
                 guess4 = se2_to_se3(initial_guess)
                 pose4 = self._registration.align_points_to_map(source, self._map, guess4, 3.0 * sigma, sigma)
                 new_pose = se3_to_se2(np.asarray(pose4))
@@ -195,22 +202,50 @@ class RadarOdometry:
 
         delta = self._accept(new_pose, frame.stamp_ns, dt)
         self.n_frames += 1
-        if spectrum is not None:
-            self._last_spectrum = spectrum
+        if small is not None:
+            self._last_small = small
         timings = {"points": (t1 - t0) * 1e3, "rotation": (t2 - t1) * 1e3, "icp": (t3 - t2) * 1e3,
                    "total": (t3 - t0) * 1e3}
         return OdometryStep(frame.index, int(frame.stamp_ns), new_pose.copy(), delta, points, degenerate,
                             yaw_prior, peak, sigma, timings)
 
-    def _spectrum(self, polar: np.ndarray, geo: PolarGeometry) -> np.ndarray:
-        """Azimuth spectrum of the gated polar image, range bins averaged by ``rotation_range_decimation``."""
-        k = self.config.rotation_range_decimation
-        gated = polar[:, geo.first_bin: geo.last_bin + 1]
-        n = (gated.shape[1] // k) * k
-        if n == 0:
-            return azimuth_spectrum(gated.astype(np.float32))
-        coarse = gated[:, :n].reshape(gated.shape[0], n // k, k).astype(np.float32).mean(axis=2)
-        return azimuth_spectrum(coarse)
+    def _prior_image(self, frame: RadarFrame) -> np.ndarray:
+        """The frame at 1/``rotation_downsample`` resolution (area average), kept for the next yaw prior."""
+        k = self.config.rotation_downsample
+        image = frame.image if not self.points_config.invert_intensity else 255 - frame.image
+        if k <= 1:
+            return image
+        size = image.shape[0] // k
+        return cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
+
+    def _polar_for_prior(self, small: np.ndarray, settings: RadarSettings) -> np.ndarray:
+        """Polar image of a downsampled frame: blind zone zeroed, columns weighted by range (far echoes
+        pin the yaw best: a translation error moves them least in bearing)."""
+        res = settings.resolution_m * (settings.image_size_px / small.shape[0])
+        max_range = float(self.points_config.max_range_m or settings.max_range_m)
+        n_range = max(8, int(max_range / res))
+        polar = cartesian_to_polar(small, res, n_azimuth=self.points_config.n_azimuth, n_range=n_range,
+                                   max_range_m=n_range * res).astype(np.float32)
+        rng = (np.arange(n_range) + 0.5) * res
+        min_range = float(self.points_config.min_range_m if self.points_config.min_range_m is not None
+                          else settings.min_range_m)
+        weight = np.where(rng < min_range, 0.0, rng / max_range if self.config.rotation_range_weighting else 1.0)
+        return polar * weight[None, :].astype(np.float32)
+
+    def _yaw_prior(self, prev_small: np.ndarray, small: np.ndarray, t_pred_m: np.ndarray,
+                   settings: RadarSettings):
+        """Yaw since the previous frame: its image re-centred on the predicted position, then the circular
+        cross-correlation of the two polar images (``radar.rotation``). Without the re-centring a near
+        coast abeam shifts in bearing by (step / range) rad and biases the yaw by degrees."""
+        res = settings.resolution_m * (settings.image_size_px / small.shape[0])
+        tx, ty = float(t_pred_m[0]) / res, float(t_pred_m[1]) / res
+        if abs(tx) > 1e-3 or abs(ty) > 1e-3:
+            m = np.array([[1.0, 0.0, -ty], [0.0, 1.0, -tx]])
+            prev_small = cv2.warpAffine(prev_small, m, prev_small.shape[::-1], flags=cv2.INTER_LINEAR |
+                                        cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        a = azimuth_spectrum(self._polar_for_prior(prev_small, settings))
+        b = azimuth_spectrum(self._polar_for_prior(small, settings))
+        return rotation_from_spectra(a, b, self.points_config.n_azimuth)
 
     def local_map_points(self) -> np.ndarray:
         """(M, 2) points of the local map in the world frame."""

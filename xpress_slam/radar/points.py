@@ -75,28 +75,34 @@ def polar_image(frame: RadarFrame, cfg: PointsConfig) -> tuple[np.ndarray, Polar
     return polar, geo
 
 
-def _runs_long_enough(mask: np.ndarray, min_bins: int) -> np.ndarray:
-    """True at bin j when bins j .. j + min_bins - 1 are all set."""
-    if min_bins <= 1:
-        return mask
-    cs = np.zeros((mask.shape[0], mask.shape[1] + 1), np.int32)
-    np.cumsum(mask, axis=1, out=cs[:, 1:])
-    n = mask.shape[1]
-    ends = np.minimum(np.arange(n) + min_bins, n)
-    count = cs[:, ends] - cs[:, :n]
-    return count >= min_bins
+def _first_k_per_row(az: np.ndarray, k: int) -> np.ndarray:
+    """Mask of the first k entries of each row in row-sorted (azimuth, range) detections."""
+    if len(az) == 0:
+        return np.zeros(0, bool)
+    starts = np.flatnonzero(np.r_[True, az[1:] != az[:-1]])
+    run_len = np.diff(np.r_[starts, len(az)])
+    rank = np.arange(len(az)) - np.repeat(starts, run_len)
+    return rank < k
 
 
 def _leading_edges(mask: np.ndarray, geo: PolarGeometry, k: int, min_bins: int) -> tuple[np.ndarray, np.ndarray]:
-    """(azimuth, range-bin) indices of the first k run starts per azimuth inside the range gates."""
-    rising = np.zeros_like(mask)
-    rising[:, 1:] = mask[:, 1:] & ~mask[:, :-1]
-    rising &= _runs_long_enough(mask, min_bins)
-    rising[:, : geo.first_bin] = False
-    rising[:, geo.last_bin + 1:] = False
-    order = np.cumsum(rising, axis=1, dtype=np.int32)
-    keep = rising & (order <= k)
-    return np.nonzero(keep)
+    """(azimuth, range-bin) indices of the first k run starts per azimuth inside the range gates.
+
+    A run start is a set bin after an unset one, followed by at least ``min_bins - 1`` more set bins.
+    """
+    lo, hi = geo.first_bin, geo.last_bin + 1
+    inner = mask[:, lo:hi]
+    rising = inner & ~mask[:, lo - 1: hi - 1]
+    az, rb = np.nonzero(rising)
+    rb = rb + lo
+    if min_bins > 1 and len(az):
+        ok = np.ones(len(az), bool)
+        n = mask.shape[1]
+        for d in range(1, min_bins):
+            ok &= mask[az, np.minimum(rb + d, n - 1)]
+        az, rb = az[ok], rb[ok]
+    keep = _first_k_per_row(az, k)
+    return az[keep], rb[keep]
 
 
 def _cfar_threshold(polar_f: np.ndarray, cfg: PointsConfig) -> np.ndarray:
