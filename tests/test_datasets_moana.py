@@ -162,3 +162,12 @@ def test_rotation_and_flip_options_restore_heading_up(tmp_path):
     # undo: rotate 90 clockwise, then mirror
     fixed = open_sequence(lay.path, DatasetConfig(rotate_deg=90, flip_lr=True))[0].image
     np.testing.assert_array_equal(fixed, lay.images[0])
+
+
+def test_frame_of_another_size_raises_for_its_index_only(tmp_path):
+    lay = write_moana(tmp_path / "s")
+    cv2.imwrite(str(lay.path / "sensor_data" / "X_band_radar" / f"{lay.stamps_ns[3]}.png"), lay.images[3][:128, :128])
+    seq = open_sequence(lay.path)
+    with pytest.raises(FrameReadError, match="image is 128 px, the sequence's others are 256 px"):
+        seq[3]
+    assert frame_index_of(seq[4].image) == 4

@@ -147,3 +147,14 @@ def test_missing_image_and_missing_timestamps(tmp_path, caplog):
     (lay.path / "radar" / "timestamp.txt").unlink()
     with pytest.raises(DataError, match="radar/timestamp.txt"):
         open_sequence(lay.path)
+
+
+def test_yaml_config_reaches_the_pohang_reader(tmp_path):
+    from xpress_slam.config import load_config
+
+    lay = write_pohang(tmp_path / "p", baseline=False)
+    f = tmp_path / "c.yaml"
+    f.write_text("dataset:\n  flip_lr: true\n  pohang:\n    resolution_m: 0.7\n    gps_columns:\n      min_quality: 5\n")
+    seq = open_sequence(lay.path, load_config(f).dataset)
+    assert seq.settings.resolution_m == 0.7 and seq.gps is None  # every fix has quality 4
+    np.testing.assert_array_equal(seq[0].image, lay.images[0][:, ::-1])
