@@ -96,6 +96,8 @@ class RadarSensor:
                                       rotation_rpm=sensor.rotation_rpm)
         self.blind_bins = int(np.ceil(sensor.min_range_m / self.dr_m))
         self.look_down = (self.antenna_height_m / self.range_m).astype(np.float32)
+        arc_m = sensor.max_range_m * 2.0 * np.pi / self.n_az
+        self.coarse_az_step = max(1, int(50.0 / arc_m))  # coarse look: rays at most 50 m apart
         r_km = np.maximum(self.range_m, 1.0) / 1000.0
         self.range_gain_db = (-10.0 * sensor.range_loss_exponent * np.log10(r_km)).astype(np.float32)
         # two-way beam: the one-way -3 dB width becomes a Gaussian of sigma = width / sqrt(16 ln 2)
@@ -139,19 +141,26 @@ class RadarSensor:
 
     def _smear(self, power: np.ndarray, amplitude: bool = False) -> np.ndarray:
         """Beam (circular in azimuth) and pulse (outward in range) smear; peak-normalised kernels."""
-        out = power
-        if self.beam_kernel is not None:
-            kern = np.sqrt(self.beam_kernel) if amplitude else self.beam_kernel
-            half = len(kern) // 2
-            padded = cv2.copyMakeBorder(out, half, half, 0, 0, cv2.BORDER_WRAP)
-            out = cv2.filter2D(padded, cv2.CV_32F, kern.reshape(-1, 1), borderType=cv2.BORDER_CONSTANT)
-            out = out[half:half + self.n_az]
-        if self.pulse_bins > 1:
-            box = np.ones((1, self.pulse_bins), np.float32)
-            if amplitude:
-                box /= np.float32(np.sqrt(self.pulse_bins))
-            out = cv2.filter2D(out, cv2.CV_32F, box, anchor=(self.pulse_bins - 1, 0), borderType=cv2.BORDER_CONSTANT)
-        return np.ascontiguousarray(out)
+        return self._beam_smear(self._pulse_smear(power, amplitude), amplitude)
+
+    def _pulse_smear(self, power: np.ndarray, amplitude: bool = False) -> np.ndarray:
+        """The pulse stretches each echo outward in range by ``pulse_length_m`` (rows independent)."""
+        if self.pulse_bins <= 1 or power.shape[0] == 0:
+            return power
+        box = np.ones((1, self.pulse_bins), np.float32)
+        if amplitude:
+            box /= np.float32(np.sqrt(self.pulse_bins))
+        return cv2.filter2D(power, cv2.CV_32F, box, anchor=(self.pulse_bins - 1, 0), borderType=cv2.BORDER_CONSTANT)
+
+    def _beam_smear(self, power: np.ndarray, amplitude: bool = False) -> np.ndarray:
+        """The two-way beam pattern smears echoes over neighbouring bearings (circularly)."""
+        if self.beam_kernel is None:
+            return power
+        kern = np.sqrt(self.beam_kernel) if amplitude else self.beam_kernel
+        half = len(kern) // 2
+        padded = cv2.copyMakeBorder(power, half, half, 0, 0, cv2.BORDER_WRAP)
+        out = cv2.filter2D(padded, cv2.CV_32F, kern.reshape(-1, 1), borderType=cv2.BORDER_CONSTANT)
+        return np.ascontiguousarray(out[half:half + self.n_az])
 
     # ------------------------------------------------------------------ geometry
 
@@ -160,21 +169,44 @@ class RadarSensor:
         phi = yaw_rad - self.bearing_rad
         return np.cos(phi).astype(np.float32), np.sin(phi).astype(np.float32)
 
-    def _sample_raster(self, raster: WorldRaster, x_m: float, y_m: float, cos_phi: np.ndarray,
-                       sin_phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Heights (dm, float32, full polar grid) and texture (dB, coarse polar grid) along every bearing."""
+    def _land_rows(self, raster: WorldRaster, x_m: float, y_m: float, cos_phi: np.ndarray,
+                   sin_phi: np.ndarray) -> np.ndarray:
+        """Bearings (rows) that may cross land, from a coarse look at the dilated land mask."""
+        if raster.near_land is None:
+            return np.arange(self.n_az)
+        step = self.coarse_az_step
+        c0, r0 = raster.to_cell(x_m, y_m)
+        r_cells = self.range_m[::COARSE[1]] / np.float32(raster.cell_m)
+        map_x = np.float32(c0) + cos_phi[::step, None] * r_cells[None, :]
+        map_y = np.float32(r0) + sin_phi[::step, None] * r_cells[None, :]
+        hit = cv2.remap(raster.near_land, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                        borderValue=0).max(axis=1) > 0
+        coarse_rows = np.flatnonzero(hit) * step
+        rows = (coarse_rows[:, None] + np.arange(-step, step + 1)[None, :]) % self.n_az
+        return np.unique(rows)
+
+    def _sample_raster(self, raster: WorldRaster, rows: np.ndarray, x_m: float, y_m: float, cos_phi: np.ndarray,
+                       sin_phi: np.ndarray) -> np.ndarray:
+        """Heights (dm, float32) along the bearings ``rows``, sampled through the pose."""
         c0, r0 = raster.to_cell(x_m, y_m)
         r_cells = self.range_m / np.float32(raster.cell_m)
-        map_x = np.float32(c0) + cos_phi[:, None] * r_cells[None, :]
-        map_y = np.float32(r0) + sin_phi[:, None] * r_cells[None, :]
+        map_x = np.float32(c0) + cos_phi[rows, None] * r_cells[None, :]
+        map_y = np.float32(r0) + sin_phi[rows, None] * r_cells[None, :]
         height = cv2.remap(raster.height_dm, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                            borderValue=0)
-        # the texture is smooth (tens of metres): sample it on a coarse grid
+        return height.astype(np.float32)
+
+    def _sample_texture(self, raster: WorldRaster, x_m: float, y_m: float, cos_phi: np.ndarray,
+                        sin_phi: np.ndarray) -> np.ndarray:
+        """Land texture in dB on the coarse polar grid (it varies over tens of metres)."""
         a, r = COARSE
-        cx, cy = map_x[::a, ::r], map_y[::a, ::r]
-        texture = cv2.remap(raster.texture, np.ascontiguousarray(cx), np.ascontiguousarray(cy), cv2.INTER_LINEAR,
-                            borderMode=cv2.BORDER_CONSTANT, borderValue=128)
-        return height.astype(np.float32), texture.astype(np.float32) - np.float32(128.0)
+        c0, r0 = raster.to_cell(x_m, y_m)
+        r_cells = self.range_m[::r] / np.float32(raster.cell_m)
+        map_x = np.float32(c0) + cos_phi[::a, None] * r_cells[None, :]
+        map_y = np.float32(r0) + sin_phi[::a, None] * r_cells[None, :]
+        texture = cv2.remap(raster.texture, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                            borderValue=128)
+        return texture.astype(np.float32) - np.float32(128.0)
 
     def _splat_targets(self, pts: Footprints, targets: Targets, x_m: float, y_m: float, yaw_rad: float,
                        echo_db: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -205,79 +237,90 @@ class RadarSensor:
         cos_phi, sin_phi = self._world_angles(yaw)
         shape = (self.n_az, self.n_r)
         coarse_shape = (len(range(0, self.n_az, COARSE[0])), len(range(0, self.n_r, COARSE[1])))
-        if raster is not None:
-            h_land, texture = self._sample_raster(raster, x_m, y_m, cos_phi, sin_phi)
-        else:
-            h_land, texture = np.zeros(shape, np.float32), np.zeros(coarse_shape, np.float32)
 
         # per-scan echo fluctuation of every target (Swerling: few scatterers fluctuate more)
         dof = np.where(targets.length_m > 10.0, 2.0, 1.0) if len(targets) else np.zeros(0)
         swerling = rng.gamma(dof, 1.0 / np.maximum(dof, 1.0)) if cfg.fluctuation > 0 else np.ones(len(targets))
         echo_db = targets.reflectivity_db + 10.0 * np.log10(np.maximum(swerling, 1e-6))
         cells, h_cells, db_cells = self._splat_targets(pts, targets, x_m, y_m, yaw, echo_db)
+        cell_rows, cell_cols = cells // self.n_r, cells % self.n_r
+
+        # only bearings that cross land or a target need the shadowing; open water sees everything
+        land_rows = self._land_rows(raster, x_m, y_m, cos_phi, sin_phi) if raster is not None else np.zeros(0, int)
+        busy = np.union1d(land_rows, cell_rows).astype(np.int64)
+        if len(busy) > 0.6 * self.n_az:  # mostly land: whole arrays beat fancy indexing
+            busy = np.arange(self.n_az)
+        sel = slice(None) if len(busy) == self.n_az else busy
+        if raster is not None and len(busy):
+            h_land = self._sample_raster(raster, busy, x_m, y_m, cos_phi, sin_phi)
+            texture = self._sample_texture(raster, x_m, y_m, cos_phi, sin_phi)
+        else:
+            h_land = np.zeros((len(busy), self.n_r), np.float32)
+            texture = np.zeros(coarse_shape, np.float32)
+        local = np.searchsorted(busy, cell_rows) * self.n_r + cell_cols  # target cells in the busy rows
 
         # shadowing: a cell is seen when its elevation angle reaches the highest one before it
         inv_r = (np.float32(0.1) / self.range_m)[None, :]
         ha_dm = np.float32(10.0 * self.antenna_height_m)
         h_all = h_land.copy()
-        h_flat = h_all.reshape(-1)
-        h_flat[cells] = np.maximum(h_flat[cells], h_cells)
+        h_all.reshape(-1)[local] = np.maximum(h_all.reshape(-1)[local], h_cells)
+        tan = h_all - ha_dm
+        tan *= inv_r
+        prev = np.empty_like(tan)
+        prev[:, :1] = -np.inf
+        np.maximum.accumulate(tan[:, :-1], axis=1, out=prev[:, 1:])
+        seen = tan >= prev
         land = h_land > 0
-        # bearings over open water see everything (the sea's elevation angle only grows with range)
-        busy = np.flatnonzero(h_all.max(axis=1) > 0)
-        seen = np.ones(shape, bool)
-        if len(busy):
-            tan = h_all[busy] - ha_dm
-            tan *= inv_r
-            prev = np.empty_like(tan)
-            prev[:, 0] = -np.inf
-            np.maximum.accumulate(tan[:, :-1], axis=1, out=prev[:, 1:])
-            seen[busy] = tan >= prev
-        sea_seen = seen & ~land
+        sea_seen_busy = seen & ~land
         # targets are shadowed by the land only (not by themselves or other targets)
-        rows = np.unique(cells // self.n_r)
         tgt_seen = np.zeros(len(cells), bool)
-        if len(rows):
-            t_land = (h_land[rows] - ha_dm) * inv_r
+        if len(cells):
+            t_rows = np.unique(local // self.n_r)
+            t_land = (h_land[t_rows] - ha_dm) * inv_r
             p_land = np.empty_like(t_land)
             p_land[:, 0] = -np.inf
             np.maximum.accumulate(t_land[:, :-1], axis=1, out=p_land[:, 1:])
-            row_of = np.searchsorted(rows, cells // self.n_r)
-            col = cells % self.n_r
-            tan_t = (h_cells - ha_dm) * inv_r[0, col]
-            tgt_seen = tan_t >= p_land[row_of, col]
-            sea_seen.reshape(-1)[cells] = False
+            row_of = np.searchsorted(t_rows, local // self.n_r)
+            tgt_seen = (h_cells - ha_dm) * inv_r[0, cell_cols] >= p_land[row_of, cell_cols]
+            sea_seen_busy.reshape(-1)[local] = False
 
         # echo power: land texture, faces towards the radar, targets; fluctuating from turn to turn
         db_coarse = texture + np.float32(cfg.land_reflectivity_db)
-        if cfg.fluctuation > 0:
-            fluct = self._fluctuation_field(rng, coarse_shape)
+        fluct = self._fluctuation_field(rng, coarse_shape) if cfg.fluctuation > 0 else None
+        if fluct is not None:
             db_coarse += fluct
         db = cv2.resize(db_coarse, (self.n_r, self.n_az), interpolation=cv2.INTER_LINEAR)
         db += self.range_gain_db[None, :]
-        facing = np.empty_like(h_land)
-        facing[:, 0] = 0.0
-        np.subtract(h_land[:, 1:], h_land[:, :-1], out=facing[:, 1:])
+        db_busy = db[sel]
         # backscatter ~ sin(grazing angle): the local slope plus the look-down angle (flat land is dim)
+        facing = np.empty_like(h_land)
+        facing[:, :1] = 0.0
+        np.subtract(h_land[:, 1:], h_land[:, :-1], out=facing[:, 1:])
         facing *= np.float32(0.1 / self.dr_m)  # heights in dm
         facing += self.look_down[None, :]
         np.clip(facing, 0.02, 1.0, out=facing)
         facing *= seen & land
-        signal = cv2.exp(db * np.float32(DB_TO_LN))
-        signal *= facing
+        db_busy *= np.float32(DB_TO_LN)
+        signal_busy = cv2.exp(db_busy)
+        signal_busy *= facing
         if len(cells):
-            sig_flat, db_flat = signal.reshape(-1), db.reshape(-1)
-            col = cells % self.n_r
-            t_db = db_cells + self.range_gain_db[col]
-            if cfg.fluctuation > 0:
-                t_db += db_flat[cells] - np.float32(cfg.land_reflectivity_db) - self.range_gain_db[col]
+            t_db = db_cells + self.range_gain_db[cell_cols]
+            if fluct is not None:  # the same smooth fluctuation field as the land around them
+                t_db += fluct[cell_rows // COARSE[0], cell_cols // COARSE[1]]
             t_sig = np.where(tgt_seen, np.exp(t_db * DB_TO_LN), 0.0).astype(np.float32)
-            sig_flat[cells] = np.maximum(sig_flat[cells], t_sig)
-        echo = self._smear(signal)
+            flat = signal_busy.reshape(-1)
+            flat[local] = np.maximum(flat[local], t_sig)
+        signal_busy = self._pulse_smear(signal_busy)  # range smear only where there are echoes
+        if isinstance(sel, slice):
+            signal = signal_busy
+        else:
+            signal = np.zeros(shape, np.float32)
+            signal[sel] = signal_busy
+        echo = self._beam_smear(signal)
 
         if clutter.multipath_db is not None:  # a second trip via the own ship: a ghost at twice the range
-            half = np.arange(self.n_r) // 2
-            ghost = echo[:, half] * np.float32(10.0 ** (-clutter.multipath_db / 10.0))
+            ghost = np.repeat(echo[:, : (self.n_r + 1) // 2], 2, axis=1)[:, : self.n_r]
+            ghost *= np.float32(10.0 ** (-clutter.multipath_db / 10.0))
             ghost[:, : 2 * self.blind_bins] = 0.0
             echo += ghost
         if clutter.sidelobe_db is not None:  # strong echoes leak through the sidelobes at every bearing
@@ -287,7 +330,7 @@ class RadarSensor:
         power = echo
         if clutter.sea_state > 0:
             sea = self._sea_clutter(rng, cos_phi, sin_phi, coarse_shape)
-            sea *= sea_seen
+            sea[sel] *= sea_seen_busy
             power += sea
         if rain is not None and len(rain):
             power += self._rain(rain, x_m, y_m, cos_phi, sin_phi, coarse_shape)
@@ -297,12 +340,11 @@ class RadarSensor:
             power += noise * self._speckle_view(rng)
         else:
             power += noise
-        level = cv2.log(power)  # natural log; the display maps dB over the threshold to 1..255
-        scale = 254.0 / cfg.display_range_db / DB_TO_LN
-        level = cv2.threshold(level, cfg.display_threshold_db * DB_TO_LN, 0.0, cv2.THRESH_TOZERO)[1]
-        # below the threshold -> 0; at it -> 1; display_range_db above it -> 255 (saturating)
-        polar = cv2.convertScaleAbs(level, alpha=scale, beta=1.0 - scale * cfg.display_threshold_db * DB_TO_LN)
-        polar[level <= 0] = 0
+        # log receiver: dB over the threshold -> 0..255 over display_range_db (saturating)
+        level = cv2.log(power)
+        level -= np.float32(cfg.display_threshold_db * DB_TO_LN)
+        cv2.threshold(level, 0.0, 0.0, cv2.THRESH_TOZERO, dst=level)
+        polar = cv2.convertScaleAbs(level, alpha=255.0 / (cfg.display_range_db * DB_TO_LN))
         polar[:, : self.blind_bins] = 0
         return polar
 

@@ -19,6 +19,9 @@ from .config import CanalSpec, ClutterConfig, IslandSpec, WorldConfig
 
 log = logging.getLogger(__name__)
 
+NEAR_LAND_M = 60.0
+"""Dilation of the land mask used to find the bearings that cross land from a coarse look."""
+
 STRUCTURE_TEXTURE_DB = 8.0
 """Piers, quays and buildings are corner reflectors: brighter than natural land."""
 
@@ -151,6 +154,8 @@ class WorldRaster:
     xmin_m: float
     ymin_m: float
     cell_m: float
+    near_land: np.ndarray | None = None
+    """uint8 mask of cells within ``NEAR_LAND_M`` of land: lets the radar skip open-water bearings."""
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -418,7 +423,10 @@ def rasterize(static: StaticWorld, region_m: tuple[float, float, float, float], 
         sub_t[on] = tex[on]
     height_dm = np.clip(np.rint(height * 10.0), 0, 65535).astype(np.uint16)
     texture_u8 = np.clip(np.rint(texture + 128.0), 0, 255).astype(np.uint8)
-    return WorldRaster(height_dm, texture_u8, xmin, ymin, cell_m)
+    radius = max(1, int(np.ceil(NEAR_LAND_M / cell_m)))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    near = cv2.dilate((height_dm > 0).astype(np.uint8), kernel)
+    return WorldRaster(height_dm, texture_u8, xmin, ymin, cell_m, near)
 
 
 @lru_cache(maxsize=4)
