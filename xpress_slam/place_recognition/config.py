@@ -96,6 +96,10 @@ class PrEvaluationConfig(Section):
     sweep_descriptor_sizes: list[int] = Field(default_factory=lambda: [10, 20, 100])
     sweep_cluster_tolerances: list[int] = Field(default_factory=lambda: [1, 10, 100])
     sweep_revisit_radii_m: list[float] = Field(default_factory=lambda: [10.0, 50.0, 200.0])
+    sweep_min_cluster_sizes_px: list[int] = Field(default_factory=list)
+    """Extra XPRESS sensitivity rows (not in the paper's Table III); empty = none."""
+    sweep_binary_thresholds: list[int] = Field(default_factory=list)
+    """Extra XPRESS sensitivity rows (not in the paper's Table III); empty = none."""
 
 
 class PlaceRecognitionConfig(Section):

@@ -253,6 +253,14 @@ def sweep_recognizers(config: PlaceRecognitionConfig, methods: Iterable[str]) ->
         c = config.model_copy(deep=True)
         c.xpress.cluster_count_tolerance = int(p)
         recs[f"xpress[p={p}]"] = XpressRecognizer(c)
+    for m in ev.sweep_min_cluster_sizes_px:
+        c = config.model_copy(deep=True)
+        c.xpress.min_cluster_size_px = int(m)
+        recs[f"xpress[min={m}]"] = XpressRecognizer(c)
+    for t in ev.sweep_binary_thresholds:
+        c = config.model_copy(deep=True)
+        c.xpress.binary_threshold = int(t)
+        recs[f"xpress[thr={t}]"] = XpressRecognizer(c)
     return recs
 
 
@@ -295,6 +303,12 @@ def sweep_rows(exp: PrExperiment, config: PrEvaluationConfig, radius_methods: It
     for p in config.sweep_cluster_tolerances:
         if f"xpress[p={p}]" in exp.runs:
             add("cluster_count_tolerance", p, f"xpress[p={p}]", config.revisit_radius_m)
+    for m in config.sweep_min_cluster_sizes_px:
+        if f"xpress[min={m}]" in exp.runs:
+            add("min_cluster_size_px", m, f"xpress[min={m}]", config.revisit_radius_m)
+    for t in config.sweep_binary_thresholds:
+        if f"xpress[thr={t}]" in exp.runs:
+            add("binary_threshold", t, f"xpress[thr={t}]", config.revisit_radius_m)
     return rows
 
 
