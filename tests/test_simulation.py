@@ -214,3 +214,15 @@ def test_cli_simulate_scenarios_and_errors(tmp_path, capsys):
     assert main(["simulate", "small_loop", "--out", str(out2), "--frames", "2", "--image-size", "256"]) == 0
     seq2 = open_sequence(out2)
     assert seq2.settings.image_size_px == 256 and seq2.settings.resolution_m == pytest.approx(13.0)
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_preset_routes_stay_at_sea(name):
+    from xpress_slam.simulation.route import lap_curve
+    from xpress_slam.simulation.world import build_static_world
+
+    cfg = SCENARIOS[name]
+    lap = lap_curve(cfg.route)[::4]
+    world = build_static_world(cfg.world)
+    dist = min(np.min(np.linalg.norm(lap[:, None] - p.outline_m[None], axis=-1)) for p in world.land)
+    assert dist > 2 * cfg.route.cross_track_sigma_m, dist  # clear of every shore, even after the drift

@@ -27,7 +27,7 @@ ARCHIPELAGO = WorldConfig(
     islands=[
         # "single": one clear island with a rock off its north-east side
         IslandSpec(center_m=(0.0, 0.0), radius_m=380.0, roughness=0.3, peak_height_m=75.0),
-        IslandSpec(center_m=(600.0, 520.0), radius_m=60.0, roughness=0.2, peak_height_m=15.0),
+        IslandSpec(center_m=(1000.0, 750.0), radius_m=60.0, roughness=0.2, peak_height_m=15.0),
         # "twins": two small, low islands in open water
         IslandSpec(center_m=(7200.0, -600.0), radius_m=230.0, roughness=0.25, peak_height_m=45.0),
         IslandSpec(center_m=(7800.0, -250.0), radius_m=200.0, roughness=0.25, peak_height_m=40.0),
@@ -35,7 +35,7 @@ ARCHIPELAGO = WorldConfig(
         IslandSpec(center_m=(0.0, 4600.0), radius_m=400.0, roughness=0.35, elongation=1.6, orientation_deg=30.0,
                    peak_height_m=90.0),
         IslandSpec(center_m=(1400.0, 5200.0), radius_m=300.0, roughness=0.3, peak_height_m=60.0),
-        IslandSpec(center_m=(2600.0, 4500.0), radius_m=350.0, roughness=0.3, elongation=2.0, orientation_deg=-20.0,
+        IslandSpec(center_m=(2700.0, 4500.0), radius_m=280.0, roughness=0.3, elongation=1.8, orientation_deg=-20.0,
                    peak_height_m=70.0),
         IslandSpec(center_m=(1000.0, 6400.0), radius_m=250.0, roughness=0.3, peak_height_m=50.0),
         IslandSpec(center_m=(2800.0, 6000.0), radius_m=200.0, roughness=0.3, peak_height_m=35.0),
@@ -67,8 +67,10 @@ def _ellipse(center: tuple[float, float], a: float, b: float, n: int = 16, orien
             for xi, yi in zip(x, y)]
 
 
-COMPLEX_LAP = [(800.0, 3600.0), (2000.0, 3700.0), (3500.0, 4000.0), (3600.0, 5300.0), (2000.0, 5800.0),
-               (1900.0, 6900.0), (100.0, 7200.0), (-300.0, 5800.0), (-1500.0, 4400.0), (-600.0, 3800.0)]
+COMPLEX_LAP = [(800.0, 3600.0), (2000.0, 3700.0), (3500.0, 4000.0), (3600.0, 5300.0),
+               (2000.0, 5900.0), (1800.0, 4200.0),  # down the middle channel ...
+               (-600.0, 3800.0), (-1500.0, 4400.0), (-300.0, 5800.0), (100.0, 7200.0), (1900.0, 6900.0),
+               (2100.0, 5900.0), (1900.0, 4200.0)]  # ... and down it again: a figure of eight
 
 EXPEDITION = [(0.0, -900.0), (2500.0, -1300.0), (5500.0, -1400.0), (7500.0, -1400.0), (8800.0, -600.0),
               (7800.0, 600.0), (6000.0, 1500.0), (4800.0, 2400.0), (3600.0, 4100.0), (3600.0, 5300.0),
@@ -113,7 +115,7 @@ SCENARIOS: dict[str, SimulationConfig] = {
         "complex_island", "A long route with many loops through an island cluster, mixed clutter "
                           "(MOANA Complex Island).",
         RouteConfig(waypoints_m=COMPLEX_LAP, repeat=2, speed_mps=7.5, corner_radius_m=200.0),
-        salt=3, n_frames=1100, clutter=ClutterConfig(sea_state=3.0, rain_cells=1)),
+        salt=3, n_frames=1400, clutter=ClutterConfig(sea_state=3.0, rain_cells=1)),
     "island_expedition": _island(
         "island_expedition", "One long route through the places of the three island routes, anchored vessels "
                              "re-drawn (MOANA Island Expedition, inter-session).",
