@@ -78,7 +78,7 @@ def test_translation_search_finds_known_shift():
     assert score > 0.9
 
 
-@pytest.mark.parametrize("dx, dy, dyaw_deg", [(60.0, -40.0, 37.0), (-90.0, 20.0, -150.0)])
+@pytest.mark.parametrize("dx, dy, dyaw_deg", [(30.0, -25.0, 37.0), (-35.0, 20.0, -150.0)])
 def test_icp_verification_recovers_relative_pose(dx, dy, dyaw_deg):
     true_rel = se2(dx, dy, np.deg2rad(dyaw_deg))
     pose_b = POSE_A @ true_rel
@@ -93,6 +93,16 @@ def test_icp_verification_recovers_relative_pose(dx, dy, dyaw_deg):
     assert abs(np.rad2deg(err[2])) < 0.3
     assert res.inlier_ratio > 0.7
     assert res.correction_m == pytest.approx(np.hypot(25.0, -10.0), abs=3.0)
+
+
+def test_far_revisit_is_not_a_loop():
+    """A pass 90 m away is aligned right, but only close revisits become loops."""
+    true_rel = se2(90.0, 20.0, 0.4)
+    fa, pa = scan(WORLD, POSE_A, 0)
+    fb, pb = scan(WORLD, POSE_A @ true_rel, 1)
+    res = LoopVerifier(CFG).verify(keyframe(0, fa, pa, CFG), keyframe(1, fb, pb, CFG), true_rel, 1000.0)
+    assert not res.accepted and res.reason.startswith("too far apart")
+    assert np.hypot(*(res.relative[:2, 2] - true_rel[:2, 2])) < 3.0
 
 
 def test_candidate_from_a_different_place_is_rejected():

@@ -43,7 +43,10 @@ class VerificationConfig(Section):
     """Also try the odometry's relative pose as an initial guess."""
     translation_search_m: float = Field(120.0, ge=0.0)
     """Half-width of a coarse translation search (occupancy correlation) before ICP (0 = off)."""
-    translation_search_step_m: float = Field(10.0, gt=0.0)
+    translation_search_step_m: float = Field(20.0, gt=0.0)
+    """Cell of the occupancy grids (coarse: ICP's wide stage pulls in the rest)."""
+    translation_search_range_m: float = Field(2000.0, gt=0.0)
+    """Only points this close take part in the coarse search (small grids, fast FFTs)."""
     yaw_search_deg: float = Field(6.0, ge=0.0)
     """Yaws within this of each hypothesis are tried in the translation search (parallax of the
     polar yaw guess when the two passes are apart)."""
@@ -58,7 +61,7 @@ class VerificationConfig(Section):
     """First ICP stage: large enough to pull in the residual error of the initial guess."""
     icp_fine_correspondence_m: float = Field(12.0, gt=0.0)
     """Second ICP stage: the final alignment and the inlier count use this distance."""
-    icp_max_iterations: int = Field(50, ge=1)
+    icp_max_iterations: int = Field(30, ge=1)
     icp_max_guesses: int = Field(2, ge=1)
     """Initial guesses refined by ICP (the best by a quick overlap count)."""
     icp_convergence: float = Field(1e-4, gt=0.0)
@@ -68,6 +71,9 @@ class VerificationConfig(Section):
     """Overlap gate: fraction of the query's points that are inliers in both directions (the min)."""
     max_rmse_m: float = Field(5.0, gt=0.0)
     """Residual gate: RMS distance of the inliers."""
+    max_loop_distance_m: float = Field(45.0, gt=0.0)
+    """Only close revisits become loops: the ICP offset between the two keyframes must be within this
+    (a farther pass can be right, but it sees less of the same scene; our false-loop criterion is 50 m)."""
     min_points: int = Field(50, ge=3)
     """Fewer points than this in either map: rejected as 'too few points'."""
     max_correction_m: float = Field(30.0, ge=0.0)

@@ -228,8 +228,10 @@ class LoopVerifier:
                               c.yaw_hypotheses)
         res.yaw_guess_rad, res.yaw_peak_ratio = hyps[0]
         guesses: list[tuple[str, np.ndarray]] = []
-        correlator = (OccupancyCorrelator(candidate.points, c.translation_search_m, c.translation_search_step_m)
-                      if c.translation_search_m > 0 else None)
+        near_c = _within(candidate.points, c.translation_search_range_m)
+        near_q = _within(query.points, c.translation_search_range_m)
+        correlator = (OccupancyCorrelator(near_c, c.translation_search_m, c.translation_search_step_m)
+                      if c.translation_search_m > 0 and len(near_c) and len(near_q) else None)
         for k, (yaw0, _) in enumerate(hyps):
             if correlator is None:
                 guesses.append((f"yaw{k}", se2(0.0, 0.0, yaw0)))
@@ -239,7 +241,7 @@ class LoopVerifier:
             best_score, best_guess = -1.0, None
             for dyaw in np.deg2rad(np.arange(-c.yaw_search_deg, c.yaw_search_deg + 1e-9, c.yaw_search_step_deg)):
                 yaw = yaw0 + dyaw
-                t, score = correlator.search(transform_points(se2(0.0, 0.0, yaw), query.points))
+                t, score = correlator.search(transform_points(se2(0.0, 0.0, yaw), near_q))
                 if score > best_score:
                     best_score, best_guess = score, se2(t[0], t[1], yaw)
             guesses.append((f"yaw{k}", best_guess))
@@ -273,6 +275,8 @@ class LoopVerifier:
             res.reason = f"overlap {ratio:.2f} < {c.min_inlier_ratio:.2f}"
         elif not np.isfinite(rmse) or rmse > c.max_rmse_m:
             res.reason = f"residual {rmse:.2f} m > {c.max_rmse_m:.2f} m"
+        elif float(np.hypot(rel[0, 2], rel[1, 2])) > c.max_loop_distance_m:
+            res.reason = f"too far apart: {np.hypot(rel[0, 2], rel[1, 2]):.0f} m > {c.max_loop_distance_m:.0f} m"
         elif odometry_relative is not None and res.correction_m > res.allowed_correction_m:
             res.reason = f"implausible: moves {res.correction_m:.0f} m > {res.allowed_correction_m:.0f} m"
         elif odometry_relative is not None and res.correction_deg > allowed_deg:
@@ -280,6 +284,11 @@ class LoopVerifier:
         else:
             res.accepted, res.reason = True, "verified"
         return res
+
+
+def _within(points: np.ndarray, range_m: float) -> np.ndarray:
+    p = np.asarray(points, float).reshape(-1, 2)
+    return p[np.hypot(p[:, 0], p[:, 1]) <= range_m]
 
 
 def _to3d(points: np.ndarray) -> np.ndarray:

@@ -1,1 +1,207 @@
-"""CLI commands of this stage (filled in by the stage's work)."""
+"""``xpress-slam run`` (the full SLAM pipeline on one sequence), ``demo`` and ``batch``."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+import typer
+from rich.table import Table
+
+from ..config import XpressSlamConfig, load_config
+from ..datasets.registry import guess_format, open_sequence
+from ..errors import XpressSlamError
+from ..io.run_folder import create_run_dir
+from ..io.slam_results import write_slam_run, write_table
+from ..pipeline import SlamPipeline, SlamResult
+from .app import app, console, out_dir_option, progress_bar
+
+log = logging.getLogger(__name__)
+
+
+def _fmt(v: Any, digits: int = 2) -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "-"
+    return f"{v:.{digits}f}" if isinstance(v, float) else str(v)
+
+
+def run_one(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str | None = None) -> tuple[SlamResult, Path]:
+    """Open, run with a progress bar, write the run folder."""
+    seq = open_sequence(dataset_dir, cfg.dataset, format)
+    with progress_bar(f"slam {seq.name}", len(seq)) as advance:
+        result = SlamPipeline(cfg).run(seq, progress=advance)
+    run_dir = write_slam_run(out, result, cfg)
+    return result, run_dir
+
+
+def result_table(result: SlamResult, run_dir: Path | None = None) -> Table:
+    """Odometry-only against loop-closed, plus the loop and timing counts."""
+    table = Table(title=f"SLAM: {result.sequence_name}", header_style="bold")
+    table.add_column("quantity")
+    table.add_column("odometry only", justify="right")
+    table.add_column("loop-closed", justify="right")
+    mo, mc = result.metrics_odometry, result.metrics_optimized
+    if mo is not None and mc is not None:
+        table.add_row(f"ATE RMSE ({mo.alignment}) (m)", _fmt(mo.ate_rmse_m), _fmt(mc.ate_rmse_m))
+        table.add_row("ATE max (m)", _fmt(mo.ate_max_m), _fmt(mc.ate_max_m))
+        table.add_row("drift (%)", _fmt(mo.drift_pct), _fmt(mc.drift_pct))
+        table.add_row("drift (deg/100 m)", _fmt(mo.drift_deg_per_100m, 3), _fmt(mc.drift_deg_per_100m, 3))
+        table.add_row("ATE reduction (%)", "", _fmt(result.ate_reduction_pct, 1))
+    else:
+        table.add_row("metrics", "no GPS", "no GPS")
+    false = result.n_false_loops
+    table.add_row("loops accepted / candidates", "", f"{len(result.accepted)} / {len(result.candidates)}")
+    if false is not None:
+        table.add_row(f"false loops (> {result.false_loop_distance_m:.0f} m, ground truth)", "", str(false))
+    t = result.timings_s
+    table.add_row("frames / keyframes / skipped", f"{result.n_frames}", f"{result.n_keyframes} / {result.n_skipped}")
+    table.add_row("time: odometry / loop closure / optimisation (s)", _fmt(t["odometry"], 1),
+                  f"{t['descriptor'] + t['retrieval'] + t['verification']:.1f} / {t['optimization']:.2f}")
+    table.add_row("frames per second", "", _fmt(result.frames_per_second, 1))
+    if run_dir is not None:
+        table.caption = f"results in {run_dir}"
+    return table
+
+
+@app.command("run")
+def run_cmd(
+    dataset_dir: Path = typer.Argument(..., help="Sequence folder (MOANA layout, the simulator's, Pohang, ...)."),
+    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML file overriding the defaults."),
+    out: Path = out_dir_option(),
+    format: Optional[str] = typer.Option(None, "--format", "-f", help="Dataset reader; default: detect."),
+    max_frames: Optional[int] = typer.Option(None, "--max-frames", "-n", min=1, help="Use only the first N frames."),
+) -> None:
+    """Radar SLAM on one sequence: odometry, XPRESS loop candidates, ICP verification, pose graph.
+
+    Writes odometry / optimised / GPS poses (TUM, KITTI), loops.csv, graph.g2o, metrics.json, the
+    effective config and PNG plots into <out>/<sequence>/<time>/ (plus a 'latest' link).
+
+    Example: xpress-slam run data/single_island --out results
+    """
+    overrides = {"dataset": {"max_frames": max_frames}} if max_frames else None
+    cfg = load_config(config, overrides)
+    result, run_dir = run_one(dataset_dir, cfg, out, format)
+    console.print(result_table(result, run_dir))
+
+
+def demo_cache_dir(seed: int, n_frames: int | None) -> Path:
+    suffix = f"-{n_frames}" if n_frames else ""
+    return Path.home() / ".cache" / "xpress_slam" / f"demo-{seed}{suffix}"
+
+
+def ensure_demo_sequence(cache: Path, seed: int, n_frames: int | None) -> Path:
+    """Simulate the default scenario into ``cache/<scenario>`` unless a complete copy is already there.
+
+    A ``.complete`` marker is written only after the simulation finished, so an interrupted one is
+    simulated again from scratch.
+    """
+    import shutil
+
+    from ..simulation import DEFAULT_SCENARIO, SCENARIOS, simulate_to_folder
+
+    folder = cache / DEFAULT_SCENARIO
+    marker = cache / ".complete"
+    if marker.is_file() and folder.is_dir():
+        console.print(f"using the simulated sequence in {folder}")
+        return folder
+    if folder.exists():
+        shutil.rmtree(folder)  # an interrupted simulation of ours
+    cache.mkdir(parents=True, exist_ok=True)
+    total = n_frames or SCENARIOS[DEFAULT_SCENARIO].n_frames
+    with progress_bar(f"simulating {DEFAULT_SCENARIO}", total) as advance:
+        folder = Path(simulate_to_folder(DEFAULT_SCENARIO, folder, seed=seed, n_frames=n_frames, progress=advance))
+    marker.write_text(f"{DEFAULT_SCENARIO} seed={seed} frames={n_frames}\n")
+    return folder
+
+
+@app.command("demo")
+def demo_cmd(
+    out: Path = out_dir_option(),
+    seed: int = typer.Option(0, "--seed", help="Simulation seed."),
+    frames: Optional[int] = typer.Option(None, "--frames", min=2, help="Simulate only this many frames."),
+    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML file overriding the defaults."),
+) -> None:
+    """Simulate the default scenario (cached in ~/.cache/xpress_slam) and run the full SLAM pipeline on it.
+
+    Example: xpress-slam demo --out results
+    """
+    folder = ensure_demo_sequence(demo_cache_dir(seed, frames), seed, frames)
+    cfg = load_config(config)
+    result, run_dir = run_one(folder, cfg, out)
+    console.print(result_table(result, run_dir))
+
+
+def find_sequences(root: Path) -> list[Path]:
+    """Sub-folders of ``root`` (one level) that a reader recognises, sorted by name."""
+    if not root.is_dir():
+        raise XpressSlamError(f"{root}: not a folder")
+    found = []
+    for p in sorted(root.iterdir()):
+        if not p.is_dir() or p.name.startswith("."):
+            continue
+        try:
+            guess_format(p)
+        except XpressSlamError:
+            continue
+        found.append(p)
+    return found
+
+
+def summary_row(result: SlamResult, run_dir: Path) -> dict[str, Any]:
+    mo, mc = result.metrics_odometry, result.metrics_optimized
+    return {
+        "sequence": result.sequence_name, "status": "ok", "frames": result.n_frames,
+        "fps": result.frames_per_second, "loops_accepted": len(result.accepted),
+        "candidates": len(result.candidates), "false_loops": result.n_false_loops,
+        "ate_odometry_m": mo.ate_rmse_m if mo else None, "ate_loop_closed_m": mc.ate_rmse_m if mc else None,
+        "ate_reduction_pct": result.ate_reduction_pct,
+        "drift_odometry_pct": mo.drift_pct if mo else None, "drift_loop_closed_pct": mc.drift_pct if mc else None,
+        "run_dir": str(run_dir), "error": "",
+    }
+
+
+@app.command("batch")
+def batch_cmd(
+    root: Path = typer.Argument(..., help="Folder whose sub-folders are sequences."),
+    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML file overriding the defaults."),
+    out: Path = out_dir_option(),
+    format: Optional[str] = typer.Option(None, "--format", "-f", help="Dataset reader; default: detect."),
+    max_frames: Optional[int] = typer.Option(None, "--max-frames", "-n", min=1, help="Use only the first N frames."),
+) -> None:
+    """The SLAM pipeline on every sequence folder under ROOT, each in its own run folder, then one summary
+    table (CSV + Markdown in <out>/batch/<time>/). A broken sequence is reported and skipped.
+
+    Example: xpress-slam batch data/ --out results
+    """
+    overrides = {"dataset": {"max_frames": max_frames}} if max_frames else None
+    cfg = load_config(config, overrides)
+    sequences = find_sequences(root)
+    if not sequences:
+        raise XpressSlamError(f"{root}: no sequence folders found")
+    rows: list[dict[str, Any]] = []
+    for path in sequences:
+        console.rule(path.name)
+        try:
+            result, run_dir = run_one(path, cfg, out, format)
+        except Exception as exc:  # one broken sequence never ends the batch
+            log.error("%s: %s", path, exc, exc_info=not isinstance(exc, XpressSlamError))
+            console.print(f"[bold red]{path.name} skipped:[/] {exc}")
+            rows.append({"sequence": path.name, "status": "failed", "error": str(exc)})
+            continue
+        console.print(result_table(result, run_dir))
+        rows.append(summary_row(result, run_dir))
+    batch_dir = create_run_dir(out, "batch")
+    paths = write_table(batch_dir / "summary", rows)
+
+    table = Table(title=f"batch: {root}", header_style="bold")
+    for col in ("sequence", "status", "frames", "loops", "false", "ATE odo (m)", "ATE closed (m)", "reduction (%)"):
+        table.add_column(col, justify="left" if col in ("sequence", "status") else "right")
+    for r in rows:
+        table.add_row(r["sequence"], r["status"], _fmt(r.get("frames")),
+                      f"{_fmt(r.get('loops_accepted'))}/{_fmt(r.get('candidates'))}" if r["status"] == "ok" else "",
+                      _fmt(r.get("false_loops")), _fmt(r.get("ate_odometry_m")), _fmt(r.get("ate_loop_closed_m")),
+                      _fmt(r.get("ate_reduction_pct"), 1))
+    table.caption = f"summary: {paths['csv']} and {paths['md']}"
+    console.print(table)

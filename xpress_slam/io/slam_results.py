@@ -1,0 +1,139 @@
+"""The run folder of a SLAM run (``<out>/<sequence>/<time>/`` plus ``latest``, never overwritten)::
+
+    odometry.tum/.kitti/_times.txt        odometry-only poses (frame 'odom': first pose = origin)
+    optimized.tum/.kitti/_times.txt       loop-closed poses, same frame
+    gps_reference.tum/.kitti/_times.txt   GPS at the radar stamps carried into that frame (Umeyama of the
+                                          loop-closed trajectory); yaw = course over ground
+    odometry_enu.tum, optimized_enu.tum,  each estimate aligned to local ENU (its own headline alignment),
+    gps_reference_enu.tum                 and the GPS in ENU
+    loops.csv                             every loop candidate: scores, decision, reason
+    graph.g2o                             the pose graph (VERTEX_SE2 at the optimised poses, EDGE_SE2)
+    metrics.json                          ATE / relative error (drift) of both, ATE reduction %, counts, timings
+    config.yaml                           the effective config
+    trajectories.png                      GPS, odometry, loop-closed, with the accepted loop edges
+    error_over_distance.png               position error over distance travelled, both trajectories
+    loop_candidates.png                   the candidates on the map coloured by decision
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from .results import reference_in_estimate_frame, write_effective_config, write_json, write_trajectory
+from .run_folder import create_run_dir
+
+LOOP_FIELDS = ["query_frame", "match_frame", "query_stamp_ns", "match_stamp_ns", "rank", "descriptor_score",
+               "decision", "reason", "hypothesis", "inlier_ratio", "rmse_m", "yaw_guess_deg", "yaw_peak_ratio",
+               "rel_x_m", "rel_y_m", "rel_yaw_deg", "correction_m", "correction_deg", "allowed_correction_m",
+               "travelled_m", "n_query_points", "n_match_points", "verify_ms", "true_distance_m"]
+
+
+def _cell(v: Any) -> Any:
+    if isinstance(v, float):
+        return "" if not np.isfinite(v) else f"{v:.6g}"
+    return v
+
+
+def write_loops_csv(path: str | Path, candidates: Iterable[Any]) -> Path:
+    """loops.csv: one row per ``LoopCandidate`` (``to_row()``), header ``LOOP_FIELDS``."""
+    path = Path(path)
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=LOOP_FIELDS)
+        w.writeheader()
+        for c in candidates:
+            row = c.to_row()
+            w.writerow({k: _cell(row.get(k)) for k in LOOP_FIELDS})
+    return path
+
+
+def write_g2o(path: str | Path, graph: Any, poses: np.ndarray | None = None) -> Path:
+    """The pose graph as a g2o file (``PoseGraph.to_g2o``), vertices at ``poses`` if given."""
+    path = Path(path)
+    path.write_text(graph.to_g2o(poses))
+    return path
+
+
+def write_table(path_stem: str | Path, rows: list[dict[str, Any]]) -> dict[str, Path]:
+    """A list of flat dicts as ``<stem>.csv`` and ``<stem>.md`` (a Markdown table)."""
+    stem = Path(path_stem)
+    fields: list[str] = []
+    for r in rows:
+        fields += [k for k in r if k not in fields]
+    csv_path = stem.with_suffix(".csv")
+    with csv_path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: _cell(r.get(k, "")) for k in fields})
+
+    def md(v: Any) -> str:
+        if v is None:
+            return ""
+        if isinstance(v, float):
+            return "" if not np.isfinite(v) else f"{v:.2f}"
+        return str(v).replace("|", "/")
+
+    lines = ["| " + " | ".join(fields) + " |", "|" + "---|" * len(fields)]
+    lines += ["| " + " | ".join(md(r.get(k)) for k in fields) + " |" for r in rows]
+    md_path = stem.with_suffix(".md")
+    md_path.write_text("\n".join(lines) + "\n")
+    return {"csv": csv_path, "md": md_path}
+
+
+def candidate_decisions(result: Any) -> list[str]:
+    """'accepted' / 'rejected' per candidate, 'false' for accepted ones truly farther apart than the limit."""
+    out = []
+    for c in result.candidates:
+        if c.accepted and np.isfinite(c.true_distance_m) and c.true_distance_m > result.false_loop_distance_m:
+            out.append("false")
+        else:
+            out.append(c.result.decision)
+    return out
+
+
+def write_slam_run(out_root: str | Path, result: Any, config: Any) -> Path:
+    """Write a ``SlamResult`` into a new run folder under ``out_root/<sequence>/``; returns the folder."""
+    from ..plotting.slam import plot_loop_candidates, plot_slam_trajectories
+    from ..plotting.trajectory import plot_error_over_distance
+
+    run_dir = create_run_dir(out_root, result.sequence_name)
+    files: dict[str, Path] = {}
+    files["odometry"] = write_trajectory(run_dir, "odometry", result.odometry)["tum"]
+    files["optimized"] = write_trajectory(run_dir, "optimized", result.optimized)["tum"]
+    files["loops"] = write_loops_csv(run_dir / "loops.csv", result.candidates)
+    files["graph"] = write_g2o(run_dir / "graph.g2o", result.graph, result.optimization.poses)
+    files["config"] = write_effective_config(run_dir, config)
+
+    mo, mc = result.metrics_odometry, result.metrics_optimized
+    edges = [(lp.i, lp.j) for lp in result.loops]
+    pairs = np.array([(c.query_frame, c.match_frame) for c in result.candidates], int).reshape(-1, 2)
+    decisions = candidate_decisions(result)
+    title = f"{result.sequence_name}"
+    if mo is not None and mc is not None:
+        files["gps_reference"] = write_trajectory(run_dir, "gps_reference", reference_in_estimate_frame(mc))["tum"]
+        files["gps_reference_enu"] = write_trajectory(run_dir, "gps_reference_enu", mc.reference)["tum"]
+        odo_enu = result.odometry.transformed(mo.alignment_se2[mo.alignment])
+        opt_enu = result.optimized.transformed(mc.alignment_se2[mc.alignment])
+        files["odometry_enu"] = write_trajectory(run_dir, "odometry_enu", odo_enu)["tum"]
+        files["optimized_enu"] = write_trajectory(run_dir, "optimized_enu", opt_enu)["tum"]
+        files["trajectories_png"] = plot_slam_trajectories(
+            run_dir / "trajectories.png", mc.reference, odo_enu, opt_enu, edges,
+            f"{title}: ATE {mo.ate_rmse_m:.1f} m -> {mc.ate_rmse_m:.1f} m ({mc.alignment})")
+        files["error_png"] = plot_error_over_distance(
+            run_dir / "error_over_distance.png",
+            {"odometry": (mo.distance_m, mo.errors_m), "loop-closed": (mc.distance_m, mc.errors_m)}, title)
+        files["candidates_png"] = plot_loop_candidates(run_dir / "loop_candidates.png", opt_enu, pairs, decisions,
+                                                       mc.reference, f"{title}: loop candidates")
+    else:
+        files["trajectories_png"] = plot_slam_trajectories(run_dir / "trajectories.png", None, result.odometry,
+                                                           result.optimized, edges, f"{title} (no GPS)")
+        files["candidates_png"] = plot_loop_candidates(run_dir / "loop_candidates.png", result.optimized, pairs,
+                                                       decisions, None, f"{title}: loop candidates")
+    data = result.summary()
+    data["files"] = {k: Path(v).name for k, v in files.items()}
+    write_json(run_dir / "metrics.json", data)
+    return run_dir
