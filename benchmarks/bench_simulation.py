@@ -43,16 +43,18 @@ def bench(name: str, n_frames: int) -> dict:
     sim.render(0)
     first_s = time.perf_counter() - t0
     picks = np.linspace(1, len(sim) - 1, n_frames).astype(int)
-    render, encode = [], []
+    render, render_cpu, encode = [], [], []
     for i in picks:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         image = sim.render(int(i))
         render.append(time.perf_counter() - t0)
+        render_cpu.append(time.process_time() - c0)
         t0 = time.perf_counter()
         cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 3])
         encode.append(time.perf_counter() - t0)
     return {**summary, "build_s": build_s, "first_s": first_s, "render_ms": 1e3 * float(np.median(render)),
             "render_p90_ms": 1e3 * float(np.percentile(render, 90)), "png_ms": 1e3 * float(np.median(encode)),
+            "cpu_ms": 1e3 * float(np.median(render_cpu)),
             "raster": f"{sim.raster.shape[1]}x{sim.raster.shape[0]}@{sim.raster.cell_m:.2f}m"}
 
 
@@ -63,7 +65,7 @@ def main() -> None:
     args = ap.parse_args()
     print(machine())
     head = (f"{'scenario':18s} {'frames':>6s} {'px':>5s} {'km':>5s} {'laps':>5s} {'revis':>5s} {'build s':>7s} "
-            f"{'render ms':>9s} {'p90 ms':>6s} {'png ms':>6s} {'total s':>7s}  raster")
+            f"{'render ms':>9s} {'p90 ms':>6s} {'cpu ms':>6s} {'png ms':>6s} {'total s':>7s}  raster")
     print(head)
     print("-" * len(head))
     for name in args.scenarios:
@@ -71,11 +73,12 @@ def main() -> None:
         total = r["build_s"] + r["frames"] * (r["render_ms"] + r["png_ms"]) / 1e3
         px = SCENARIOS[name].sensor.image_size_px
         print(f"{name:18s} {r['frames']:6d} {px:5d} {r['route_km']:5.1f} {r['laps']:5.2f} {r['revisits']:5d} "
-              f"{r['build_s']:7.2f} {r['render_ms']:9.1f} {r['render_p90_ms']:6.1f} {r['png_ms']:6.1f} "
+              f"{r['build_s']:7.2f} {r['render_ms']:9.1f} {r['render_p90_ms']:6.1f} {r['cpu_ms']:6.1f} {r['png_ms']:6.1f} "
               f"{total:7.1f}  {r['raster']}")
-    print("render: median per frame (world sampling, shadowing, smear, clutter, speckle, polar->Cartesian); "
-          "png: cv2 encode at compression 3 (what MoanaWriter writes); total: estimated build + all frames.")
-    print(machine().split(" | ")[3])
+    print("render: median wall time per frame (world sampling, shadowing, smear, clutter, speckle, "
+          "polar->Cartesian); cpu: its process CPU time (all threads; robust to other load); png: cv2 encode at "
+          "compression 3 (what MoanaWriter writes); total: estimated build + all frames (wall).")
+    print("at the end:", machine().split(" | ")[3])
 
 
 if __name__ == "__main__":

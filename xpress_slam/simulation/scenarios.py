@@ -136,9 +136,9 @@ SCENARIOS: dict[str, SimulationConfig] = {
         gps=GpsConfig(white_sigma_m=1.2, walk_sigma_m=2.5, dropouts_per_hour=3.0)),
     "demo": _island(
         "demo", "Short looped route by the single island for the demo (full 2048 px frames).",
-        RouteConfig(waypoints_m=_ellipse((0.0, -1100.0), 600.0, 220.0), repeat=2, speed_mps=7.0,
+        RouteConfig(waypoints_m=_ellipse((0.0, -1100.0), 450.0, 200.0), repeat=2, speed_mps=7.0,
                     corner_radius_m=60.0),
-        salt=6, n_frames=200, clutter=ClutterConfig(sea_state=1.5)),
+        salt=6, n_frames=160, clutter=ClutterConfig(sea_state=1.5)),
     "small_loop": _island(
         "small_loop", "Tiny test sequence: 80 frames of 512 px, about 1.4 laps by the single island.",
         RouteConfig(waypoints_m=_ellipse((0.0, -950.0), 230.0, 130.0), repeat=2, speed_mps=8.0,
