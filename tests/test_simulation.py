@@ -226,3 +226,17 @@ def test_preset_routes_stay_at_sea(name):
     world = build_static_world(cfg.world)
     dist = min(np.min(np.linalg.norm(lap[:, None] - p.outline_m[None], axis=-1)) for p in world.land)
     assert dist > 2 * cfg.route.cross_track_sigma_m, dist  # clear of every shore, even after the drift
+
+
+def test_cli_config_overrides(tmp_path, capsys):
+    out = tmp_path / "rough"
+    cfg = Path(__file__).resolve().parents[1] / "configs" / "simulation_rough_sea.yaml"
+    assert main(["simulate", "small_loop", "--out", str(out), "--frames", "2", "--config", str(cfg)]) == 0
+    meta = open_sequence(out).metadata["simulation_config"]
+    assert meta["clutter"]["sea_state"] == 5.0 and meta["clutter"]["rain_cells"] == 3
+    assert meta["route"] == SCENARIOS["small_loop"].route.model_dump(mode="json")  # the rest untouched
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("clutter:\n  sea_sate: 3\n")
+    capsys.readouterr()
+    assert main(["simulate", "small_loop", "--out", str(tmp_path / "b"), "--config", str(bad)]) == 1
+    assert "clutter.sea_sate" in capsys.readouterr().err

@@ -429,7 +429,7 @@ def rasterize(static: StaticWorld, region_m: tuple[float, float, float, float], 
     return WorldRaster(height_dm, texture_u8, xmin, ymin, cell_m, near)
 
 
-@lru_cache(maxsize=4)
+@lru_cache(maxsize=2)
 def cached_raster(world_json: str, region_m: tuple[float, float, float, float]) -> tuple[StaticWorld, WorldRaster]:
     """Static world and raster for a world config (as JSON) and region, kept between calls."""
     cfg = WorldConfig.model_validate_json(world_json)
