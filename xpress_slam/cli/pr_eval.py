@@ -143,5 +143,5 @@ def pr_eval_cmd(
         console.print(f"queries: {rows[0]['n_queries']}, with a revisit: {rows[0]['n_with_revisit']}, "
                       f"skipped frames: {exp.skipped_frames}")
     if sweep:
-        console.print(markdown_table(srows, SWEEP_COLUMNS))
+        console.print(markdown_table(srows, SWEEP_COLUMNS), markup=False, highlight=False)
     console.print(f"results in [bold]{run_dir}[/]")
