@@ -240,3 +240,13 @@ def test_cli_config_overrides(tmp_path, capsys):
     capsys.readouterr()
     assert main(["simulate", "small_loop", "--out", str(tmp_path / "b"), "--config", str(bad)]) == 1
     assert "clutter.sea_sate" in capsys.readouterr().err
+
+
+def test_scenario_table_matches_the_simulated_route():
+    from xpress_slam.simulation.scenarios import scenario_summary
+
+    row = scenario_summary(SMALL)
+    sim = simulate(SMALL, seed=0)
+    assert row["frames"] == len(sim) == 80
+    assert row["route_km"] == pytest.approx(sim.stats.length_m / 1000.0)
+    assert row["revisits"] == sim.stats.revisits
