@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from ..config_base import Section
@@ -41,6 +43,13 @@ class OdometryConfig(Section):
     rotation_downsample: int = Field(2, ge=1, description="The yaw prior works on frames downsampled by this "
                                      "factor (area average; speed - the azimuth resolution is kept).")
     rotation_range_weighting: bool = Field(True, description="Weight polar columns by range for the yaw prior.")
+    translation_prior: Literal["phase_correlation", "constant_velocity"] = Field(
+        "phase_correlation", description="Initial translation of each registration: phase correlation of the "
+        "previous frame with the current one turned back by the yaw prior (does not inherit the previous "
+        "step's error), or constant velocity (cheaper). Without a motion model phase correlation is used.")
+    prior_iterations: int = Field(1, ge=1, description="Rounds of (translation, yaw) prior refinement per frame.")
+    translation_min_response: float = Field(0.05, ge=0, description="Phase-correlation peak needed to use its "
+                                            "translation as the first step's guess (before a motion model exists).")
     min_points: int = Field(30, ge=3, description="Fewer points than this: the frame is degenerate and gets "
                             "a constant-velocity prediction.")
     max_threads: int = Field(1, ge=0, description="KISS-ICP registration threads (0 = all cores).")

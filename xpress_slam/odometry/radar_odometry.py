@@ -86,6 +86,7 @@ class RadarOdometry:
         self.n_degenerate = 0
         self.n_missing = 0
         self._last_small: np.ndarray | None = None
+        self._velocity_known = False
         self._registration = Registration(self.config.max_num_iterations, self.config.convergence_criterion,
                                           self.config.max_threads)
         self._map: VoxelHashMap | None = None
@@ -131,10 +132,11 @@ class RadarOdometry:
     def _dt_s(self, stamp_ns: int) -> float:
         return 0.0 if self.last_stamp_ns is None else (int(stamp_ns) - self.last_stamp_ns) * 1e-9
 
-    def _accept(self, new_pose: np.ndarray, stamp_ns: int, dt_s: float) -> np.ndarray:
+    def _accept(self, new_pose: np.ndarray, stamp_ns: int, dt_s: float, registered: bool) -> np.ndarray:
         delta = se2_inverse(self.pose) @ new_pose
         if dt_s > 0:
             self.velocity = se2_params(delta) / dt_s
+            self._velocity_known = registered
         self.pose = new_pose
         self.last_stamp_ns = int(stamp_ns)
         return delta
@@ -149,6 +151,7 @@ class RadarOdometry:
         self.n_missing += 1
         self.n_frames += 1
         self._last_small = None  # the next frame's yaw prior would span two turns
+        self._velocity_known = False
         log.warning("frame at %d ns missing: constant-velocity prediction", int(stamp_ns))
         return new_pose.copy()
 
@@ -163,12 +166,21 @@ class RadarOdometry:
 
         dt = self._dt_s(frame.stamp_ns)
         yaw_prior, peak = float("nan"), 0.0
+        translation_guess = None
         small = None
         if self.config.rotation_prior:
             small = self._prior_image(frame)
             if self._last_small is not None and self._last_small.shape == small.shape:
                 t_pred = self.velocity[:2] * dt
                 est = self._yaw_prior(self._last_small, small, t_pred, frame.settings)
+                if not self._velocity_known or self.config.translation_prior == "phase_correlation":
+                    # alternate translation (phase correlation) and yaw; always when there is no motion model
+                    for _ in range(self.config.prior_iterations if self._velocity_known else 3):
+                        t_pc = self._translation_prior(self._last_small, small, est.yaw_rad, frame.settings)
+                        if t_pc is None:
+                            break
+                        translation_guess = t_pc
+                        est = self._yaw_prior(self._last_small, small, t_pc, frame.settings)
                 peak = est.peak_ratio
                 if peak >= self.config.rotation_min_peak_ratio:
                     yaw_prior = est.yaw_rad
@@ -176,6 +188,8 @@ class RadarOdometry:
 
         first = self.n_frames == 0 or self._map.empty()
         guess_delta = self._predicted_delta(dt, None if np.isnan(yaw_prior) else yaw_prior)
+        if translation_guess is not None:
+            guess_delta[:2, 2] = translation_guess
         initial_guess = self.pose @ guess_delta
         sigma = self._sigma()
         degenerate = len(points) < self.config.min_points
@@ -200,7 +214,7 @@ class RadarOdometry:
             self._map.update(map_points, se2_to_se3(new_pose))
         t3 = time.perf_counter()
 
-        delta = self._accept(new_pose, frame.stamp_ns, dt)
+        delta = self._accept(new_pose, frame.stamp_ns, dt, registered=not degenerate and not first)
         self.n_frames += 1
         if small is not None:
             self._last_small = small
@@ -246,6 +260,22 @@ class RadarOdometry:
         a = azimuth_spectrum(self._polar_for_prior(prev_small, settings))
         b = azimuth_spectrum(self._polar_for_prior(small, settings))
         return rotation_from_spectra(a, b, self.points_config.n_azimuth)
+
+    def _translation_prior(self, prev_small: np.ndarray, small: np.ndarray, yaw_rad: float,
+                           settings: RadarSettings) -> np.ndarray | None:
+        """Translation since the previous frame (its vessel frame, metres) by phase correlation of the
+        previous image with the current one turned back by ``yaw_rad``; None when the peak is weak.
+        Used only while no motion model exists (first step, after a missing or degenerate frame)."""
+        res = settings.resolution_m * (settings.image_size_px / small.shape[0])
+        c = (small.shape[0] - 1) / 2.0
+        turned = cv2.warpAffine(small, cv2.getRotationMatrix2D((c, c), float(np.rad2deg(yaw_rad)), 1.0),
+                                small.shape[::-1], flags=cv2.INTER_LINEAR)
+        window = cv2.createHanningWindow(small.shape[::-1], cv2.CV_32F)
+        (shift_cols, shift_rows), response = cv2.phaseCorrelate(prev_small.astype(np.float32),
+                                                                turned.astype(np.float32), window)
+        if response < self.config.translation_min_response:
+            return None
+        return np.array([shift_rows * res, shift_cols * res])
 
     def local_map_points(self) -> np.ndarray:
         """(M, 2) points of the local map in the world frame."""

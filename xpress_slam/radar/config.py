@@ -27,10 +27,15 @@ class PointsConfig(Section):
     max_range_m: float | None = Field(None, gt=0, description="Farthest range used; None = the radar's max_range_m.")
     threshold: float = Field(90.0, ge=0, le=255, description="Intensity (0-255) a bin must reach to be an echo "
                              "(leading_edge, k_strongest) or the floor under the CFAR threshold.")
-    k_per_azimuth: int = Field(4, ge=1, description="Points kept per azimuth: the k nearest echo edges "
+    k_per_azimuth: int = Field(2, ge=1, description="Points kept per azimuth: the k nearest echo edges "
                                "(leading_edge, cfar) or the k strongest bins (k_strongest).")
     min_echo_bins: int = Field(2, ge=1, description="An echo must span at least this many range bins "
                                "(rejects single-bin speckle).")
+    min_gap_bins: int = Field(4, ge=1, description="An edge must follow at least this many bins without echo "
+                              "(a speckle gap inside an island's echo is not a leading edge).")
+    min_echo_azimuth_deg: float = Field(1.0, ge=0, description="An echo must span at least this much azimuth "
+                                        "(morphological opening): real echoes are smeared over the beam width "
+                                        "(1-2 deg for X-band), sea-clutter spikes and streaks are narrower.")
     subpixel: bool = Field(True, description="Place each edge where the intensity crosses the threshold "
                            "(linear interpolation between bins) instead of at the bin centre.")
     cfar_window_bins: int = Field(16, ge=2, description="CA-CFAR training cells on each side along range.")

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from ..types import RadarFrame
@@ -75,6 +76,25 @@ def polar_image(frame: RadarFrame, cfg: PointsConfig) -> tuple[np.ndarray, Polar
     return polar, geo
 
 
+def _azimuth_bins(width_deg: float, n_azimuth: int) -> int:
+    return int(round(width_deg / 360.0 * n_azimuth))
+
+
+def _open_along_azimuth(mask: np.ndarray, width_bins: int) -> np.ndarray:
+    """Morphological opening along azimuth (circular): keeps echoes at least ``width_bins`` wide.
+
+    Every real echo is smeared over at least the antenna's beam width in azimuth; sea-clutter spikes
+    and radial clutter streaks are narrower, and they decorrelate from turn to turn.
+    """
+    if width_bins <= 1:
+        return mask
+    pad = width_bins
+    m = np.concatenate([mask[-pad:], mask, mask[:pad]]).view(np.uint8)
+    kernel = np.ones((width_bins, 1), np.uint8)
+    opened = cv2.dilate(cv2.erode(m, kernel), kernel)
+    return opened[pad:-pad].astype(bool)
+
+
 def _first_k_per_row(az: np.ndarray, k: int) -> np.ndarray:
     """Mask of the first k entries of each row in row-sorted (azimuth, range) detections."""
     if len(az) == 0:
@@ -85,10 +105,12 @@ def _first_k_per_row(az: np.ndarray, k: int) -> np.ndarray:
     return rank < k
 
 
-def _leading_edges(mask: np.ndarray, geo: PolarGeometry, k: int, min_bins: int) -> tuple[np.ndarray, np.ndarray]:
+def _leading_edges(mask: np.ndarray, geo: PolarGeometry, k: int, min_bins: int,
+                   min_gap: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(azimuth, range-bin) indices of the first k run starts per azimuth inside the range gates.
 
-    A run start is a set bin after an unset one, followed by at least ``min_bins - 1`` more set bins.
+    A run start is a set bin after at least ``min_gap`` unset ones, followed by at least
+    ``min_bins - 1`` more set bins (a dark speckle gap inside an island is not a leading edge).
     """
     lo, hi = geo.first_bin, geo.last_bin + 1
     inner = mask[:, lo:hi]
@@ -100,6 +122,11 @@ def _leading_edges(mask: np.ndarray, geo: PolarGeometry, k: int, min_bins: int) 
         n = mask.shape[1]
         for d in range(1, min_bins):
             ok &= mask[az, np.minimum(rb + d, n - 1)]
+        az, rb = az[ok], rb[ok]
+    if min_gap > 1 and len(az):
+        ok = np.ones(len(az), bool)
+        for d in range(2, min_gap + 1):
+            ok &= ~mask[az, np.maximum(rb - d, 0)]
         az, rb = az[ok], rb[ok]
     keep = _first_k_per_row(az, k)
     return az[keep], rb[keep]
@@ -147,7 +174,8 @@ def points_from_polar(polar: np.ndarray, geo: PolarGeometry, cfg: PointsConfig) 
         else:
             local = None
             mask = polar >= thr
-        az, rb_i = _leading_edges(mask, geo, cfg.k_per_azimuth, cfg.min_echo_bins)
+        mask = _open_along_azimuth(mask, _azimuth_bins(cfg.min_echo_azimuth_deg, geo.n_azimuth))
+        az, rb_i = _leading_edges(mask, geo, cfg.k_per_azimuth, cfg.min_echo_bins, cfg.min_gap_bins)
         rb = rb_i.astype(float)
         if cfg.subpixel and len(rb):
             lo = polar[az, rb_i - 1].astype(float)
