@@ -110,10 +110,11 @@ class SensorConfig(Section):
     beam_width_deg: float = Field(1.5, ge=0, description="Horizontal -3 dB beam width (azimuth smear).")
     pulse_length_m: float = Field(22.0, ge=0, description="c * tau / 2: echoes stretch this far in range.")
     land_reflectivity_db: float = Field(
-        10.0, description="Backscatter per polar cell of land facing the radar, dB over the noise at 1 km.")
+        16.0, description="Backscatter per polar cell of land facing the radar, dB over the noise at 1 km.")
     fluctuation: float = Field(0.6, ge=0, description="Std (natural log) of the per-scan echo fluctuation.")
     fluctuation_scale_m: float = Field(40.0, gt=0, description="Correlation length of the fluctuation.")
-    speckle: bool = Field(True, description="Exponential (Rayleigh power) speckle on every cell.")
+    speckle: bool = Field(True, description="Rayleigh speckle on every cell (off: mean power only).")
+    speckle_looks: int = Field(3, ge=1, le=16, description="Independent looks averaged per cell (pulse integration).")
     noise_floor_db: float = Field(0.0, description="Thermal noise power (the dB reference).")
     display_threshold_db: float = Field(9.0, description="Power above the noise floor that shows as 1.")
     display_range_db: float = Field(25.0, gt=0, description="dB from the threshold to full brightness.")

@@ -131,7 +131,8 @@ SCENARIOS: dict[str, SimulationConfig] = {
         route=RouteConfig(waypoints_m=_canal_route(CANAL, 800.0, 4400.0), repeat=1, speed_mps=5.0,
                           corner_radius_m=40.0, cross_track_sigma_m=8.0, yaw_jitter_deg=1.0,
                           start_stamp_ns=1_635_000_000_000_000_000),
-        sensor=SensorConfig(resolution_m=0.8125, max_range_m=832.0, min_range_m=20.0, pulse_length_m=8.0),
+        sensor=SensorConfig(resolution_m=0.8125, max_range_m=832.0, min_range_m=20.0, pulse_length_m=8.0,
+                            land_reflectivity_db=10.0),
         clutter=ClutterConfig(sea_state=1.0, multipath_db=10.0, sidelobe_db=40.0),
         gps=GpsConfig(white_sigma_m=1.2, walk_sigma_m=2.5, dropouts_per_hour=3.0)),
     "demo": _island(

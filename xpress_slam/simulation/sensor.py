@@ -37,6 +37,8 @@ DB_TO_LN = np.log(10.0) / 10.0
 SPECKLE_BANK = 3
 """Pre-drawn speckle fields; each frame views one at a random azimuth shift (saves the draws)."""
 NO_ECHO_DB = -60.0
+SHADOW_TOLERANCE_DM = 5.0
+"""Height (dm) a cell may lie below the line of sight and still return (ridges, raster noise)."""
 COARSE = (4, 4)
 """Azimuth and range steps of the coarse polar grid of the smooth fields (texture, clutter, rain)."""
 
@@ -117,18 +119,22 @@ class RadarSensor:
     # ------------------------------------------------------------------ speckle
 
     def _speckle_bank(self) -> np.ndarray:
-        """(K, 2 n_az, n_r) mean-1 exponential fields, correlated over one resolution cell."""
+        """(K, 2 n_az, n_r) mean-1 speckle fields, correlated over one resolution cell.
+
+        Each look is the power of a complex Gaussian field smeared by the beam and the pulse (the
+        coherent sum over a resolution cell); ``speckle_looks`` independent looks are averaged, as
+        the pulses integrated over one beam dwell do (Gamma-distributed power).
+        """
         if self._speckle is None:
             rng = np.random.default_rng(self._seed)
-            shape = (SPECKLE_BANK, self.n_az, self.n_r)
-            re = rng.standard_normal(shape, dtype=np.float32)
-            im = rng.standard_normal(shape, dtype=np.float32)
-            bank = np.empty(shape, np.float32)
+            looks = self.cfg.speckle_looks
+            bank = np.zeros((SPECKLE_BANK, self.n_az, self.n_r), np.float32)
             for k in range(SPECKLE_BANK):
-                # the coherent sum over a resolution cell: smear the complex field, take its power
-                fr, fi = self._smear(re[k], amplitude=True), self._smear(im[k], amplitude=True)
-                p = fr * fr + fi * fi
-                bank[k] = p / p.mean()
+                for _ in range(looks):
+                    re = self._smear(rng.standard_normal((self.n_az, self.n_r), dtype=np.float32), amplitude=True)
+                    im = self._smear(rng.standard_normal((self.n_az, self.n_r), dtype=np.float32), amplitude=True)
+                    bank[k] += re * re + im * im
+                bank[k] /= bank[k].mean()
             self._speckle = np.concatenate([bank, bank], axis=1)
         return self._speckle
 
@@ -269,6 +275,7 @@ class RadarSensor:
         prev = np.empty_like(tan)
         prev[:, :1] = -np.inf
         np.maximum.accumulate(tan[:, :-1], axis=1, out=prev[:, 1:])
+        tan += np.float32(SHADOW_TOLERANCE_DM) * inv_r  # a few dm of tolerance: no speckled ridge shadows
         seen = tan >= prev
         land = h_land > 0
         sea_seen_busy = seen & ~land
@@ -294,9 +301,9 @@ class RadarSensor:
         db_busy = db[sel]
         # backscatter ~ sin(grazing angle): the local slope plus the look-down angle (flat land is dim)
         facing = np.empty_like(h_land)
-        facing[:, :1] = 0.0
-        np.subtract(h_land[:, 1:], h_land[:, :-1], out=facing[:, 1:])
-        facing *= np.float32(0.1 / self.dr_m)  # heights in dm
+        facing[:, :2] = 0.0
+        np.subtract(h_land[:, 2:], h_land[:, :-2], out=facing[:, 2:])  # slope over two bins
+        facing *= np.float32(0.1 / (2.0 * self.dr_m))  # heights in dm
         facing += self.look_down[None, :]
         np.clip(facing, 0.02, 1.0, out=facing)
         facing *= seen & land
