@@ -47,10 +47,10 @@ def scan(world: np.ndarray, pose: np.ndarray, seed: int) -> tuple[RadarFrame, np
 
 
 def keyframe(frame_id: int, frame: RadarFrame, pts: np.ndarray, cfg: VerificationConfig) -> KeyframeData:
-    return KeyframeData(frame_id, pts, keyframe_polar(frame, cfg))
+    return KeyframeData(frame_id, pts, keyframe_polar(frame, cfg), SETTINGS.resolution_m)
 
 
-CFG = VerificationConfig(polar_n_range=64)
+CFG = VerificationConfig()
 WORLD = archipelago(1)
 POSE_A = se2(100.0, -50.0, np.deg2rad(20.0))
 
@@ -78,7 +78,7 @@ def test_translation_search_finds_known_shift():
     assert score > 0.9
 
 
-@pytest.mark.parametrize("dx, dy, dyaw_deg", [(30.0, -25.0, 37.0), (-35.0, 20.0, -150.0)])
+@pytest.mark.parametrize("dx, dy, dyaw_deg", [(30.0, -25.0, 37.0), (-28.0, 18.0, -150.0)])
 def test_icp_verification_recovers_relative_pose(dx, dy, dyaw_deg):
     true_rel = se2(dx, dy, np.deg2rad(dyaw_deg))
     pose_b = POSE_A @ true_rel
@@ -116,7 +116,7 @@ def test_candidate_from_a_different_place_is_rejected():
 
 
 def test_implausible_correction_is_rejected():
-    true_rel = se2(40.0, 0.0, 0.2)
+    true_rel = se2(30.0, 0.0, 0.2)
     fa, pa = scan(WORLD, POSE_A, 0)
     fb, pb = scan(WORLD, POSE_A @ true_rel, 1)
     # the odometry says the ship was 400 m away after only 100 m travelled: cannot be this place

@@ -43,8 +43,8 @@ class VerificationConfig(Section):
     """Also try the odometry's relative pose as an initial guess."""
     translation_search_m: float = Field(120.0, ge=0.0)
     """Half-width of a coarse translation search (occupancy correlation) before ICP (0 = off)."""
-    translation_search_step_m: float = Field(20.0, gt=0.0)
-    """Cell of the occupancy grids (coarse: ICP's wide stage pulls in the rest)."""
+    translation_search_step_px: float = Field(6.0, gt=0.0)
+    """Cell of the occupancy grids in radar pixels (coarse: ICP's wide stage pulls in the rest)."""
     translation_search_range_m: float = Field(2000.0, gt=0.0)
     """Only points this close take part in the coarse search (small grids, fast FFTs)."""
     yaw_search_deg: float = Field(6.0, ge=0.0)
@@ -53,27 +53,29 @@ class VerificationConfig(Section):
     yaw_search_step_deg: float = Field(1.0, gt=0.0)
     local_map_frames: int = Field(3, ge=1)
     """Frames (the keyframe and the ones before it) merged into its local map."""
-    voxel_size_m: float = Field(6.5, gt=0.0)
-    """Voxel of the local maps and of ICP (two pixels of the Island radar)."""
+    voxel_size_px: float = Field(2.0, gt=0.0)
+    """Voxel of the local maps and of ICP's fine stage, in radar pixels (distances below are in pixels
+    of the frame's resolution so one config serves 3.25 m and 0.8 m radars)."""
     max_points: int = Field(4000, ge=100)
     """Local maps are subsampled to at most this many points."""
-    icp_max_correspondence_m: float = Field(40.0, gt=0.0)
+    icp_max_correspondence_px: float = Field(12.0, gt=0.0)
     """First ICP stage: large enough to pull in the residual error of the initial guess."""
-    icp_fine_correspondence_m: float = Field(12.0, gt=0.0)
+    icp_fine_correspondence_px: float = Field(4.0, gt=0.0)
     """Second ICP stage: the final alignment and the inlier count use this distance."""
     icp_max_iterations: int = Field(30, ge=1)
     icp_max_guesses: int = Field(2, ge=1)
     """Initial guesses refined by ICP (the best by a quick overlap count)."""
     icp_convergence: float = Field(1e-4, gt=0.0)
-    inlier_distance_m: float = Field(9.75, gt=0.0)
-    """A query point is an inlier when its nearest map point is this close (three pixels)."""
+    inlier_distance_px: float = Field(3.0, gt=0.0)
+    """A query point is an inlier when its nearest map point is this close."""
     min_inlier_ratio: float = Field(0.5, ge=0.0, le=1.0)
     """Overlap gate: fraction of the query's points that are inliers in both directions (the min)."""
-    max_rmse_m: float = Field(5.0, gt=0.0)
+    max_rmse_px: float = Field(1.6, gt=0.0)
     """Residual gate: RMS distance of the inliers."""
-    max_loop_distance_m: float = Field(45.0, gt=0.0)
+    max_loop_distance_m: float = Field(40.0, gt=0.0)
     """Only close revisits become loops: the ICP offset between the two keyframes must be within this
-    (a farther pass can be right, but it sees less of the same scene; our false-loop criterion is 50 m)."""
+    (a farther pass can be right, but it sees less of the same scene; the false-loop criterion is
+    50 m and the ICP is good to ~3 px = 10 m at 3.25 m/px)."""
     min_points: int = Field(50, ge=3)
     """Fewer points than this in either map: rejected as 'too few points'."""
     max_correction_m: float = Field(30.0, ge=0.0)

@@ -134,14 +134,14 @@ class LoopClosure:
             return True
         return k.every_m > 0 and distance_m - self._last_kf_distance >= k.every_m
 
-    def _local_map(self, pose: np.ndarray) -> np.ndarray:
+    def _local_map(self, pose: np.ndarray, resolution_m: float) -> np.ndarray:
         """The recent frames' points in the vessel frame of ``pose``, voxel-subsampled and capped."""
         c = self.config.verification
         inv = se2_inverse(pose)
         parts = [transform_points(inv @ r.pose, r.points) for r in self._recent if len(r.points)]
         if not parts:
             return np.zeros((0, 2), np.float32)
-        pts = voxel_subsample(np.concatenate(parts), 0.5 * c.voxel_size_m)
+        pts = voxel_subsample(np.concatenate(parts), 0.5 * c.voxel_size_px * resolution_m)
         if len(pts) > c.max_points:
             pts = pts[np.linspace(0, len(pts) - 1, c.max_points).astype(np.int64)]
         return pts.astype(np.float32)
@@ -172,7 +172,8 @@ class LoopClosure:
         matches = self.recognizer.query(descriptor, k=c.candidates.top_k, max_id=max_id) if max_id >= 0 else []
         self.recognizer.add(index, descriptor)
         t2 = time.perf_counter()
-        kf = KeyframeData(index, self._local_map(pose), keyframe_polar(frame, c.verification))
+        kf = KeyframeData(index, self._local_map(pose, frame.resolution_m), keyframe_polar(frame, c.verification),
+                          frame.resolution_m)
         self.keyframes[index] = kf
         t3 = time.perf_counter()
         self.timings.descriptor_s += t1 - t0

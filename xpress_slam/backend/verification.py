@@ -48,6 +48,8 @@ class KeyframeData:
     """(N, 2) local map in the keyframe's vessel frame, metres."""
     polar: np.ndarray
     """(n_azimuth, n_range) uint8 polar image of the keyframe (yaw guess)."""
+    resolution_m: float = 3.25
+    """Metres per pixel of the radar frame (the verification's distances are in pixels)."""
     spectrum: np.ndarray | None = field(default=None, repr=False)
 
     def azimuth_spectrum(self) -> np.ndarray:
@@ -176,13 +178,13 @@ class LoopVerifier:
         self._registration = Registration(max_num_iterations=c.icp_max_iterations,
                                           convergence_criterion=c.icp_convergence, max_num_threads=1)
 
-    def _voxel_maps(self, points: np.ndarray) -> list[tuple[VoxelHashMap, float]]:
+    def _voxel_maps(self, points: np.ndarray, px_m: float) -> list[tuple[VoxelHashMap, float]]:
         """(map, correspondence distance) per ICP stage. KISS-ICP looks for neighbours in the adjacent
         voxels only, so the wide stage needs voxels about half its distance."""
         c = self.config
         out = []
-        for dist, voxel in ((c.icp_max_correspondence_m, c.icp_max_correspondence_m / 2.0),
-                            (c.icp_fine_correspondence_m, c.voxel_size_m)):
+        for dist, voxel in ((c.icp_max_correspondence_px * px_m, c.icp_max_correspondence_px * px_m / 2.0),
+                            (c.icp_fine_correspondence_px * px_m, c.voxel_size_px * px_m)):
             vmap = VoxelHashMap(voxel_size=voxel, max_distance=1e9, max_points_per_voxel=5)
             vmap.add_points(_to3d(points))
             out.append((vmap, dist))
@@ -197,12 +199,11 @@ class LoopVerifier:
         return se3_to_se2(np.asarray(pose))
 
     def overlap(self, target_tree: cKDTree, target: np.ndarray, source: np.ndarray,
-                relative: np.ndarray) -> tuple[float, float]:
+                relative: np.ndarray, d_in: float) -> tuple[float, float]:
         """(inlier ratio, inlier RMS m) of ``source`` moved by ``relative`` against ``target``.
 
         The ratio is the min over both directions, so a small map lying inside a big one does not pass.
         """
-        d_in = self.config.inlier_distance_m
         moved = transform_points(relative, source)
         d_s, _ = target_tree.query(moved, distance_upper_bound=d_in)
         ok_s = np.isfinite(d_s)
@@ -230,7 +231,8 @@ class LoopVerifier:
         guesses: list[tuple[str, np.ndarray]] = []
         near_c = _within(candidate.points, c.translation_search_range_m)
         near_q = _within(query.points, c.translation_search_range_m)
-        correlator = (OccupancyCorrelator(near_c, c.translation_search_m, c.translation_search_step_m)
+        px_m = float(candidate.resolution_m)
+        correlator = (OccupancyCorrelator(near_c, c.translation_search_m, c.translation_search_step_px * px_m)
                       if c.translation_search_m > 0 and len(near_c) and len(near_q) else None)
         for k, (yaw0, _) in enumerate(hyps):
             if correlator is None:
@@ -250,15 +252,15 @@ class LoopVerifier:
 
         tree = cKDTree(candidate.points)
         if len(guesses) > c.icp_max_guesses:  # ICP is the costly step: refine only the best-looking guesses
-            wide = 3.0 * c.inlier_distance_m
+            wide = 3.0 * c.inlier_distance_px * px_m
             pre = [np.isfinite(tree.query(transform_points(g, query.points), distance_upper_bound=wide)[0]).mean()
                    for _, g in guesses]
             guesses = [guesses[k] for k in np.argsort(pre)[::-1][: c.icp_max_guesses]]
-        maps = self._voxel_maps(candidate.points)
+        maps = self._voxel_maps(candidate.points, px_m)
         best = None
         for name, guess in guesses:
             rel = self._icp(query.points, maps, guess)
-            ratio, rmse = self.overlap(tree, candidate.points, query.points, rel)
+            ratio, rmse = self.overlap(tree, candidate.points, query.points, rel, c.inlier_distance_px * px_m)
             if best is None or ratio > best[2]:
                 best = (name, rel, ratio, rmse)
         name, rel, ratio, rmse = best
@@ -273,8 +275,8 @@ class LoopVerifier:
 
         if ratio < c.min_inlier_ratio:
             res.reason = f"overlap {ratio:.2f} < {c.min_inlier_ratio:.2f}"
-        elif not np.isfinite(rmse) or rmse > c.max_rmse_m:
-            res.reason = f"residual {rmse:.2f} m > {c.max_rmse_m:.2f} m"
+        elif not np.isfinite(rmse) or rmse > c.max_rmse_px * px_m:
+            res.reason = f"residual {rmse:.2f} m > {c.max_rmse_px * px_m:.2f} m"
         elif float(np.hypot(rel[0, 2], rel[1, 2])) > c.max_loop_distance_m:
             res.reason = f"too far apart: {np.hypot(rel[0, 2], rel[1, 2]):.0f} m > {c.max_loop_distance_m:.0f} m"
         elif odometry_relative is not None and res.correction_m > res.allowed_correction_m:

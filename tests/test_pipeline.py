@@ -1,0 +1,105 @@
+"""End to end on a short simulated looped sequence: loop closure lowers the ATE, no false loop, and the
+run folder holds what the issue lists."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from xpress_slam.config import load_config
+from xpress_slam.errors import FrameReadError
+from xpress_slam.io.slam_results import write_slam_run
+from xpress_slam.pipeline import SlamPipeline
+
+# the small_loop sequence is 80 frames (~1.35 laps); its revisits are ~55 frames after the first pass.
+# Its 512 px frames are 6.5 m/px, where the ICP is good to ~2 px: only revisits estimated within 35 m
+# become loops (15 m margin to the 50 m false-loop criterion), and keyframes are dense to find them.
+SHORT = {"backend": {"candidates": {"recent_window_frames": 30}, "keyframes": {"every_frames": 2},
+                     "verification": {"max_loop_distance_m": 35.0}}}
+
+
+@pytest.fixture(scope="module")
+def slam_result(small_sequence):
+    cfg = load_config(None, SHORT)
+    return cfg, SlamPipeline(cfg).run(small_sequence)
+
+
+def test_loop_closure_lowers_ate_without_false_loops(slam_result):
+    _, res = slam_result
+    assert res.n_frames == 80
+    assert len(res.accepted) >= 1
+    assert res.metrics_optimized.ate_rmse_m < res.metrics_odometry.ate_rmse_m
+    assert res.ate_reduction_pct > 0
+    assert res.n_false_loops == 0
+    for c in res.accepted:  # every accepted loop joins frames truly within 50 m
+        assert c.true_distance_m <= 50.0
+        assert c.query_frame - c.match_frame >= 30  # outside the recent window
+    assert {c.result.decision for c in res.candidates} <= {"accepted", "rejected"}
+    assert all(c.result.reason for c in res.candidates)
+
+
+def test_result_summary_and_timings(slam_result):
+    _, res = slam_result
+    s = res.summary()
+    assert s["n_loops_accepted"] == len(res.accepted)
+    assert s["optimization"]["n_nodes"] == 80
+    assert s["optimization"]["n_loop_factors"] == len(res.loops)
+    for stage in ("read", "odometry", "descriptor", "retrieval", "verification", "optimization", "total"):
+        assert s["timings_s"][stage] >= 0.0
+    assert s["ate_reduction_pct"] == pytest.approx(
+        100 * (1 - res.metrics_optimized.ate_rmse_m / res.metrics_odometry.ate_rmse_m))
+
+
+def test_run_folder_contents(slam_result, tmp_path):
+    cfg, res = slam_result
+    run = write_slam_run(tmp_path, res, cfg)
+    assert run.parent.name == res.sequence_name and (run.parent / "latest").resolve() == run.resolve()
+    for name in ("odometry", "optimized", "gps_reference"):
+        assert len((run / f"{name}.tum").read_text().splitlines()) >= 2
+        assert (run / f"{name}.kitti").is_file() and (run / f"{name}_times.txt").is_file()
+    for png in ("trajectories.png", "error_over_distance.png", "loop_candidates.png"):
+        assert (run / png).stat().st_size > 1000
+    with (run / "loops.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == len(res.candidates)
+    assert sum(r["decision"] == "accepted" for r in rows) == len(res.accepted)
+    g2o = (run / "graph.g2o").read_text().splitlines()
+    assert sum(line.startswith("VERTEX_SE2") for line in g2o) == 80
+    assert sum(line.startswith("EDGE_SE2") for line in g2o) == 79 + len(res.loops)
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics["odometry"]["ate_rmse_m"] == pytest.approx(res.metrics_odometry.ate_rmse_m)
+    assert metrics["optimized"]["ate_rmse_m"] == pytest.approx(res.metrics_optimized.ate_rmse_m)
+    assert metrics["ate_reduction_pct"] > 0
+    again = load_config(run / "config.yaml")
+    assert again.backend.candidates.recent_window_frames == 30
+    # a second run never overwrites the first
+    assert write_slam_run(tmp_path, res, cfg) != run
+
+
+class _Broken:
+    """A sequence whose frame 5 cannot be read (and only the first 20 frames)."""
+
+    def __init__(self, seq):
+        self._seq = seq
+        self.name, self.settings, self.gps = seq.name, seq.settings, seq.gps
+        self.ground_truth, self.geodetic_origin, self.metadata = seq.ground_truth, seq.geodetic_origin, {}
+        self.stamps_ns = seq.stamps_ns[:20]
+
+    def __len__(self):
+        return 20
+
+    def __getitem__(self, i):
+        if i == 5:
+            raise FrameReadError("frame 5 is corrupt")
+        return self._seq[i]
+
+
+def test_unreadable_frame_keeps_its_slot_and_backend_off_is_odometry(small_sequence):
+    cfg = load_config(None, {"backend": {"enabled": False}})
+    res = SlamPipeline(cfg).run(_Broken(small_sequence))
+    assert res.n_frames == 20 and res.n_skipped == 1
+    assert res.candidates == [] and res.loops == []
+    np.testing.assert_allclose(res.optimized.xy, res.odometry.xy, atol=1e-6)
