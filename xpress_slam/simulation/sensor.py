@@ -2,8 +2,9 @@
 
 Per frame, in the polar domain (rows = bearings clockwise from the bow, columns = range bins):
 
-1. sample the static world raster (heights, textures) along every bearing through the pose, and
-   splat the discrete targets (buoys, anchored and moving vessels) into the same grid;
+1. sample the static world raster (heights, textures) through the pose along the bearings that
+   cross land (a coarse look at a dilated land mask finds them; open water needs no sampling),
+   and splat the discrete targets (buoys, anchored and moving vessels) into the same grid;
 2. shadowing: a cell returns only if its elevation angle seen from the antenna is not below the
    highest one met before it on that bearing (first hit of each bearing, back slopes and anything
    low behind an island stay dark);
@@ -13,7 +14,8 @@ Per frame, in the polar domain (rows = bearings clockwise from the bow, columns 
 4. the antenna's two-way beam pattern smears echoes in azimuth (wider in metres with range) and the
    pulse stretches them outward in range;
 5. sea clutter (strong near the ship, falling off with range, strongest upwind, shadowed too),
-   optional rain, multipath ghosts and sidelobes; correlated Rayleigh speckle; thermal noise;
+   optional rain, multipath ghosts and sidelobes; speckle correlated over a resolution cell
+   (a few looks averaged); thermal noise;
 6. a log receiver and a display threshold to 8 bits, the blind zone and everything beyond the
    maximum range set to 0, and the one ``polar_to_cartesian`` to the heading-up image.
 
