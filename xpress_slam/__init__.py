@@ -14,7 +14,32 @@ from .types import GpsTrack, RadarFrame, RadarSettings, Sequence, Trajectory
 
 __version__ = "0.1.0"
 
+# The pipeline and every stage, imported on first use (``xpress_slam.SlamPipeline``) so that
+# ``import xpress_slam`` stays light and free of import cycles.
+_LAZY = {
+    "SlamPipeline": "pipeline", "SlamResult": "pipeline", "run_slam": "pipeline",
+    "RadarOdometry": "odometry", "run_odometry": "odometry",
+    "extract_points": "radar.points",
+    "make_place_recognizer": "place_recognition",
+    "LoopClosure": "backend.loop_closure", "LoopVerifier": "backend.verification",
+    "PoseGraph": "backend.pose_graph",
+    "evaluate_trajectory": "evaluation.trajectory",
+    "simulate": "simulation", "simulate_to_folder": "simulation",
+    "write_slam_run": "io.slam_results",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'xpress_slam' has no attribute {name!r}")
+
+
 __all__ = [
     "DataError", "GpsTrack", "RadarFrame", "RadarSettings", "Sequence", "Trajectory", "XpressSlamConfig",
-    "XpressSlamError", "guess_format", "load_config", "open_sequence", "__version__",
+    "XpressSlamError", "guess_format", "load_config", "open_sequence", "__version__", *_LAZY,
 ]

@@ -105,6 +105,26 @@ class SlamResult:
         }
         return out
 
+    def decisions(self) -> list[str]:
+        """Per candidate: 'accepted', 'rejected', or 'false' (accepted but truly farther apart than
+        ``false_loop_distance_m``; needs ground truth)."""
+        out = []
+        for c in self.candidates:
+            false = c.accepted and np.isfinite(c.true_distance_m) and c.true_distance_m > self.false_loop_distance_m
+            out.append("false" if false else c.result.decision)
+        return out
+
+    def aligned_trajectories(self) -> tuple[Trajectory | None, Trajectory, Trajectory]:
+        """(GPS reference, odometry, loop-closed), the estimates carried into local ENU by their own
+        headline alignment (all frames), or (None, odometry, loop-closed) in 'odom' without GPS."""
+        mo, mc = self.metrics_odometry, self.metrics_optimized
+        if mo is None or mc is None:
+            return None, self.odometry, self.optimized
+        odo = self.odometry.transformed(mo.alignment_se2[mo.alignment])
+        opt = self.optimized.transformed(mc.alignment_se2[mc.alignment])
+        odo.frame = opt.frame = "enu"
+        return mc.reference, odo, opt
+
     def comparison_rows(self) -> list[dict[str, Any]]:
         """One row per trajectory ('odometry', 'loop-closed') with the headline numbers (tables)."""
         rows = []
@@ -113,6 +133,9 @@ class SlamResult:
             if m is not None:
                 row.update(ate_rmse_m=m.ate_rmse_m, ate_max_m=m.ate_max_m, drift_pct=m.drift_pct,
                            drift_deg_per_100m=m.drift_deg_per_100m)
+                for seg in m.segments:  # relative pose error per segment length (KITTI style)
+                    if seg.n_segments:
+                        row[f"rpe_{seg.length_m:.0f}m_pct"] = seg.drift_pct
             rows.append(row)
         return rows
 

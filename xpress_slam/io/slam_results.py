@@ -84,17 +84,6 @@ def write_table(path_stem: str | Path, rows: list[dict[str, Any]]) -> dict[str, 
     return {"csv": csv_path, "md": md_path}
 
 
-def candidate_decisions(result: Any) -> list[str]:
-    """'accepted' / 'rejected' per candidate, 'false' for accepted ones truly farther apart than the limit."""
-    out = []
-    for c in result.candidates:
-        if c.accepted and np.isfinite(c.true_distance_m) and c.true_distance_m > result.false_loop_distance_m:
-            out.append("false")
-        else:
-            out.append(c.result.decision)
-    return out
-
-
 def write_slam_run(out_root: str | Path, result: Any, config: Any) -> Path:
     """Write a ``SlamResult`` into a new run folder under ``out_root/<sequence>/``; returns the folder."""
     from ..plotting.slam import plot_loop_candidates, plot_slam_trajectories
@@ -111,13 +100,12 @@ def write_slam_run(out_root: str | Path, result: Any, config: Any) -> Path:
     mo, mc = result.metrics_odometry, result.metrics_optimized
     edges = [(lp.i, lp.j) for lp in result.loops]
     pairs = np.array([(c.query_frame, c.match_frame) for c in result.candidates], int).reshape(-1, 2)
-    decisions = candidate_decisions(result)
+    decisions = result.decisions()
     title = f"{result.sequence_name}"
     if mo is not None and mc is not None:
         files["gps_reference"] = write_trajectory(run_dir, "gps_reference", reference_in_estimate_frame(mc))["tum"]
         files["gps_reference_enu"] = write_trajectory(run_dir, "gps_reference_enu", mc.reference)["tum"]
-        odo_enu = result.odometry.transformed(mo.alignment_se2[mo.alignment])
-        opt_enu = result.optimized.transformed(mc.alignment_se2[mc.alignment])
+        _, odo_enu, opt_enu = result.aligned_trajectories()
         files["odometry_enu"] = write_trajectory(run_dir, "odometry_enu", odo_enu)["tum"]
         files["optimized_enu"] = write_trajectory(run_dir, "optimized_enu", opt_enu)["tum"]
         files["trajectories_png"] = plot_slam_trajectories(
