@@ -107,7 +107,7 @@ class SimulatedSequence:
         return Targets.concat([self._fixed, self._moving_at(index)])
 
     def render(self, index: int) -> np.ndarray:
-        """The Cartesian image of frame ``index`` (uint8, heading-up)."""
+        """The Cartesian image of frame ``index`` (uint8, heading-up; shared with the cache: do not edit)."""
         if index in self._cache:
             self._cache.move_to_end(index)
             return self._cache[index]
@@ -130,7 +130,8 @@ class SimulatedSequence:
         if not -len(self) <= index < len(self):
             raise IndexError(index)
         index = index % len(self)
-        return RadarFrame(int(self.stamps_ns[index]), self.render(index), self.settings, index)
+        # a copy: callers may edit their frame without touching the cache
+        return RadarFrame(int(self.stamps_ns[index]), self.render(index).copy(), self.settings, index)
 
 
 def simulate(config: SimulationConfig, seed: int = 0, n_frames: int | None = None) -> SimulatedSequence:
