@@ -4,5 +4,5 @@
 #       --config configs/pr_sensitivity.yaml
 place_recognition:
   evaluation:
-    sweep_min_cluster_sizes_px: [1, 20, 100]
+    sweep_min_cluster_sizes_px: [1, 4, 100]
     sweep_binary_thresholds: [64, 192]

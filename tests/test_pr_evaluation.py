@@ -95,6 +95,7 @@ def test_intra_session_experiment_finds_the_second_lap():
     seq = _LoopSequence()
     cfg = PlaceRecognitionConfig()
     cfg.evaluation.exclude_recent_frames = 10
+    cfg.xpress.min_cluster_size_px = 4  # the drawn targets are small discs
     recs = {"xpress": make_place_recognizer("xpress", cfg), "scancontext": make_place_recognizer("scancontext", cfg)}
     exp = run_intra_session(seq, recs, seq.xy, cfg.evaluation)
     run = exp.runs["xpress"]
@@ -113,6 +114,7 @@ def test_inter_session_experiment_and_radius_changes_only_the_ground_truth():
     db, q = _LoopSequence(n=40, name="db"), _LoopSequence(n=40, name="q")
     q.xy = q.xy + 20.0  # a slightly different track through the same world
     cfg = PlaceRecognitionConfig()
+    cfg.xpress.min_cluster_size_px = 4  # the drawn targets are small discs
     recs = {"xpress": make_place_recognizer("xpress", cfg), "referee": make_place_recognizer("referee", cfg)}
     exp = run_inter_session(db, q, recs, db.xy, q.xy, PrEvaluationConfig())
     assert exp.runs["xpress"].max_db_index is None
@@ -164,5 +166,6 @@ def test_cli_writes_the_tables_curves_and_figure(tmp_path):
 def _small_config(tmp_path):
     path = tmp_path / "pr.yaml"
     path.write_text("place_recognition:\n  evaluation:\n    exclude_recent_frames: 10\n"
+                    "  xpress:\n    min_cluster_size_px: 4\n"
                     "  radvlad:\n    n_clusters: 8\n    n_range: 64\n")
     return path

@@ -20,8 +20,11 @@ class XpressConfig(Section):
     """Pixels with intensity >= this are echoes (binarisation before CCL)."""
     mask_blind_zone: bool = True
     """Zero everything inside the radar's minimum range (``RadarSettings.min_range_m``) first."""
-    min_cluster_size_px: int = Field(4, ge=1)
-    """Connected components (8-connectivity, the paper's N(p)) with fewer pixels are dropped."""
+    min_cluster_size_px: int = Field(20, ge=1)
+    """Connected components (8-connectivity, the paper's N(p)) with fewer pixels are dropped. The paper
+    gives no value; 20 px (about one radar resolution cell at 1 km: 1.2 deg x 3 bins at 3.25 m/px) was
+    chosen on the held-out ``demo`` route, where 10 to 100 px all gave ROC ~0.9 and 4 px 0.77 because
+    near-range sea-clutter specks then dominate V_ESS (README, place recognition)."""
     descriptor_size: int = Field(100, ge=2)
     """N, the number of range bins of V_ESS. Ablation: 10 / 20 / 100 -> 100 is best (0.95 AUC)."""
     ellipse_thickness_px: int = Field(1, ge=1)
