@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -42,7 +43,7 @@ class SlamResult:
     graph: PoseGraph
     optimization: OptimizationResult
     timings_s: dict[str, float]
-    """Total seconds per stage ('read', 'odometry', 'descriptor', 'retrieval', 'verification',
+    """Total seconds per stage ('read' = waiting for the next frame, 'odometry', 'descriptor', 'retrieval', 'verification',
     'graph', 'optimization', 'evaluation') and 'total' (everything but the evaluation)."""
     n_keyframes: int
     n_skipped: int
@@ -164,13 +165,24 @@ class SlamPipeline:
         distance = 0.0
         t_start = time.perf_counter()
 
-        for i in range(n):
-            t0 = time.perf_counter()
+        def read(k: int):
             try:
-                frame = sequence[i]
+                return sequence[k]
             except FrameReadError as exc:
                 log.warning("%s; skipped", exc)
-                frame = None
+                return None
+
+        # reading and decoding the next frame (cv2 releases the GIL) overlaps with this frame's work
+        pool = ThreadPoolExecutor(max_workers=1) if bcfg.prefetch_frames else None
+        pending = pool.submit(read, 0) if pool is not None else None
+        for i in range(n):
+            t0 = time.perf_counter()
+            if pool is not None:
+                frame = pending.result()
+                if i + 1 < n:
+                    pending = pool.submit(read, i + 1)
+            else:
+                frame = read(i)
             t1 = time.perf_counter()
             if frame is None:
                 poses[i] = odometry.register_missing(int(stamps[i]))
@@ -200,6 +212,8 @@ class SlamPipeline:
             if progress is not None:
                 progress(1)
 
+        if pool is not None:
+            pool.shutdown(wait=True)
         t5 = time.perf_counter()
         optimization = graph.optimize()
         t6 = time.perf_counter()

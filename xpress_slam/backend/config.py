@@ -62,12 +62,19 @@ class VerificationConfig(Section):
     """First ICP stage: large enough to pull in the residual error of the initial guess."""
     icp_fine_correspondence_px: float = Field(4.0, gt=0.0)
     """Second ICP stage: the final alignment and the inlier count use this distance."""
-    icp_max_iterations: int = Field(30, ge=1)
+    icp_max_iterations: int = Field(100, ge=1)
+    """Per stage; the wide stage from a guess tens of metres off needs many (30 left it short)."""
     icp_max_guesses: int = Field(2, ge=1)
     """Initial guesses refined by ICP (the best by a quick overlap count)."""
     icp_convergence: float = Field(1e-4, gt=0.0)
     inlier_distance_px: float = Field(3.0, gt=0.0)
     """A query point is an inlier when its nearest map point is this close."""
+    min_constraint_ratio: float = Field(0.0, ge=0.0, le=1.0)
+    """Degeneracy gate: the matched surfaces must pin the translation in both directions."""
+    ambiguity_margin: float = Field(0.05, ge=0.0, le=1.0)
+    """Rejected as ambiguous when another ICP solution more than ``ambiguity_distance_px`` away
+    scores within this of the best overlap (a self-similar coast fits two ways)."""
+    ambiguity_distance_px: float = Field(4.0, gt=0.0)
     min_inlier_ratio: float = Field(0.5, ge=0.0, le=1.0)
     """Overlap gate: fraction of the query's points that are inliers in both directions (the min)."""
     max_rmse_px: float = Field(1.6, gt=0.0)
@@ -76,6 +83,11 @@ class VerificationConfig(Section):
     """Only close revisits become loops: the ICP offset between the two keyframes must be within this
     (a farther pass can be right, but it sees less of the same scene; the false-loop criterion is
     50 m and the ICP is good to ~3 px = 10 m at 3.25 m/px)."""
+    consistency_max_gap_frames: int = Field(15, ge=0)
+    """A verified loop is added only when the verified loop of a keyframe at most this many frames
+    later agrees with it through the odometry (0 = add every verified loop at once)."""
+    consistency_tolerance_px: float = Field(5.0, gt=0.0)
+    """Agreement needed: translation difference plus yaw difference x 500 m, in radar pixels."""
     min_points: int = Field(50, ge=3)
     """Fewer points than this in either map: rejected as 'too few points'."""
     max_correction_m: float = Field(30.0, ge=0.0)
@@ -119,5 +131,7 @@ class BackendConfig(Section):
     candidates: LoopCandidateConfig = Field(default_factory=LoopCandidateConfig)
     verification: VerificationConfig = Field(default_factory=VerificationConfig)
     pose_graph: PoseGraphConfig = Field(default_factory=PoseGraphConfig)
+    prefetch_frames: bool = True
+    """Read the next frame in a background thread while the current one is processed."""
     false_loop_distance_m: float = Field(50.0, gt=0.0)
     """Evaluation with ground truth: an accepted loop whose frames are truly farther apart is false."""

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..geometry import relative_pose, se2_inverse, se2_params, transform_points
+from ..geometry import relative_pose, se2_inverse, se2_params, transform_points, wrap_angle
 from ..place_recognition import make_place_recognizer
 from ..place_recognition.base import PlaceRecognizer
 from ..place_recognition.config import PlaceRecognitionConfig
@@ -62,6 +62,7 @@ class LoopCandidate:
             "rank": self.rank, "descriptor_score": self.descriptor_score, "decision": r.decision,
             "reason": r.reason, "hypothesis": r.hypothesis, "inlier_ratio": r.inlier_ratio, "rmse_m": r.rmse_m,
             "yaw_guess_deg": float(np.rad2deg(r.yaw_guess_rad)), "yaw_peak_ratio": r.yaw_peak_ratio,
+            "constraint_ratio": r.constraint_ratio,
             "rel_x_m": float(rel[0]), "rel_y_m": float(rel[1]), "rel_yaw_deg": float(np.rad2deg(rel[2])),
             "correction_m": r.correction_m, "correction_deg": r.correction_deg,
             "allowed_correction_m": r.allowed_correction_m, "travelled_m": self.travelled_m,
@@ -120,6 +121,7 @@ class LoopClosure:
         self._distance: dict[int, float] = {}
         self._stamps: dict[int, int] = {}
         self._last_kf: int | None = None
+        self._pending: LoopConstraint | None = None
         self._last_kf_distance = 0.0
 
     @property
@@ -200,6 +202,40 @@ class LoopClosure:
             log.debug("loop candidate %d -> %d (score %.3f): %s, %s", index, m.frame_id, m.score, res.decision,
                       res.reason)
             if res.accepted:
-                out.append(LoopConstraint(m.frame_id, index, res.relative, len(self.candidates) - 1))
+                out += self._confirm(LoopConstraint(m.frame_id, index, res.relative, len(self.candidates) - 1))
                 break  # one verified loop per keyframe is enough for the graph
+        return out
+
+    def _confirm(self, loop: LoopConstraint) -> list[LoopConstraint]:
+        """Temporal consistency: a verified loop goes into the graph only once the loop of a nearby
+        keyframe agrees with it through the odometry (one wrong ICP fit rarely repeats the same error)."""
+        c = self.config.verification
+        if c.consistency_max_gap_frames == 0:
+            return [loop]
+        cand = self.candidates[loop.candidate]
+        cand.result.accepted = False
+        cand.result.reason = "verified, awaiting a consistent loop"
+        prev, self._pending = self._pending, loop
+        if prev is None or loop.j - prev.j > c.consistency_max_gap_frames:
+            return []
+        # where prev's loop puts this query, seen from this loop's match, via the odometry
+        predicted = (relative_pose(self._poses[loop.i], self._poses[prev.i]) @ prev.relative
+                     @ relative_pose(self._poses[prev.j], self._poses[loop.j]))
+        err = se2_params(relative_pose(predicted, loop.relative))
+        px_m = self.keyframes[loop.j].resolution_m
+        tol_m = c.consistency_tolerance_px * px_m
+        disagreement = float(np.hypot(err[0], err[1]) + abs(wrap_angle(err[2])) * 500.0)
+        if disagreement > tol_m:
+            prev_cand = self.candidates[prev.candidate]
+            if not prev_cand.accepted:
+                prev_cand.result.reason = (f"verified, but the loop of frame {loop.j} disagrees by "
+                                           f"{disagreement:.0f} m")
+            return []
+        out = []
+        for lp in (prev, loop):
+            cc = self.candidates[lp.candidate]
+            if not cc.accepted:
+                cc.result.accepted = True
+                cc.result.reason = f"verified, consistent within {disagreement:.0f} m"
+                out.append(lp)
         return out

@@ -74,6 +74,8 @@ class VerificationResult:
     rmse_m: float = float("nan")
     n_query_points: int = 0
     n_candidate_points: int = 0
+    constraint_ratio: float = float("nan")
+    """Smallest / largest eigenvalue of the inliers' normal information (0 = slides along a line)."""
     correction_m: float = float("nan")
     """Distance between the ICP and the odometry relative poses."""
     correction_deg: float = float("nan")
@@ -257,14 +259,17 @@ class LoopVerifier:
                    for _, g in guesses]
             guesses = [guesses[k] for k in np.argsort(pre)[::-1][: c.icp_max_guesses]]
         maps = self._voxel_maps(candidate.points, px_m)
-        best = None
+        solutions = []
         for name, guess in guesses:
             rel = self._icp(query.points, maps, guess)
             ratio, rmse = self.overlap(tree, candidate.points, query.points, rel, c.inlier_distance_px * px_m)
-            if best is None or ratio > best[2]:
-                best = (name, rel, ratio, rmse)
-        name, rel, ratio, rmse = best
+            solutions.append((name, rel, ratio, rmse))
+        name, rel, ratio, rmse = max(solutions, key=lambda s: s[2])
         res.hypothesis, res.relative, res.inlier_ratio, res.rmse_m = name, rel, ratio, rmse
+        res.constraint_ratio = constraint_ratio(candidate.points, tree, transform_points(rel, query.points),
+                                                c.inlier_distance_px * px_m)
+        rivals = [s for s in solutions if s[2] >= ratio - c.ambiguity_margin and
+                  _pose_distance(s[1], rel) > c.ambiguity_distance_px * px_m]
 
         if odometry_relative is not None:
             err = se2_params(relative_pose(np.asarray(odometry_relative, float), rel))
@@ -277,6 +282,11 @@ class LoopVerifier:
             res.reason = f"overlap {ratio:.2f} < {c.min_inlier_ratio:.2f}"
         elif not np.isfinite(rmse) or rmse > c.max_rmse_px * px_m:
             res.reason = f"residual {rmse:.2f} m > {c.max_rmse_px * px_m:.2f} m"
+        elif res.constraint_ratio < c.min_constraint_ratio:
+            res.reason = f"degenerate: constraint ratio {res.constraint_ratio:.2f} < {c.min_constraint_ratio:.2f}"
+        elif rivals:
+            res.reason = (f"ambiguous: {rivals[0][0]} fits {_pose_distance(rivals[0][1], rel):.0f} m away "
+                          f"with overlap {rivals[0][2]:.2f}")
         elif float(np.hypot(rel[0, 2], rel[1, 2])) > c.max_loop_distance_m:
             res.reason = f"too far apart: {np.hypot(rel[0, 2], rel[1, 2]):.0f} m > {c.max_loop_distance_m:.0f} m"
         elif odometry_relative is not None and res.correction_m > res.allowed_correction_m:
@@ -286,6 +296,35 @@ class LoopVerifier:
         else:
             res.accepted, res.reason = True, "verified"
         return res
+
+
+def constraint_ratio(target: np.ndarray, tree: cKDTree, moved_source: np.ndarray, inlier_m: float,
+                     k: int = 8) -> float:
+    """How well the matched points pin the translation: the smallest over the largest eigenvalue of
+    sum(n n^T) over the inliers' local surface normals (from the target's k nearest points).
+
+    Near 0 when every matched surface is parallel (a straight coast: the scans slide along it and
+    any shift along the coast fits as well as the true one), near 1 when they face all ways.
+    """
+    d, _ = tree.query(moved_source, distance_upper_bound=inlier_m)
+    pts = moved_source[np.isfinite(d)]
+    if len(pts) < k or len(target) < k:
+        return 0.0
+    _, idx = tree.query(pts, k=k)
+    nb = target[idx]  # (M, k, 2)
+    nb = nb - nb.mean(axis=1, keepdims=True)
+    cov = np.einsum("mki,mkj->mij", nb, nb)
+    _, vecs = np.linalg.eigh(cov)
+    normals = vecs[:, :, 0]  # eigenvector of the smallest eigenvalue = the surface normal
+    info = normals.T @ normals
+    ev = np.linalg.eigvalsh(info)
+    return float(ev[0] / max(ev[1], 1e-12))
+
+
+def _pose_distance(a: np.ndarray, b: np.ndarray, lever_m: float = 1000.0) -> float:
+    """How far apart two relative poses put things: translation plus yaw times a 1 km lever."""
+    e = se2_params(relative_pose(a, b))
+    return float(np.hypot(e[0], e[1]) + abs(wrap_angle(e[2])) * lever_m)
 
 
 def _within(points: np.ndarray, range_m: float) -> np.ndarray:
