@@ -54,17 +54,22 @@ def synthetic_frame(size: int = 2048, seed: int = 0) -> np.ndarray:
     return img
 
 
-def bench(fn, repeat: int) -> float:
+def bench(fn, repeat: int) -> str:
+    """'wall / cpu' ms per call: on a shared machine the process CPU time (all threads) is the fairer
+    number, wall time includes waiting for a core."""
     fn()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(repeat):
         fn()
-    return (time.perf_counter() - t0) / repeat * 1e3
+    wall = (time.perf_counter() - t0) / repeat * 1e3
+    cpu = (time.process_time() - c0) / repeat * 1e3
+    return f"{wall:8.2f} / {cpu:6.2f}"
 
 
 def retrieval(sizes: list[int], n_queries: int = 500) -> None:
     print("\nXPRESS retrieval (ms per query, k = 1, N = 100, p = 10, cluster counts uniform in 0..300)")
-    print(f"{'database':>10} {'candidates':>10} {'auto':>8} {'auto+max_id':>12} {'brute':>8} {'kd-tree':>8}")
+    print("wall ms (process CPU ms in brackets)")
+    print(f"{'database':>10} {'candidates':>10} {'auto':>16} {'auto+max_id':>12} {'brute':>16} {'kd-tree':>16}")
     rng = np.random.default_rng(0)
     for n in sizes:
         vecs = rng.random((n, 100)).astype(np.float32) ** 4  # sparse-ish, positive like V_ESS
@@ -81,18 +86,21 @@ def retrieval(sizes: list[int], n_queries: int = 500) -> None:
             idx.rebuild()
             for j in range(min(20, n_queries)):  # warm-up: builds the lazy KD-trees
                 idx.query(qs[j], int(qc[j]), 1)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for j in range(n_queries):
                 idx.query(qs[j], int(qc[j]), 1)
             times[label] = (time.perf_counter() - t0) / n_queries * 1e3
+            times[label + "_cpu"] = (time.process_time() - c0) / n_queries * 1e3
             if label == "auto":
                 t0 = time.perf_counter()
                 for j in range(n_queries):
                     idx.query(qs[j], int(qc[j]), 1, max_id=n - 50)
                 times["auto+max_id"] = (time.perf_counter() - t0) / n_queries * 1e3
         cand = np.mean([np.sum(np.abs(counts - c) <= 10) for c in qc[:50]])
-        print(f"{n:>10} {cand:>10.0f} {times['auto']:>8.3f} {times['auto+max_id']:>12.3f} "
-              f"{times['brute']:>8.3f} {times['kd']:>8.3f}")
+        def both(k: str) -> str:
+            return f"{times[k]:.3f} ({times[k + '_cpu']:.3f})"
+        print(f"{n:>10} {cand:>10.0f} {both('auto'):>16} {times['auto+max_id']:>12.3f} "
+              f"{both('brute'):>16} {both('kd'):>16}")
 
 
 def extraction(image: np.ndarray, repeat: int = 20) -> None:
@@ -102,19 +110,20 @@ def extraction(image: np.ndarray, repeat: int = 20) -> None:
     blind = settings.min_range_m / settings.resolution_m
     d = xpress_descriptor(image, x, blind)
     print(f"\nDescriptor extraction on a {image.shape[0]} x {image.shape[1]} frame "
-          f"({d.cluster_count} clusters, {int((image >= x.binary_threshold).sum())} echo pixels), ms per frame")
+          f"({d.cluster_count} clusters, {int((image >= x.binary_threshold).sum())} echo pixels), "
+          "ms per frame, wall / process CPU")
     binary = binarize(image, x.binary_threshold, blind)
     ell = cluster_ellipses(binary, x.min_cluster_size_px)
     shaped = draw_ellipses(ell, image.shape[0], x.ellipse_thickness_px)
-    print(f"  XPRESS total             {bench(lambda: xpress_descriptor(image, x, blind), repeat):8.2f}")
-    print(f"    binarise + blind zone  {bench(lambda: binarize(image, x.binary_threshold, blind), repeat):8.2f}")
-    print(f"    CCL + moments          {bench(lambda: cluster_ellipses(binary, x.min_cluster_size_px), repeat):8.2f}")
-    print(f"    draw ellipses          {bench(lambda: draw_ellipses(ell, image.shape[0], 1), repeat):8.2f}")
-    print(f"    polar + V_ESS          {bench(lambda: range_histogram(shaped, x.descriptor_size, x.n_azimuth), repeat):8.2f}")
+    print(f"  XPRESS total             {bench(lambda: xpress_descriptor(image, x, blind), repeat)}")
+    print(f"    binarise + blind zone  {bench(lambda: binarize(image, x.binary_threshold, blind), repeat)}")
+    print(f"    CCL + moments          {bench(lambda: cluster_ellipses(binary, x.min_cluster_size_px), repeat)}")
+    print(f"    draw ellipses          {bench(lambda: draw_ellipses(ell, image.shape[0], 1), repeat)}")
+    print(f"    polar + V_ESS          {bench(lambda: range_histogram(shaped, x.descriptor_size, x.n_azimuth), repeat)}")
     frame = RadarFrame(0, image, settings)
     for m in ("ringkey", "scancontext", "referee", "radvlad", "fft-radvlad"):
         pr = make_place_recognizer(m, cfg)
-        print(f"  {m:<24} {bench(lambda: pr.describe(frame), max(3, repeat // 4)):8.2f}")
+        print(f"  {m:<24} {bench(lambda: pr.describe(frame), max(3, repeat // 4))}")
 
 
 def main() -> None:
@@ -123,6 +132,7 @@ def main() -> None:
     ap.add_argument("--sizes", default="1000,10000,100000")
     args = ap.parse_args()
     print(machine())
+    print(f"load average: {os.getloadavg()}")
     image = cv2.imread(args.frame, cv2.IMREAD_GRAYSCALE) if args.frame else synthetic_frame()
     if image is None:
         raise SystemExit(f"cannot read {args.frame}")

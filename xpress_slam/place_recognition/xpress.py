@@ -71,7 +71,7 @@ def cluster_ellipses(binary: np.ndarray, min_cluster_size_px: int = 1) -> np.nda
     if n_labels <= 1:
         return np.zeros((0, 5))
     pts = cv2.findNonZero(binary).reshape(-1, 2)  # (x, y) of the echo pixels only, not the whole image
-    lab = labels.ravel().take(pts[:, 1].astype(np.int64) * binary.shape[1] + pts[:, 0])
+    lab = labels.ravel().take(pts[:, 1].astype(np.intp) * binary.shape[1] + pts[:, 0]).astype(np.intp)
     count = np.bincount(lab, minlength=n_labels).astype(np.float64)
     keep = np.flatnonzero(count >= min_cluster_size_px)
     keep = keep[keep > 0]  # label 0 is the background
