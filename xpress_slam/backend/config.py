@@ -24,8 +24,9 @@ class LoopCandidateConfig(Section):
 
     top_k: int = Field(3, ge=1)
     """Matches verified per keyframe query."""
-    recent_window_frames: int = Field(150, ge=0)
-    """Frames this close to the query are never candidates (they are odometry's job)."""
+    recent_window_frames: int = Field(50, ge=0)
+    """Frames this close to the query are never candidates (they are odometry's job; 50 as the
+    paper's place-recognition evaluation)."""
     min_score: float = -1.0
     """Descriptor similarity below this is rejected without verification."""
 

@@ -53,9 +53,8 @@ class KeyframeData:
     spectrum: np.ndarray | None = field(default=None, repr=False)
 
     def azimuth_spectrum(self) -> np.ndarray:
-        if self.spectrum is None:
-            self.spectrum = azimuth_spectrum(self.polar)
-        return self.spectrum
+        """The polar image's azimuth FFT (``spectrum`` if set; not cached: it is 4x the image's size)."""
+        return self.spectrum if self.spectrum is not None else azimuth_spectrum(self.polar)
 
 
 @dataclass
