@@ -59,7 +59,8 @@ def main() -> None:
         mo, mc = res.metrics_odometry, res.metrics_optimized
         truth = res.ground_truth
         scale = res.odometry.path_length_m()[-1] / truth.path_length_m()[-1] if truth is not None else float("nan")
-        rows.append((scenario, res.n_frames, f"{len(res.accepted)}/{len(res.candidates)}", res.n_false_loops,
+        rows.append((scenario, res.n_frames, f"{len(res.accepted)}/{len(res.candidates)}",
+                     f"{res.n_false_loops} / {res.n_wrong_loops}",
                      mo.ate_rmse_m, mc.ate_rmse_m, res.ate_reduction_pct, mo.drift_pct, mc.drift_pct,
                      100 * (scale - 1), res.frames_per_second, str(run_dir)))
     print("\n| scenario | frames | loops accepted/candidates | false loops (> 50 m) | ATE odometry (m) | "

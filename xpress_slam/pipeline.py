@@ -21,7 +21,7 @@ from .backend.pose_graph import OptimizationResult, PoseGraph
 from .config import XpressSlamConfig
 from .errors import FrameReadError, XpressSlamError
 from .evaluation.trajectory import TrajectoryMetrics, evaluate_trajectory, gps_reference
-from .geometry import relative_pose
+from .geometry import relative_pose, se2_params, wrap_angle
 from .odometry import RadarOdometry
 from .types import Sequence, Trajectory
 
@@ -55,6 +55,7 @@ class SlamResult:
     ground_truth: Trajectory | None = None
     """True poses at the frame stamps (simulator), for the false-loop count."""
     false_loop_distance_m: float = 50.0
+    wrong_loop_error_m: float = 10.0
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -79,6 +80,14 @@ class SlamResult:
         return int(sum(c.true_distance_m > self.false_loop_distance_m for c in self.accepted))
 
     @property
+    def n_wrong_loops(self) -> int | None:
+        """Accepted loops whose relative pose is more than ``wrong_loop_error_m`` off the truth (a wrong
+        geometry, whatever the distance; None without ground truth)."""
+        if self.ground_truth is None:
+            return None
+        return int(sum(c.true_error_m > self.wrong_loop_error_m for c in self.accepted))
+
+    @property
     def ate_reduction_pct(self) -> float | None:
         if self.metrics_odometry is None or self.metrics_optimized is None:
             return None
@@ -93,6 +102,7 @@ class SlamResult:
             "n_loop_candidates": len(self.candidates), "n_loops_accepted": len(self.accepted),
             "n_loops_in_graph": len(self.loops), "n_false_loops": self.n_false_loops,
             "false_loop_distance_m": self.false_loop_distance_m,
+            "n_wrong_loops": self.n_wrong_loops, "wrong_loop_error_m": self.wrong_loop_error_m,
             "ate_reduction_pct": self.ate_reduction_pct,
             "frames_per_second": self.frames_per_second,
             "timings_s": dict(self.timings_s),
@@ -228,7 +238,8 @@ class SlamPipeline:
 
         result = SlamResult(sequence.name, odom_traj, opt_traj, closure.candidates if closure else [], loops,
                             graph, optimization, timings, closure.n_keyframes if closure else 0, n_skipped,
-                            n_degenerate, false_loop_distance_m=bcfg.false_loop_distance_m)
+                            n_degenerate, false_loop_distance_m=bcfg.false_loop_distance_m,
+                            wrong_loop_error_m=bcfg.wrong_loop_error_m)
         t7 = time.perf_counter()
         self._evaluate(sequence, result)
         timings["evaluation"] = time.perf_counter() - t7
@@ -244,10 +255,14 @@ class SlamPipeline:
             truth = gt.interpolate(result.odometry.stamps_ns)
             result.ground_truth = truth
             index = {int(s): k for k, s in enumerate(truth.stamps_ns)}
+            poses = truth.se2()
             for c in result.candidates:
                 a, b = index.get(int(c.query_stamp_ns)), index.get(int(c.match_stamp_ns))
                 if a is not None and b is not None:
                     c.true_distance_m = float(np.hypot(truth.x[a] - truth.x[b], truth.y[a] - truth.y[b]))
+                    if c.result.relative is not None:
+                        err = se2_params(relative_pose(relative_pose(poses[b], poses[a]), c.result.relative))
+                        c.true_error_m = float(np.hypot(err[0], err[1]) + abs(wrap_angle(err[2])) * 500.0)
         gps = getattr(sequence, "gps", None)
         if gps is None or len(gps) < 2:
             result.notes.append("no GPS: trajectories not evaluated")

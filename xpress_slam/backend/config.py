@@ -136,3 +136,6 @@ class BackendConfig(Section):
     """Read the next frame in a background thread while the current one is processed."""
     false_loop_distance_m: float = Field(50.0, gt=0.0)
     """Evaluation with ground truth: an accepted loop whose frames are truly farther apart is false."""
+    wrong_loop_error_m: float = Field(10.0, gt=0.0)
+    """Evaluation with ground truth: an accepted loop whose relative pose is this far off the true one
+    (translation + yaw x 500 m) is wrong, whatever the distance."""

@@ -47,6 +47,8 @@ class LoopCandidate:
     verify_ms: float = 0.0
     true_distance_m: float = float("nan")
     """Ground-truth distance of the two frames, when the sequence has ground truth (evaluation only)."""
+    true_error_m: float = float("nan")
+    """Ground truth: how far the verified relative pose is from the true one (translation + yaw x 500 m)."""
 
     @property
     def accepted(self) -> bool:
@@ -68,6 +70,7 @@ class LoopCandidate:
             "allowed_correction_m": r.allowed_correction_m, "travelled_m": self.travelled_m,
             "n_query_points": r.n_query_points, "n_match_points": r.n_candidate_points,
             "verify_ms": self.verify_ms, "true_distance_m": self.true_distance_m,
+            "true_error_m": self.true_error_m,
         }
 
 

@@ -54,7 +54,9 @@ def result_table(result: SlamResult, run_dir: Path | None = None) -> Table:
     false = result.n_false_loops
     table.add_row("loops accepted / candidates", "", f"{len(result.accepted)} / {len(result.candidates)}")
     if false is not None:
-        table.add_row(f"false loops (> {result.false_loop_distance_m:.0f} m, ground truth)", "", str(false))
+        table.add_row(f"false loops (> {result.false_loop_distance_m:.0f} m apart, ground truth)", "", str(false))
+        table.add_row(f"wrong loops (pose > {result.wrong_loop_error_m:.0f} m off, ground truth)", "",
+                      str(result.n_wrong_loops))
     t = result.timings_s
     table.add_row("frames / keyframes / skipped", f"{result.n_frames}", f"{result.n_keyframes} / {result.n_skipped}")
     table.add_row("time: odometry / loop closure / optimisation (s)", _fmt(t["odometry"], 1),
@@ -155,6 +157,7 @@ def summary_row(result: SlamResult, run_dir: Path) -> dict[str, Any]:
         "sequence": result.sequence_name, "status": "ok", "frames": result.n_frames,
         "fps": result.frames_per_second, "loops_accepted": len(result.accepted),
         "candidates": len(result.candidates), "false_loops": result.n_false_loops,
+        "wrong_loops": result.n_wrong_loops,
         "ate_odometry_m": mo.ate_rmse_m if mo else None, "ate_loop_closed_m": mc.ate_rmse_m if mc else None,
         "ate_reduction_pct": result.ate_reduction_pct,
         "drift_odometry_pct": mo.drift_pct if mo else None, "drift_loop_closed_pct": mc.drift_pct if mc else None,

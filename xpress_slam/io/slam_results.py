@@ -30,7 +30,8 @@ LOOP_FIELDS = ["query_frame", "match_frame", "query_stamp_ns", "match_stamp_ns",
                "decision", "reason", "hypothesis", "inlier_ratio", "rmse_m", "yaw_guess_deg", "yaw_peak_ratio",
                "constraint_ratio", "rel_x_m", "rel_y_m", "rel_yaw_deg",
                "correction_m", "correction_deg", "allowed_correction_m",
-               "travelled_m", "n_query_points", "n_match_points", "verify_ms", "true_distance_m"]
+               "travelled_m", "n_query_points", "n_match_points", "verify_ms", "true_distance_m",
+               "true_error_m"]
 
 
 def _cell(v: Any) -> Any:
