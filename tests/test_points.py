@@ -102,10 +102,15 @@ def test_cfar_finds_a_target_on_clutter_a_fixed_threshold_cannot():
     r, b = range_bearing(pts)
     on_target = (np.abs(r - 350.0) < 2 * SETTINGS.resolution_m) & (b > 299.5) & (b < 310.5)
     assert on_target.sum() >= 20 and on_target.mean() > 0.9
-    fixed = extract_points(frame(image), PointsConfig(threshold=20.0, k_per_azimuth=1))
+    fixed = extract_points(frame(image), PointsConfig(threshold=20.0, k_per_azimuth=1, clutter_k=0.0))
     r2, b2 = range_bearing(fixed)
     on_target2 = (np.abs(r2 - 350.0) < 2 * SETTINGS.resolution_m) & (b2 > 299.5) & (b2 < 310.5)
     assert on_target2.sum() == 0  # inside the clutter a fixed threshold sees no edge
+    # the leading-edge detector's clutter threshold (robust statistics over azimuth) finds it too
+    adaptive = extract_points(frame(image), PointsConfig(threshold=20.0, k_per_azimuth=1, clutter_k=3.0))
+    r3, b3 = range_bearing(adaptive)
+    on_target3 = (np.abs(r3 - 350.0) < 2 * SETTINGS.resolution_m) & (b3 > 299.5) & (b3 < 310.5)
+    assert on_target3.sum() >= 20 and on_target3.mean() > 0.7
 
 
 def test_inverted_polarity():

@@ -27,6 +27,9 @@ class PointsConfig(Section):
     max_range_m: float | None = Field(None, gt=0, description="Farthest range used; None = the radar's max_range_m.")
     threshold: float = Field(90.0, ge=0, le=255, description="Intensity (0-255) a bin must reach to be an echo "
                              "(leading_edge, k_strongest) or the floor under the CFAR threshold.")
+    clutter_k: float = Field(3.0, ge=0, description="leading_edge: raise the threshold of each range bin to "
+                             "median + clutter_k x (75th percentile - median) of that bin over azimuth, so that "
+                             "sea clutter round the ship gives no edges; 0 = the fixed threshold only.")
     k_per_azimuth: int = Field(2, ge=1, description="Points kept per azimuth: the k nearest echo edges "
                                "(leading_edge, cfar) or the k strongest bins (k_strongest).")
     min_echo_bins: int = Field(2, ge=1, description="An echo must span at least this many range bins "

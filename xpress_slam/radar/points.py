@@ -151,6 +151,20 @@ def _cfar_threshold(polar_f: np.ndarray, cfg: PointsConfig) -> np.ndarray:
     return cfg.cfar_scale * mean
 
 
+def clutter_threshold(polar: np.ndarray, geo: PolarGeometry, cfg: PointsConfig) -> np.ndarray:
+    """Per range bin: max(threshold, median + clutter_k x (75th percentile - median)) over azimuth.
+
+    Sea clutter fills most bearings at a given range (strongest near the ship, falling with range),
+    land and targets only a few: robust statistics across azimuth measure the clutter and leave the
+    targets above it. The statistics use every 8th azimuth and are smoothed over 9 range bins.
+    """
+    sample = polar[::8]
+    q50, q75 = np.percentile(sample, [50.0, 75.0], axis=0)
+    level = q50 + cfg.clutter_k * (q75 - q50)
+    level = np.convolve(np.pad(level, 4, mode="edge"), np.ones(9) / 9.0, mode="valid")
+    return np.maximum(level, float(cfg.threshold)).astype(np.float32)
+
+
 def points_from_polar(polar: np.ndarray, geo: PolarGeometry, cfg: PointsConfig) -> np.ndarray:
     """Detections of a polar image -> (N, 2) float64 vessel-frame points in metres."""
     if polar.shape != (geo.n_azimuth, geo.n_range):
@@ -173,7 +187,12 @@ def points_from_polar(polar: np.ndarray, geo: PolarGeometry, cfg: PointsConfig) 
             mask = pf >= local
         else:
             local = None
-            mask = polar >= thr
+            if cfg.clutter_k > 0:
+                level = clutter_threshold(polar, geo, cfg)
+                mask = polar >= level[None, :]
+                local = np.broadcast_to(level[None, :], polar.shape)
+            else:
+                mask = polar >= thr
         mask = _open_along_azimuth(mask, _azimuth_bins(cfg.min_echo_azimuth_deg, geo.n_azimuth))
         az, rb_i = _leading_edges(mask, geo, cfg.k_per_azimuth, cfg.min_echo_bins, cfg.min_gap_bins)
         rb = rb_i.astype(float)
