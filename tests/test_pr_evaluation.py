@@ -169,3 +169,21 @@ def _small_config(tmp_path):
                     "  xpress:\n    min_cluster_size_px: 4\n"
                     "  radvlad:\n    n_clusters: 8\n    n_range: 64\n")
     return path
+
+
+def test_cli_inter_session_scores_against_the_other_sequence(tmp_path):
+    import json
+
+    from xpress_slam.cli.app import main
+
+    _write_moana(_LoopSequence(n=40, name="db"), tmp_path / "db")
+    q = _LoopSequence(n=40, name="q")
+    q.xy = q.xy + 15.0
+    _write_moana(q, tmp_path / "q")
+    out = tmp_path / "out"
+    assert main(["pr-eval", str(tmp_path / "q"), "--db", str(tmp_path / "db"), "--methods", "xpress,scancontext",
+                 "--out", str(out), "--config", str(_small_config(tmp_path))]) == 0
+    rows = json.loads((out / "q__vs__db" / "latest" / "results.json").read_text())["rows"]
+    assert {r["kind"] for r in rows} == {"inter"}
+    assert all(r["n_with_revisit"] == r["n_queries"] == 8 for r in rows)
+    assert all(r["recall_at_1"] > 0.7 for r in rows)
