@@ -63,7 +63,8 @@ def _outside_disc(size_px: int, radius_px: float) -> np.ndarray:
 def cluster_ellipses(binary: np.ndarray, min_cluster_size_px: int = 1) -> np.ndarray:
     """CCL with 8-connectivity, then one moment ellipse per cluster of >= min_cluster_size_px pixels.
 
-    Moments of all clusters come from one ``np.bincount`` pass over the labelled pixels.
+    The moments of all clusters at once come from ``np.bincount`` over the labels of the echo pixels
+    (no Python loop over pixels or clusters).
     Returns (l_F, 5): xc, yc, a, b, theta (see the module docstring).
     """
     # two-pass labelling with 8-connectivity (Grana's block-based variant of the paper's algorithm)
