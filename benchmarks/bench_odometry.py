@@ -5,8 +5,9 @@
 Frames come from the simulator (rendered in memory before timing) or from a sequence folder; all of
 them are loaded before the clock starts, so only the odometry is timed. Everything runs on one core
 (OpenCV, BLAS and KISS-ICP limited to one thread). Prints the median ms per frame of each stage,
-frames per second end to end (from the median and from the total), the peak resident memory, and the
-machine, including its load average (on a shared machine other processes slow every number down).
+frames per second end to end (from the median and from the total wall clock, and from the CPU time of
+this process, which other processes on a shared machine do not inflate), the peak resident memory, and
+the machine with its load average.
 """
 
 from __future__ import annotations
@@ -85,9 +86,12 @@ def main() -> None:
     # the whole odometry, frame by frame
     odo = RadarOdometry(cfg.odometry, cfg.points)
     stages: dict[str, list[float]] = {"points": [], "rotation": [], "icp": [], "total": []}
+    cpu_ms: list[float] = []
     t0 = time.perf_counter()
     for f in frames:
+        c0 = time.process_time()
         step = odo.register_frame(f)
+        cpu_ms.append((time.process_time() - c0) * 1e3)
         for k in stages:
             stages[k].append(step.timings_ms[k])
     wall = time.perf_counter() - t0
@@ -101,8 +105,10 @@ def main() -> None:
     print(f"{'odometry: yaw prior':<34}{med['rotation']:>16.1f}")
     print(f"{'odometry: KISS-ICP + map':<34}{med['icp']:>16.1f}")
     print(f"{'odometry: total':<34}{med['total']:>16.1f}")
-    print(f"frames per second, points + odometry: {1000.0 / med['total']:.1f} (median), "
-          f"{len(frames) / wall:.1f} (all frames, wall clock)")
+    cpu = float(np.median(cpu_ms[1:]))
+    print(f"{'odometry: total, CPU time':<34}{cpu:>16.1f}   (this process only: unaffected by other load)")
+    print(f"frames per second, points + odometry: {1000.0 / med['total']:.1f} (median wall clock), "
+          f"{len(frames) / wall:.1f} (all frames, wall clock), {1000.0 / cpu:.1f} (median CPU time)")
     print(f"peak memory (RSS): {peak_rss_mb():.0f} MB ({rss_frames:.0f} MB after loading the frames)")
 
 

@@ -50,9 +50,6 @@ class OdometryConfig(Section):
     prior_iterations: int = Field(1, ge=1, description="Rounds of (translation, yaw) prior refinement per frame.")
     translation_min_response: float = Field(0.05, ge=0, description="Phase-correlation peak needed to use its "
                                             "translation as the first step's guess (before a motion model exists).")
-    persistence_radius_px: int = Field(0, ge=0, description="Keep a point only if the previous turn had an echo "
-                                       "within this many pixels of it at the predicted motion (sea clutter "
-                                       "decorrelates between turns); 0 = off.")
     min_points: int = Field(30, ge=3, description="Fewer points than this: the frame is degenerate and gets "
                             "a constant-velocity prediction.")
     max_threads: int = Field(1, ge=0, description="KISS-ICP registration threads (0 = all cores).")

@@ -38,7 +38,7 @@ from ..radar.config import PointsConfig
 from ..radar.points import points_from_polar, polar_image
 from ..radar.polar import cartesian_to_polar
 from ..radar.rotation import azimuth_spectrum, rotation_from_spectra
-from ..types import RadarFrame, RadarSettings, Sequence, Trajectory, vessel_to_pixel
+from ..types import RadarFrame, RadarSettings, Sequence, Trajectory
 from .config import OdometryConfig
 
 log = logging.getLogger(__name__)
@@ -86,7 +86,6 @@ class RadarOdometry:
         self.n_degenerate = 0
         self.n_missing = 0
         self._last_small: np.ndarray | None = None
-        self._last_mask: np.ndarray | None = None
         self._velocity_known = False
         self._registration = Registration(self.config.max_num_iterations, self.config.convergence_criterion,
                                           self.config.max_threads)
@@ -152,7 +151,6 @@ class RadarOdometry:
         self.n_missing += 1
         self.n_frames += 1
         self._last_small = None  # the next frame's yaw prior would span two turns
-        self._last_mask = None
         self._velocity_known = False
         log.warning("frame at %d ns missing: constant-velocity prediction", int(stamp_ns))
         return new_pose.copy()
@@ -174,7 +172,8 @@ class RadarOdometry:
             small = self._prior_image(frame)
             if self._last_small is not None and self._last_small.shape == small.shape:
                 t_pred = self.velocity[:2] * dt
-                est = self._yaw_prior(self._last_small, small, t_pred, frame.settings)
+                spec = azimuth_spectrum(self._polar_for_prior(small, frame.settings))
+                est = self._yaw_prior(self._last_small, spec, t_pred, frame.settings)
                 if not self._velocity_known or self.config.translation_prior == "phase_correlation":
                     # alternate translation (phase correlation) and yaw; always when there is no motion model
                     for _ in range(self.config.prior_iterations if self._velocity_known else 3):
@@ -182,7 +181,7 @@ class RadarOdometry:
                         if t_pc is None:
                             break
                         translation_guess = t_pc
-                        est = self._yaw_prior(self._last_small, small, t_pc, frame.settings)
+                        est = self._yaw_prior(self._last_small, spec, t_pc, frame.settings)
                 peak = est.peak_ratio
                 if peak >= self.config.rotation_min_peak_ratio:
                     yaw_prior = est.yaw_rad
@@ -194,11 +193,6 @@ class RadarOdometry:
             guess_delta[:2, 2] = translation_guess
         initial_guess = self.pose @ guess_delta
         sigma = self._sigma()
-        persistent = self._persistence_mask(frame)
-        if self.config.persistence_radius_px > 0 and self._last_mask is not None and not first:
-            kept = self._persistent(points, guess_delta, self._last_mask, frame.settings)
-            points = kept if len(kept) >= self.config.min_points else points  # e.g. after an empty turn
-        self._last_mask = persistent
         degenerate = len(points) < self.config.min_points
         if degenerate:
             log.warning("frame %d (%d ns): %d points < %d, constant-velocity prediction", frame.index,
@@ -253,20 +247,19 @@ class RadarOdometry:
         weight = np.where(rng < min_range, 0.0, rng / max_range if self.config.rotation_range_weighting else 1.0)
         return polar * weight[None, :].astype(np.float32)
 
-    def _yaw_prior(self, prev_small: np.ndarray, small: np.ndarray, t_pred_m: np.ndarray,
+    def _yaw_prior(self, prev_small: np.ndarray, spectrum: np.ndarray, t_pred_m: np.ndarray,
                    settings: RadarSettings):
         """Yaw since the previous frame: its image re-centred on the predicted position, then the circular
         cross-correlation of the two polar images (``radar.rotation``). Without the re-centring a near
         coast abeam shifts in bearing by (step / range) rad and biases the yaw by degrees."""
-        res = settings.resolution_m * (settings.image_size_px / small.shape[0])
+        res = settings.resolution_m * (settings.image_size_px / prev_small.shape[0])
         tx, ty = float(t_pred_m[0]) / res, float(t_pred_m[1]) / res
         if abs(tx) > 1e-3 or abs(ty) > 1e-3:
             m = np.array([[1.0, 0.0, -ty], [0.0, 1.0, -tx]])
             prev_small = cv2.warpAffine(prev_small, m, prev_small.shape[::-1], flags=cv2.INTER_LINEAR |
                                         cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         a = azimuth_spectrum(self._polar_for_prior(prev_small, settings))
-        b = azimuth_spectrum(self._polar_for_prior(small, settings))
-        return rotation_from_spectra(a, b, self.points_config.n_azimuth)
+        return rotation_from_spectra(a, spectrum, self.points_config.n_azimuth)
 
     def _translation_prior(self, prev_small: np.ndarray, small: np.ndarray, yaw_rad: float,
                            settings: RadarSettings) -> np.ndarray | None:
@@ -283,30 +276,6 @@ class RadarOdometry:
         if response < self.config.translation_min_response:
             return None
         return np.array([shift_rows * res, shift_cols * res])
-
-    def _persistence_mask(self, frame: RadarFrame) -> np.ndarray | None:
-        """Echo mask of this frame dilated by ``persistence_radius_px``, kept for the next frame."""
-        r = self.config.persistence_radius_px
-        if r <= 0:
-            return None
-        image = frame.image if not self.points_config.invert_intensity else 255 - frame.image
-        mask = (image >= self.points_config.threshold).astype(np.uint8)
-        return cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
-
-    def _persistent(self, points: np.ndarray, guess_delta: np.ndarray, last_mask: np.ndarray,
-                    settings: RadarSettings) -> np.ndarray:
-        """Points that had an echo near them in the previous turn (at the predicted motion): sea clutter
-        and speckle decorrelate from turn to turn, land and moored targets do not."""
-        if len(points) == 0:
-            return points
-        prev = points @ guess_delta[:2, :2].T + guess_delta[:2, 2]
-        rows, cols = vessel_to_pixel(prev, settings, last_mask.shape[0])
-        r, c = np.round(rows).astype(np.int64), np.round(cols).astype(np.int64)
-        size = last_mask.shape[0]
-        inside = (r >= 0) & (r < size) & (c >= 0) & (c < size)
-        keep = np.zeros(len(points), bool)
-        keep[inside] = last_mask[r[inside], c[inside]] > 0
-        return points[keep]
 
     def local_map_points(self) -> np.ndarray:
         """(M, 2) points of the local map in the world frame."""
