@@ -111,7 +111,7 @@ def test_candidate_from_a_different_place_is_rejected():
     fb, pb = scan(other, POSE_A @ se2(10.0, 5.0, 0.3), 1)
     res = LoopVerifier(CFG).verify(keyframe(0, fa, pa, CFG), keyframe(1, fb, pb, CFG), se2(10.0, 5.0, 0.3), 500.0)
     assert not res.accepted
-    assert res.reason.startswith("overlap")
+    assert "overlap" in res.reason  # rejected before ICP (coarse) or after it
     assert res.inlier_ratio < CFG.min_inlier_ratio
 
 

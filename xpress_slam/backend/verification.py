@@ -252,11 +252,16 @@ class LoopVerifier:
             guesses.append(("odometry", np.asarray(odometry_relative, float)))
 
         tree = cKDTree(candidate.points)
-        if len(guesses) > c.icp_max_guesses:  # ICP is the costly step: refine only the best-looking guesses
-            wide = 3.0 * c.inlier_distance_px * px_m
-            pre = [np.isfinite(tree.query(transform_points(g, query.points), distance_upper_bound=wide)[0]).mean()
-                   for _, g in guesses]
-            guesses = [guesses[k] for k in np.argsort(pre)[::-1][: c.icp_max_guesses]]
+        # ICP is the costly step: refine only the best-looking guesses, and none when even the best
+        # overlaps less than the gate at three times the inlier distance (it will not pass after ICP)
+        wide = 3.0 * c.inlier_distance_px * px_m
+        pre = np.array([np.isfinite(tree.query(transform_points(g, query.points), distance_upper_bound=wide)[0]).mean()
+                        for _, g in guesses])
+        if pre.max() < c.min_inlier_ratio:
+            res.inlier_ratio = float(pre.max())
+            res.reason = f"coarse overlap {pre.max():.2f} < {c.min_inlier_ratio:.2f}"
+            return res
+        guesses = [guesses[k] for k in np.argsort(pre)[::-1][: c.icp_max_guesses]]
         maps = self._voxel_maps(candidate.points, px_m)
         solutions = []
         for name, guess in guesses:
