@@ -197,3 +197,21 @@ def test_cli_odometry_writes_a_run_folder_evo_agrees(tmp_path, world):
     assert main(["odometry", str(root), "--out", str(out), "--max-frames", "4"]) == 0
     runs = [p for p in (out / "synthetic").iterdir() if p.is_dir() and not p.is_symlink()]
     assert len(runs) == 2
+
+
+def test_simulated_loop_moves_as_far_as_the_ship_with_small_drift(small_sequence):
+    """The simulator's small_loop (80 frames of 512 px, sea clutter, anchored and moving vessels)."""
+    from xpress_slam.evaluation.trajectory import default_origin, evaluate_against_ground_truth, evaluate_trajectory
+
+    cfg = load_config()
+    result = run_odometry(small_sequence, cfg)
+    truth = small_sequence.ground_truth
+    assert result.n_degenerate == 0 and result.n_skipped == 0
+    true_len = truth.path_length_m()[-1]
+    assert true_len > 1000.0
+    assert result.trajectory.path_length_m()[-1] == pytest.approx(true_len, rel=0.03)
+    m = evaluate_against_ground_truth(result.trajectory, truth, cfg.evaluation)
+    assert m.drift_pct < 4.0 and m.ate_rmse_m < 15.0
+    g = evaluate_trajectory(result.trajectory, small_sequence.gps,
+                            default_origin(small_sequence.gps, small_sequence.geodetic_origin), cfg.evaluation)
+    assert g.n_frames_used == len(truth) and g.drift_pct < 5.0
