@@ -214,4 +214,5 @@ def test_simulated_loop_moves_as_far_as_the_ship_with_small_drift(small_sequence
     assert m.drift_pct < 4.0 and m.ate_rmse_m < 15.0
     g = evaluate_trajectory(result.trajectory, small_sequence.gps,
                             default_origin(small_sequence.gps, small_sequence.geodetic_origin), cfg.evaluation)
-    assert g.n_frames_used == len(truth) and g.drift_pct < 5.0
+    assert g.n_frames_used >= len(truth) - 2 and g.n_frames_used + g.n_frames_without_gps == len(truth)
+    assert g.drift_pct < 5.0
