@@ -34,7 +34,8 @@ class OdometryConfig(Section):
     min_motion_m: float = Field(1.0, ge=0, description="Adaptive threshold: deviations below this are ignored.")
     min_threshold_m: float | None = Field(None, gt=0, description="Floor under the kernel sigma; None = "
                                           "the image resolution (no registration is finer than a pixel).")
-    max_num_iterations: int = Field(100, ge=1, description="ICP iterations per frame.")
+    max_num_iterations: int = Field(300, ge=1, description="ICP iterations per frame (along a coast ICP "
+                                    "converges slowly; 100 measurably worse on single_island).")
     convergence_criterion: float = Field(1e-4, gt=0, description="ICP stops when the update is smaller.")
     rotation_prior: bool = Field(True, description="Seed ICP with the yaw from the circular cross-correlation "
                                  "of consecutive polar images (radar.rotation) instead of constant velocity.")
@@ -43,10 +44,10 @@ class OdometryConfig(Section):
     rotation_downsample: int = Field(4, ge=1, description="The yaw prior works on frames downsampled by this "
                                      "factor (area average; speed - the azimuth resolution is kept).")
     rotation_range_weighting: bool = Field(True, description="Weight polar columns by range for the yaw prior.")
-    translation_prior: Literal["phase_correlation", "constant_velocity"] = Field(
-        "phase_correlation", description="Initial translation of each registration: phase correlation of the "
-        "previous frame with the current one turned back by the yaw prior (does not inherit the previous "
-        "step's error), or constant velocity (cheaper). Without a motion model phase correlation is used.")
+    translation_prior: Literal["blend", "phase_correlation", "constant_velocity"] = Field(
+        "blend", description="Initial translation of each registration: 'phase_correlation' of the previous "
+        "frame with the current one turned back by the yaw prior, 'constant_velocity', or 'blend' = their mean "
+        "(their errors are independent). Without a motion model phase correlation is used.")
     prior_iterations: int = Field(1, ge=1, description="Rounds of (translation, yaw) prior refinement per frame.")
     translation_min_response: float = Field(0.05, ge=0, description="Phase-correlation peak needed to use its "
                                             "translation as the first step's guess (before a motion model exists).")

@@ -174,7 +174,7 @@ class RadarOdometry:
                 t_pred = self.velocity[:2] * dt
                 spec = azimuth_spectrum(self._polar_for_prior(small, frame.settings))
                 est = self._yaw_prior(self._last_small, spec, t_pred, frame.settings)
-                if not self._velocity_known or self.config.translation_prior == "phase_correlation":
+                if not self._velocity_known or self.config.translation_prior != "constant_velocity":
                     # alternate translation (phase correlation) and yaw; always when there is no motion model
                     for _ in range(self.config.prior_iterations if self._velocity_known else 3):
                         t_pc = self._translation_prior(self._last_small, small, est.yaw_rad, frame.settings)
@@ -190,6 +190,10 @@ class RadarOdometry:
         first = self.n_frames == 0 or self._map.empty()
         guess_delta = self._predicted_delta(dt, None if np.isnan(yaw_prior) else yaw_prior)
         if translation_guess is not None:
+            if self._velocity_known and self.config.translation_prior == "blend":
+                # the two guesses err independently: constant velocity inherits the previous step's
+                # error, phase correlation has its own (ICP corrects only part of it along a coast)
+                translation_guess = 0.5 * (translation_guess + guess_delta[:2, 2])
             guess_delta[:2, 2] = translation_guess
         initial_guess = self.pose @ guess_delta
         sigma = self._sigma()
