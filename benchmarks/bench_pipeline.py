@@ -9,6 +9,7 @@
    incrementally.
 
     .venv/bin/python benchmarks/bench_pipeline.py [--sequence DIR] [--frames N] [--nodes 10000]
+        [--skip-graph] [--skip-pipeline]
 """
 
 from __future__ import annotations
@@ -135,11 +136,13 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=None, help="Use only the first N frames.")
     ap.add_argument("--nodes", type=int, default=10_000, help="Nodes of the synthetic graph.")
     ap.add_argument("--skip-pipeline", action="store_true")
+    ap.add_argument("--skip-graph", action="store_true")
     args = ap.parse_args()
     import logging
     logging.basicConfig(level=logging.WARNING)
     print(f"machine: {machine()}")
-    bench_graph(args.nodes)
+    if not args.skip_graph:
+        bench_graph(args.nodes)
     if not args.skip_pipeline:
         bench_pipeline(args.sequence, args.frames)
 
