@@ -12,7 +12,7 @@ from xpress_slam.errors import DataError
 from xpress_slam.evaluation import EvaluationConfig, evaluate_against_reference, evaluate_trajectory, gps_reference
 from xpress_slam.evaluation.trajectory import EvaluationError, local_rotation_offsets, umeyama_se2
 from xpress_slam.geodesy import LocalFrame
-from xpress_slam.geometry import relative_pose, se2, se2_params
+from xpress_slam.geometry import se2
 from xpress_slam.io.results import write_trajectory
 from xpress_slam.io.trajectory_files import read_tum
 from xpress_slam.types import GpsTrack, RadarSettings, Trajectory
