@@ -13,9 +13,13 @@ turn):
   correspondence distance;
 * the kernel sigma starts at 3 px and then follows KISS-ICP's adaptive threshold on the deviation
   from the prediction, floored at one pixel;
-* the initial guess takes its translation from constant velocity and its yaw from the circular
-  cross-correlation of consecutive polar images: a ship yaws several degrees between turns, which
-  moves echoes at 2-3 km by tens of metres, beyond any threshold ICP could keep.
+* every edge point is registered (KISS-ICP's 1.5-voxel source subsample would keep a few dozen);
+* the initial guess takes its yaw from the circular cross-correlation of consecutive polar images,
+  the previous one re-centred on the predicted position (a ship yaws several degrees between turns,
+  which moves echoes at 2-3 km by tens of metres, beyond any threshold ICP could keep; without the
+  re-centring a near coast abeam biases the yaw by degrees), and its translation from the mean of
+  constant velocity and the phase correlation of the two frames (along a coast parallel to the track
+  ICP corrects only part of a wrong guess, so the guess's error matters).
 """
 
 from __future__ import annotations
