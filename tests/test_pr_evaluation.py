@@ -187,3 +187,13 @@ def test_cli_inter_session_scores_against_the_other_sequence(tmp_path):
     assert {r["kind"] for r in rows} == {"inter"}
     assert all(r["n_with_revisit"] == r["n_queries"] == 8 for r in rows)
     assert all(r["recall_at_1"] > 0.7 for r in rows)
+
+
+def test_recent_window_uses_the_stricter_of_frames_and_seconds():
+    from xpress_slam.place_recognition.experiment import recent_window_max_id
+
+    stamps = np.arange(100, dtype=np.int64) * 2_500_000_000  # 2.5 s per frame
+    assert recent_window_max_id(stamps, 60, 50, 0.0) == 10
+    assert recent_window_max_id(stamps, 60, 10, 100.0) == 20  # 100 s = 40 frames
+    assert recent_window_max_id(stamps, 60, 50, 10.0) == 10
+    assert recent_window_max_id(stamps, 5, 50, 0.0) < 0

@@ -96,6 +96,9 @@ class PrEvaluationConfig(Section):
     """A match is true when the two GPS positions are within this distance (ablation: 10/50/200)."""
     exclude_recent_frames: int = Field(50, ge=0)
     """Intra-session: database frames newer than query - n are not considered (not a loop)."""
+    exclude_recent_s: float = Field(0.0, ge=0.0)
+    """Intra-session: also exclude database frames less than this many seconds before the query
+    (0 = frame window only); the stricter of the two windows applies."""
     sweep_descriptor_sizes: list[int] = Field(default_factory=lambda: [10, 20, 100])
     sweep_cluster_tolerances: list[int] = Field(default_factory=lambda: [1, 10, 100])
     sweep_revisit_radii_m: list[float] = Field(default_factory=lambda: [10.0, 50.0, 200.0])

@@ -157,6 +157,15 @@ def _finish(exp: PrExperiment, recognizers, accs, describer: _Describer, intra: 
     return exp
 
 
+def recent_window_max_id(stamps_ns: np.ndarray, i: int, exclude_frames: int, exclude_s: float) -> int:
+    """The newest database frame query i may match: at least exclude_frames and exclude_s older."""
+    max_id = i - exclude_frames
+    if exclude_s > 0:
+        limit = int(stamps_ns[i]) - int(round(exclude_s * 1e9))
+        max_id = min(max_id, int(np.searchsorted(stamps_ns, limit, side="right")) - 1)
+    return max_id
+
+
 def run_intra_session(sequence: Sequence, recognizers: dict[str, PlaceRecognizer], xy: np.ndarray,
                       cfg: PrEvaluationConfig | None = None, vocabulary_stride: int = 5,
                       advance: Callable[[int], None] | None = None, n_frames: int | None = None) -> PrExperiment:
@@ -168,9 +177,10 @@ def run_intra_session(sequence: Sequence, recognizers: dict[str, PlaceRecognizer
     accs = _empty_runs(recognizers, n, True)
     counts = np.full(n, -1, np.int64)
     skipped: list[int] = []
+    stamps = np.asarray(sequence.stamps_ns, np.int64)[:n]
     for i, frame in _frames(sequence, range(n), skipped):
         descs = describer(frame)
-        max_id = i - cfg.exclude_recent_frames
+        max_id = recent_window_max_id(stamps, i, cfg.exclude_recent_frames, cfg.exclude_recent_s)
         is_query = i % cfg.query_stride == 0 and max_id >= 0 and np.all(np.isfinite(xy[i]))
         for name, rec in recognizers.items():
             d = descs[name]
