@@ -34,8 +34,11 @@ def draw_trajectories(ax, reference: Trajectory | None, estimates: dict[str, Tra
     if edges and edges_on is not None and edges_on in estimates:
         t = estimates[edges_on]
         segs = [[(t.x[i], t.y[i]), (t.x[j], t.y[j])] for i, j in edges if i < len(t) and j < len(t)]
-        ax.add_collection(LineCollection(segs, colors="tab:green", linewidths=1.0, alpha=0.8,
-                                         label=f"loop edges ({len(segs)})"))
+        ax.add_collection(LineCollection(segs, colors="tab:green", linewidths=1.0, alpha=0.8))
+        if segs:  # close revisits make short edges: mark their ends too
+            ends = np.array(segs).reshape(-1, 2)
+            ax.plot(ends[:, 0], ends[:, 1], "o", ms=4, mfc="none", color="tab:green",
+                    label=f"loop edges ({len(segs)})")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
