@@ -15,7 +15,7 @@ from xpress_slam.geodesy import LocalFrame
 from xpress_slam.geometry import wrap_angle
 from xpress_slam.simulation import DEFAULT_SCENARIO, SCENARIOS, SimulationConfig, get_scenario, simulate, \
     simulate_to_folder
-from xpress_slam.simulation.route import route_stats, simulate_motion
+from xpress_slam.simulation.route import route_stats
 from xpress_slam.types import Sequence
 
 SMALL = SCENARIOS["small_loop"]
@@ -94,18 +94,32 @@ def test_new_session_moves_anchored_vessels_not_islands():
         assert na >= 0.8 * zone.n_vessels - 1
 
 
-def test_expedition_passes_the_places_of_the_three_island_routes():
-    period = 2.5
-    rng = np.random.default_rng(0)
-    exp = SCENARIOS["island_expedition"]
-    m = simulate_motion(exp.route, 1800 * period, rng)
-    exp_xy = np.stack([m.x_m, m.y_m], axis=1)[::20]
+@pytest.mark.parametrize("seed", [0, 1])
+def test_expedition_re_sails_each_island_route(seed):
+    """Inter-session place recognition needs the expedition to re-visit each island route's places:
+    within 50 m (a revisit, well inside the 100 m evaluation radius) of >= 20 % of its true frame poses."""
+    from scipy.spatial import cKDTree
+
+    from xpress_slam.simulation.scenarios import true_frame_poses
+
+    exp, _ = true_frame_poses(SCENARIOS["island_expedition"], seed)
+    assert 1000 <= len(exp) <= 2000
+    tree = cKDTree(exp.xy)
     for name in ("single_island", "twins_island", "complex_island"):
-        cfg = SCENARIOS[name]
-        r = simulate_motion(cfg.route, 400 * period, rng)
-        xy = np.stack([r.x_m, r.y_m], axis=1)[::20]
-        d = np.min(np.linalg.norm(xy[:, None] - exp_xy[None], axis=-1), axis=1)
-        assert np.mean(d < 1500.0) > 0.3, name  # within half the radar's range for a good part of the route
+        route, _ = true_frame_poses(SCENARIOS[name], seed)
+        d_m, _ = tree.query(route.xy)
+        assert np.mean(d_m < 50.0) >= 0.2, (name, np.mean(d_m < 50.0))
+
+
+def test_true_frame_poses_are_the_simulated_ones():
+    from xpress_slam.simulation.scenarios import true_frame_poses
+
+    cfg = tiny(n_frames=6)
+    traj, _ = true_frame_poses(cfg, seed=3)
+    gt = simulate(cfg, seed=3).ground_truth
+    assert len(traj) == len(gt) == 6
+    np.testing.assert_allclose(traj.xy, gt.xy, atol=1e-9)
+    np.testing.assert_allclose(traj.yaw, gt.yaw, atol=1e-9)
 
 
 def test_route_speed_heading_and_revisits():

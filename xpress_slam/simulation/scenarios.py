@@ -15,6 +15,7 @@ import numpy as np
 
 from ..config import _deep_merge
 from ..errors import ConfigError
+from ..types import Trajectory
 from .config import (AnchorageSpec, CanalSpec, ClutterConfig, GpsConfig, IslandSpec, PierSpec, RouteConfig,
                      SensorConfig, SimulationConfig, WorldConfig)
 from .route import default_frame_count, route_stats, simulate_motion
@@ -72,10 +73,26 @@ COMPLEX_LAP = [(800.0, 3600.0), (2000.0, 3700.0), (3500.0, 4000.0), (3600.0, 530
                (-600.0, 3800.0), (-1500.0, 4400.0), (-300.0, 5800.0), (100.0, 7200.0), (1900.0, 6900.0),
                (2100.0, 5900.0), (1900.0, 4200.0)]  # ... and down it again: a figure of eight
 
-EXPEDITION = [(0.0, -900.0), (2500.0, -1300.0), (5500.0, -1400.0), (7500.0, -1400.0), (8800.0, -600.0),
-              (7800.0, 600.0), (6000.0, 1500.0), (4800.0, 2400.0), (3600.0, 4100.0), (3600.0, 5300.0),
-              (2000.0, 5800.0), (1900.0, 6900.0), (100.0, 7200.0), (-300.0, 5800.0), (-1500.0, 4400.0),
-              (-1300.0, 2500.0), (-900.0, 800.0), (-700.0, -300.0)]
+SINGLE_LAP = _ellipse((0.0, 0.0), 720.0, 720.0)
+TWINS_LAP = _ellipse((7500.0, -425.0), 800.0, 550.0, orientation_deg=30.0)
+
+
+def _arc(lap: list[tuple[float, float]], first: int, last: int) -> list[tuple[float, float]]:
+    """Waypoints ``first`` .. ``last`` (inclusive) of a closed lap, going round past its end if needed."""
+    n = len(lap)
+    return [lap[i % n] for i in range(first, last + 1 if last >= first else last + n + 1)]
+
+
+# One lap through the places of the three island routes, re-sailing a long stretch of each (in the
+# same direction as there), joined by passages across open water that keep clear of the anchorages:
+EXPEDITION = (_arc(SINGLE_LAP, 4, 14)  # single_island: from its north point anticlockwise round the west
+              # and south (11 of its 16 waypoints, 5/8 of its circle)
+              + [(2500.0, -1300.0), (5000.0, -1400.0)]  # east along the south of the archipelago
+              + _arc(TWINS_LAP, 8, 18)  # twins_island: 5/8 of its ellipse, round the south and east
+              + [(5200.0, 1900.0), (3400.0, 2600.0)]  # north-west, west of the big anchorage
+              + _arc(COMPLEX_LAP, 2, 6)  # complex_island: its east side, the first pass down the middle
+              # channel and west along the south of the cluster
+              + [(-600.0, 2200.0)])  # south, back to single_island's north point
 
 CANAL = CanalSpec(start_m=(0.0, -3000.0), length_m=6000.0, heading_deg=0.0, width_m=220.0)
 
@@ -103,11 +120,11 @@ def _island(name: str, description: str, route: RouteConfig, salt: int, n_frames
 SCENARIOS: dict[str, SimulationConfig] = {
     "single_island": _island(
         "single_island", "Clear radar, two laps round one island (MOANA Single Island).",
-        RouteConfig(waypoints_m=_ellipse((0.0, 0.0), 720.0, 720.0), repeat=2, speed_mps=7.5, corner_radius_m=100.0),
+        RouteConfig(waypoints_m=SINGLE_LAP, repeat=2, speed_mps=7.5, corner_radius_m=100.0),
         salt=1, clutter=ClutterConfig(sea_state=1.5)),
     "twins_island": _island(
         "twins_island", "Noisy, open water, two small islands, few static echoes (MOANA Twins Island).",
-        RouteConfig(waypoints_m=_ellipse((7500.0, -425.0), 800.0, 550.0, orientation_deg=30.0), repeat=2,
+        RouteConfig(waypoints_m=TWINS_LAP, repeat=2,
                     speed_mps=7.0, corner_radius_m=100.0),
         salt=2, sensor=SensorConfig(fluctuation=0.9),
         clutter=ClutterConfig(sea_state=4.0, rain_cells=2, clutter_texture=1.3)),
@@ -117,9 +134,10 @@ SCENARIOS: dict[str, SimulationConfig] = {
         RouteConfig(waypoints_m=COMPLEX_LAP, repeat=2, speed_mps=7.5, corner_radius_m=200.0),
         salt=3, n_frames=1400, clutter=ClutterConfig(sea_state=3.0, rain_cells=1)),
     "island_expedition": _island(
-        "island_expedition", "One long route through the places of the three island routes, anchored vessels "
-                             "re-drawn (MOANA Island Expedition, inter-session).",
-        RouteConfig(waypoints_m=EXPEDITION, repeat=1, speed_mps=7.5, corner_radius_m=250.0,
+        "island_expedition", "One long lap re-sailing stretches of all three island routes (single's circle, "
+                             "twins' ellipse, complex's figure of eight), anchored vessels re-drawn (MOANA Island "
+                             "Expedition, inter-session).",
+        RouteConfig(waypoints_m=EXPEDITION, repeat=1, speed_mps=7.5, corner_radius_m=100.0,
                     start_stamp_ns=1_693_548_000_000_000_000),
         salt=4, clutter=ClutterConfig(sea_state=2.0)),
     "canal": SimulationConfig(
@@ -171,18 +189,26 @@ def get_scenario(name_or_config: str | SimulationConfig, overrides: dict[str, An
         raise ConfigError(f"invalid simulation overrides: {'; '.join(parts)}") from None
 
 
-def scenario_summary(cfg: SimulationConfig, seed: int = 0) -> dict[str, Any]:
-    """Frames, route length, laps and revisits of a scenario, from its motion alone (no rendering)."""
-    from ..types import Trajectory
+def true_frame_poses(cfg: SimulationConfig, seed: int = 0) -> tuple[Trajectory, float]:
+    """The true pose at every frame of a scenario (stamps from 0) and its lap length, without rendering.
 
+    Draws the motion from the same random stream as ``Simulator`` (its first spawned child), so the
+    poses are those a simulation with this seed writes to ``true_pose.csv``.
+    """
     period_s = 60.0 / cfg.sensor.rotation_rpm
     n = cfg.n_frames or default_frame_count(cfg.route, period_s)
     root = np.random.SeedSequence([cfg.session_salt & 0xFFFFFFFF, seed & 0xFFFFFFFF, 7])
     motion = simulate_motion(cfg.route, (n - 1) * period_s + 5.0, np.random.default_rng(root.spawn(1)[0]))
     t = np.arange(n) * period_s
     pose = motion.pose_at(t)
-    traj = Trajectory(np.rint(t * 1e9).astype(np.int64), pose[:, 0], pose[:, 1], pose[:, 2])
-    st = route_stats(traj, motion.lap_length_m)
+    return Trajectory(np.rint(t * 1e9).astype(np.int64), pose[:, 0], pose[:, 1], pose[:, 2]), motion.lap_length_m
+
+
+def scenario_summary(cfg: SimulationConfig, seed: int = 0) -> dict[str, Any]:
+    """Frames, route length, laps and revisits of a scenario, from its motion alone (no rendering)."""
+    traj, lap_m = true_frame_poses(cfg, seed)
+    n, period_s = len(traj), 60.0 / cfg.sensor.rotation_rpm
+    st = route_stats(traj, lap_m)
     s = cfg.sensor
     return {"name": cfg.name, "frames": n, "image": f"{s.image_size_px} px @ {s.resolution_m:g} m",
             "route_km": st.length_m / 1000.0, "laps": st.laps, "revisits": st.revisits,
