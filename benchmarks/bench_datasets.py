@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
-import platform
 import sys
 import tempfile
 import time
@@ -28,14 +26,7 @@ from xpress_slam.datasets import open_sequence  # noqa: E402
 from xpress_slam.datasets.config import DatasetConfig  # noqa: E402
 
 
-def machine() -> str:
-    cpu = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            cpu = next((line.split(":", 1)[1].strip() for line in fh if line.startswith("model name")), cpu)
-    except OSError:
-        pass
-    return f"{platform.platform()} | {cpu} | {os.cpu_count()} cores | python {platform.python_version()}"
+from machine import describe_machine as machine  # noqa: E402
 
 
 def frame(size: int, rng: np.random.Generator) -> np.ndarray:

@@ -18,7 +18,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
-import platform  # noqa: E402
 import resource  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -31,16 +30,7 @@ from xpress_slam.odometry import RadarOdometry  # noqa: E402
 from xpress_slam.radar.points import extract_points  # noqa: E402
 
 
-def machine() -> str:
-    cpu = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            cpu = next((line.split(":", 1)[1].strip() for line in fh if line.startswith("model name")), cpu)
-    except OSError:
-        pass
-    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
-    return (f"{platform.platform()} | {cpu} | {os.cpu_count()} cores | python {platform.python_version()} | "
-            f"load average {load}")
+from machine import describe_machine as machine  # noqa: E402
 
 
 def peak_rss_mb() -> float:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import time
 
 import cv2
@@ -25,15 +24,7 @@ from xpress_slam.place_recognition.xpress import (binarize, cluster_ellipses, dr
 from xpress_slam.types import RadarFrame, RadarSettings
 
 
-def machine() -> str:
-    cpu = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            cpu = next((l.split(":", 1)[1].strip() for l in fh if l.startswith("model name")), cpu)
-    except OSError:
-        pass
-    return (f"{platform.platform()} | {cpu} | {os.cpu_count()} cores | python {platform.python_version()} | "
-            f"numpy {np.__version__} | opencv {cv2.__version__} ({cv2.getNumThreads()} threads)")
+from machine import describe_machine as machine  # noqa: E402
 
 
 def synthetic_frame(size: int = 2048, seed: int = 0) -> np.ndarray:

@@ -10,8 +10,6 @@ also fills the speckle bank) is timed apart.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import time
 
 import cv2
@@ -21,16 +19,7 @@ from xpress_slam.simulation import SCENARIOS, simulate
 from xpress_slam.simulation.scenarios import scenario_summary
 
 
-def machine() -> str:
-    cpu = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            cpu = next((line.split(":", 1)[1].strip() for line in fh if line.startswith("model name")), cpu)
-    except OSError:
-        pass
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return (f"{platform.platform()} | {cpu} | {os.cpu_count()} cores | load {load:.1f} | python "
-            f"{platform.python_version()} | numpy {np.__version__} | opencv {cv2.__version__}")
+from machine import describe_machine as machine  # noqa: E402
 
 
 def bench(name: str, n_frames: int) -> dict:

@@ -1,6 +1,5 @@
 """ROS1/ROS2 bag reader (rosbags, no ROS): topics, stamps, GPS, lazy frames, encodings, bad input."""
 
-import logging
 from types import SimpleNamespace
 
 import numpy as np

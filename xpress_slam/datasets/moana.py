@@ -34,7 +34,7 @@ from ..errors import DataError, XpressSlamError
 from ..types import GpsTrack, RadarSettings, Trajectory
 from .base import (ImageFolderSequence, apply_overrides, check_gps_overlap, check_lat_lon, check_sorted,
                    first_image_size, limit_frames, orientation_from, parse_rows, read_yaml_mapping, sorted_gps,
-                   stamp_to_ns, to_float, to_int)
+                   stamp_to_ns, to_float)
 from .config import DatasetConfig
 
 log = logging.getLogger(__name__)
