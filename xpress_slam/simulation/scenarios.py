@@ -154,9 +154,10 @@ SCENARIOS: dict[str, SimulationConfig] = {
         clutter=ClutterConfig(sea_state=1.0, multipath_db=10.0, sidelobe_db=40.0),
         gps=GpsConfig(white_sigma_m=1.2, walk_sigma_m=2.5, dropouts_per_hour=3.0)),
     "demo": _island(
-        "demo", "Short looped route by the single island for the demo (full 2048 px frames).",
+        "demo", "Short looped route by the single island for the demo of loop closure (full 2048 px frames); "
+                "track-keeping autopilot: the laps stay within ~10 m of each other's track.",
         RouteConfig(waypoints_m=_ellipse((0.0, -1100.0), 450.0, 200.0), repeat=2, speed_mps=7.0,
-                    corner_radius_m=60.0),
+                    corner_radius_m=60.0, cross_track_sigma_m=10.0),
         salt=6, n_frames=160, clutter=ClutterConfig(sea_state=1.5)),
     "small_loop": _island(
         "small_loop", "Tiny test sequence: 80 frames of 512 px, about 1.4 laps by the single island.",
