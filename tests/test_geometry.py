@@ -95,3 +95,19 @@ def test_trajectory_interpolate_and_path_length():
     assert mid.x[0] == pytest.approx(1.5) and mid.y[0] == pytest.approx(2.0)
     # yaw interpolates across the +-pi seam, not through zero
     assert abs(abs(mid.yaw[0]) - np.pi) < 0.3
+
+
+def test_fit_rigid_2d_recovers_a_known_motion_and_a_mirror():
+    from xpress_slam.geometry import fit_rigid_2d
+
+    rng = np.random.default_rng(3)
+    src = rng.normal(size=(50, 2)) * 100.0
+    m = se2(12.0, -7.0, 0.4)
+    dst = transform_points(m, src)
+    r, t = fit_rigid_2d(src, dst)
+    np.testing.assert_allclose(r, m[:2, :2], atol=1e-9)
+    np.testing.assert_allclose(t, m[:2, 2], atol=1e-9)
+    mirrored = dst * np.array([1.0, -1.0])
+    r_proper, _ = fit_rigid_2d(src, mirrored)
+    r_mirror, _ = fit_rigid_2d(src, mirrored, allow_reflection=True)
+    assert np.linalg.det(r_proper) == pytest.approx(1.0) and np.linalg.det(r_mirror) == pytest.approx(-1.0)

@@ -95,3 +95,19 @@ def compass_to_yaw(heading_rad: np.ndarray | float) -> np.ndarray | float:
 def yaw_to_compass(yaw: np.ndarray | float) -> np.ndarray | float:
     """ENU yaw to compass heading in [0, 2 pi)."""
     return (np.pi / 2.0 - np.asarray(yaw)) % (2.0 * np.pi)
+
+
+def fit_rigid_2d(source_xy: np.ndarray, target_xy: np.ndarray,
+                 allow_reflection: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares R (2x2), t with target ~ R @ source + t, no scale (Kabsch / Umeyama 1991).
+
+    R is a proper rotation unless ``allow_reflection`` (then a mirror is returned when it fits better).
+    """
+    p, q = np.asarray(source_xy, float), np.asarray(target_xy, float)
+    mp, mq = p.mean(axis=0), q.mean(axis=0)
+    u, _, vt = np.linalg.svd((q - mq).T @ (p - mp))
+    d = np.eye(2)
+    if not allow_reflection and np.linalg.det(u) * np.linalg.det(vt) < 0:
+        d[1, 1] = -1.0
+    r = u @ d @ vt
+    return r, mq - r @ mp

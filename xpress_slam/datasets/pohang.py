@@ -32,7 +32,7 @@ import numpy as np
 
 from ..errors import DataError
 from ..geodesy import LocalFrame
-from ..geometry import quaternion_to_yaw, wrap_angle
+from ..geometry import fit_rigid_2d, quaternion_to_yaw, wrap_angle
 from ..types import GpsTrack, RadarSettings, Trajectory
 from .base import (ImageFolderSequence, apply_overrides, check_gps_overlap, check_lat_lon, check_sorted,
                    first_image_size, limit_frames, orientation_from, parse_rows, sorted_gps, stamp_to_ns, to_float,
@@ -155,15 +155,8 @@ def read_baseline(path: Path, cfg: PohangConfig) -> Trajectory:
 
 
 def _fit_rigid_2d(src: np.ndarray, dst: np.ndarray, allow_reflection: bool) -> tuple[np.ndarray, np.ndarray, float]:
-    """Least-squares R, t with dst ~ R @ src + t (Kabsch); R may be a reflection when allowed. Returns RMS too."""
-    mu_s, mu_d = src.mean(0), dst.mean(0)
-    h = (src - mu_s).T @ (dst - mu_d)
-    u, _, vt = np.linalg.svd(h)
-    d = np.eye(2)
-    if not allow_reflection and np.linalg.det(vt.T @ u.T) < 0:
-        d[1, 1] = -1.0
-    r = vt.T @ d @ u.T
-    t = mu_d - r @ mu_s
+    """``geometry.fit_rigid_2d`` plus the RMS residual of the fit."""
+    r, t = fit_rigid_2d(src, dst, allow_reflection)
     rms = float(np.sqrt(np.mean(np.sum((src @ r.T + t - dst) ** 2, axis=1))))
     return r, t, rms
 

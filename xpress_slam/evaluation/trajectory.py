@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import XpressSlamError
 from ..geodesy import LocalFrame
-from ..geometry import relative_pose, se2, se2_params, wrap_angle
+from ..geometry import fit_rigid_2d, relative_pose, se2, se2_params, wrap_angle
 from ..types import GpsTrack, Trajectory
 from .config import EvaluationConfig
 
@@ -127,15 +127,9 @@ def gps_reference(gps: GpsTrack, origin: tuple[float, float] | None, stamps_ns: 
 # ---------------------------------------------------------------------------------------------- alignment
 def umeyama_se2(source_xy: np.ndarray, target_xy: np.ndarray) -> np.ndarray:
     """3x3 SE(2) minimising sum |T source - target|^2 (no scale; Umeyama 1991)."""
-    p, q = np.asarray(source_xy, float), np.asarray(target_xy, float)
-    if len(p) < 2:
-        raise EvaluationError(f"alignment needs at least 2 poses, got {len(p)}")
-    mp, mq = p.mean(axis=0), q.mean(axis=0)
-    cov = (q - mq).T @ (p - mp) / len(p)
-    u, _, vt = np.linalg.svd(cov)
-    d = np.diag([1.0, np.sign(np.linalg.det(u) * np.linalg.det(vt)) or 1.0])
-    r = u @ d @ vt
-    t = mq - r @ mp
+    if len(source_xy) < 2:
+        raise EvaluationError(f"alignment needs at least 2 poses, got {len(source_xy)}")
+    r, t = fit_rigid_2d(source_xy, target_xy)
     m = np.eye(3)
     m[:2, :2], m[:2, 2] = r, t
     return m
