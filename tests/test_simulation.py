@@ -98,17 +98,14 @@ def test_new_session_moves_anchored_vessels_not_islands():
 def test_expedition_re_sails_each_island_route(seed):
     """Inter-session place recognition needs the expedition to re-visit each island route's places:
     within 50 m (a revisit, well inside the 100 m evaluation radius) of >= 20 % of its true frame poses."""
-    from scipy.spatial import cKDTree
+    from xpress_slam.simulation.scenarios import route_overlap, true_frame_poses
 
-    from xpress_slam.simulation.scenarios import true_frame_poses
-
-    exp, _ = true_frame_poses(SCENARIOS["island_expedition"], seed)
-    assert 1000 <= len(exp) <= 2000
-    tree = cKDTree(exp.xy)
+    exp = SCENARIOS["island_expedition"]
+    assert 1000 <= len(true_frame_poses(exp, seed)[0]) <= 2000
     for name in ("single_island", "twins_island", "complex_island"):
-        route, _ = true_frame_poses(SCENARIOS[name], seed)
-        d_m, _ = tree.query(route.xy)
-        assert np.mean(d_m < 50.0) >= 0.2, (name, np.mean(d_m < 50.0))
+        share = route_overlap(SCENARIOS[name], exp, 50.0, seed)
+        assert share >= 0.2, (name, share)
+    assert route_overlap(SCENARIOS["single_island"], SCENARIOS["twins_island"], 50.0, seed) == 0.0  # far apart
 
 
 def test_true_frame_poses_are_the_simulated_ones():

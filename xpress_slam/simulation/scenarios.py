@@ -205,6 +205,20 @@ def true_frame_poses(cfg: SimulationConfig, seed: int = 0) -> tuple[Trajectory, 
     return Trajectory(np.rint(t * 1e9).astype(np.int64), pose[:, 0], pose[:, 1], pose[:, 2]), motion.lap_length_m
 
 
+def route_overlap(route: SimulationConfig, other: SimulationConfig, radius_m: float = 50.0, seed: int = 0) -> float:
+    """Share of ``route``'s true frame positions within ``radius_m`` of some frame of ``other``.
+
+    How much of a route another session re-visits (e.g. the island routes by ``island_expedition``);
+    both in the same world's frame, both with session seed ``seed``.
+    """
+    from scipy.spatial import cKDTree
+
+    a, _ = true_frame_poses(route, seed)
+    b, _ = true_frame_poses(other, seed)
+    d_m, _ = cKDTree(b.xy).query(a.xy)
+    return float(np.mean(d_m < radius_m))
+
+
 def scenario_summary(cfg: SimulationConfig, seed: int = 0) -> dict[str, Any]:
     """Frames, route length, laps and revisits of a scenario, from its motion alone (no rendering)."""
     traj, lap_m = true_frame_poses(cfg, seed)
