@@ -261,3 +261,14 @@ def test_scenario_table_matches_the_simulated_route():
     assert row["frames"] == len(sim) == 80
     assert row["route_km"] == pytest.approx(sim.stats.length_m / 1000.0)
     assert row["revisits"] == sim.stats.revisits
+
+
+def test_single_island_route_is_not_concentric_with_its_island():
+    """A loop concentric with a near-round island sees one place all the way round (up to a rotation):
+    the single_island route's distance to the island centre must vary by at least +-30 % of its mean."""
+    from xpress_slam.simulation.scenarios import true_frame_poses
+
+    cfg = SCENARIOS["single_island"]
+    traj, _ = true_frame_poses(cfg, 0)
+    r_m = np.linalg.norm(traj.xy - np.asarray(cfg.world.islands[0].center_m), axis=1)
+    assert r_m.min() <= 0.7 * r_m.mean() and r_m.max() >= 1.3 * r_m.mean(), (r_m.min(), r_m.mean(), r_m.max())

@@ -73,7 +73,11 @@ COMPLEX_LAP = [(800.0, 3600.0), (2000.0, 3700.0), (3500.0, 4000.0), (3600.0, 530
                (-600.0, 3800.0), (-1500.0, 4400.0), (-300.0, 5800.0), (100.0, 7200.0), (1900.0, 6900.0),
                (2100.0, 5900.0), (1900.0, 4200.0)]  # ... and down it again: a figure of eight
 
-SINGLE_LAP = _ellipse((0.0, 0.0), 720.0, 720.0)
+# Off-centre and elongated round the single island (centre (0, 0)): the distance to the island centre
+# ranges over about -43 % .. +41 % of its mean (>= 190 m from every shore, the pier and the rock). A circle
+# concentric with a near-round island would be degenerate: every place looks the same up to a rotation
+# and the island's shore slides along itself, so along-track motion is unobservable from it.
+SINGLE_LAP = _ellipse((200.0, -100.0), 900.0, 650.0, orientation_deg=25.0)
 TWINS_LAP = _ellipse((7500.0, -425.0), 800.0, 550.0, orientation_deg=30.0)
 
 
@@ -85,14 +89,14 @@ def _arc(lap: list[tuple[float, float]], first: int, last: int) -> list[tuple[fl
 
 # One lap through the places of the three island routes, re-sailing a long stretch of each (in the
 # same direction as there), joined by passages across open water that keep clear of the anchorages:
-EXPEDITION = (_arc(SINGLE_LAP, 4, 14)  # single_island: from its north point anticlockwise round the west
-              # and south (11 of its 16 waypoints, 5/8 of its circle)
+EXPEDITION = (_arc(SINGLE_LAP, 4, 14)  # single_island: from its north-west point anticlockwise round the west
+              # and south (11 of its 16 waypoints, 5/8 of its loop)
               + [(2500.0, -1300.0), (5000.0, -1400.0)]  # east along the south of the archipelago
               + _arc(TWINS_LAP, 8, 18)  # twins_island: 5/8 of its ellipse, round the south and east
               + [(5200.0, 1900.0), (3400.0, 2600.0)]  # north-west, west of the big anchorage
               + _arc(COMPLEX_LAP, 2, 6)  # complex_island: its east side, the first pass down the middle
               # channel and west along the south of the cluster
-              + [(-600.0, 2200.0)])  # south, back to single_island's north point
+              + [(-600.0, 2200.0)])  # south, back to single_island's north-west point
 
 CANAL = CanalSpec(start_m=(0.0, -3000.0), length_m=6000.0, heading_deg=0.0, width_m=220.0)
 
@@ -119,7 +123,7 @@ def _island(name: str, description: str, route: RouteConfig, salt: int, n_frames
 
 SCENARIOS: dict[str, SimulationConfig] = {
     "single_island": _island(
-        "single_island", "Clear radar, two laps round one island (MOANA Single Island).",
+        "single_island", "Clear radar, two laps of an off-centre loop round one island (MOANA Single Island).",
         RouteConfig(waypoints_m=SINGLE_LAP, repeat=2, speed_mps=7.5, corner_radius_m=100.0),
         salt=1, clutter=ClutterConfig(sea_state=1.5)),
     "twins_island": _island(
@@ -134,7 +138,7 @@ SCENARIOS: dict[str, SimulationConfig] = {
         RouteConfig(waypoints_m=COMPLEX_LAP, repeat=2, speed_mps=7.5, corner_radius_m=200.0),
         salt=3, n_frames=1400, clutter=ClutterConfig(sea_state=3.0, rain_cells=1)),
     "island_expedition": _island(
-        "island_expedition", "One long lap re-sailing stretches of all three island routes (single's circle, "
+        "island_expedition", "One long lap re-sailing stretches of all three island routes (single's loop, "
                              "twins' ellipse, complex's figure of eight), anchored vessels re-drawn (MOANA Island "
                              "Expedition, inter-session).",
         RouteConfig(waypoints_m=EXPEDITION, repeat=1, speed_mps=7.5, corner_radius_m=100.0,
