@@ -255,22 +255,15 @@ def sweep_recognizers(config: PlaceRecognitionConfig, methods: Iterable[str]) ->
 
     ev = config.evaluation
     recs: dict[str, PlaceRecognizer] = {m: make_place_recognizer(m, config) for m in methods}
-    for n in ev.sweep_descriptor_sizes:
-        c = config.model_copy(deep=True)
-        c.xpress.descriptor_size = int(n)
-        recs[f"xpress[N={n}]"] = XpressRecognizer(c)
-    for p in ev.sweep_cluster_tolerances:
-        c = config.model_copy(deep=True)
-        c.xpress.cluster_count_tolerance = int(p)
-        recs[f"xpress[p={p}]"] = XpressRecognizer(c)
-    for m in ev.sweep_min_cluster_sizes_px:
-        c = config.model_copy(deep=True)
-        c.xpress.min_cluster_size_px = int(m)
-        recs[f"xpress[min={m}]"] = XpressRecognizer(c)
-    for t in ev.sweep_binary_thresholds:
-        c = config.model_copy(deep=True)
-        c.xpress.binary_threshold = int(t)
-        recs[f"xpress[thr={t}]"] = XpressRecognizer(c)
+    grid = (("descriptor_size", "N", ev.sweep_descriptor_sizes),
+            ("cluster_count_tolerance", "p", ev.sweep_cluster_tolerances),
+            ("min_cluster_size_px", "min", ev.sweep_min_cluster_sizes_px),
+            ("binary_threshold", "thr", ev.sweep_binary_thresholds))
+    for field, label, values in grid:
+        for v in values:
+            c = config.model_copy(deep=True)
+            setattr(c.xpress, field, int(v))
+            recs[f"xpress[{label}={v}]"] = XpressRecognizer(c)
     return recs
 
 
