@@ -136,12 +136,16 @@ class VectorDatabase:
             return slice(0, int(np.searchsorted(self.ids, max_id, side="right")))
         return np.flatnonzero(self.ids <= max_id)
 
+    def _candidates(self, max_id: int | None) -> tuple[np.ndarray, np.ndarray]:
+        """(vectors, ids) of the stored entries with id <= max_id (all when max_id is None)."""
+        if self._n == 0:
+            return np.zeros((0, 0), np.float32), np.zeros(0, np.int64)
+        rows = self.eligible(max_id)
+        return self.vectors[rows], self.ids[rows]
+
     def l2_top_k(self, vec: np.ndarray, k: int, max_id: int | None) -> tuple[np.ndarray, np.ndarray]:
         """(ids, Euclidean distances) of the k nearest vectors among ids <= max_id, nearest first."""
-        if self._n == 0:
-            return np.zeros(0, np.int64), np.zeros(0)
-        rows = self.eligible(max_id)
-        vecs, ids = self.vectors[rows], self.ids[rows]
+        vecs, ids = self._candidates(max_id)
         if len(ids) == 0:
             return ids, np.zeros(0)
         diff = vecs - np.asarray(vec, np.float32).ravel()[None, :]
@@ -151,10 +155,7 @@ class VectorDatabase:
 
     def cosine_top_k(self, vec: np.ndarray, k: int, max_id: int | None) -> tuple[np.ndarray, np.ndarray]:
         """(ids, scores) of the k highest dot products with vec among ids <= max_id."""
-        if self._n == 0:
-            return np.zeros(0, np.int64), np.zeros(0)
-        rows = self.eligible(max_id)
-        vecs, ids = self.vectors[rows], self.ids[rows]
+        vecs, ids = self._candidates(max_id)
         if len(ids) == 0:
             return ids, np.zeros(0)
         scores = dot_rows(vecs, np.asarray(vec, np.float32).ravel())
