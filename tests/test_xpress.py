@@ -9,7 +9,10 @@ import pytest
 from xpress_slam.place_recognition import PlaceRecognitionConfig, make_place_recognizer, xpress_descriptor
 from xpress_slam.place_recognition.config import XpressConfig
 from xpress_slam.place_recognition.database import ClusterCountIndex
-from xpress_slam.place_recognition.xpress import binarize, cluster_ellipses
+from xpress_slam.place_recognition.xpress import (binarize, cluster_ellipses, draw_ellipses, polar_curve_histogram,
+                                                  range_histogram)
+from xpress_slam.radar.clutter import clutter_mask
+from xpress_slam.radar.polar import cartesian_to_polar
 from xpress_slam.types import RadarFrame, RadarSettings
 
 
@@ -87,6 +90,61 @@ def test_descriptor_is_rotation_invariant_and_discriminative(angle_deg):
     assert abs(d0.cluster_count - d1.cluster_count) <= 1
     other = xpress_descriptor(_scene(np.random.default_rng(2)))
     assert _cos(d0.histogram, other.histogram) < 0.95
+
+
+def test_curve_histogram_of_a_circle_round_the_ship_fills_one_ring():
+    # a circle about the own ship at range 300 px: every one of the 180 azimuth cells, one range bin
+    size, n_az = 1024, 180
+    hist = polar_curve_histogram(np.array([[511.5, 511.5, 300.0, 300.0, 0.3]]), size, 100, n_az)
+    assert hist.shape == (100,)
+    k = int(300.0 / (size / 2 / 100))  # bins of 5.12 px
+    assert hist[k] == n_az and hist.sum() == n_az
+
+
+def test_curve_histogram_of_a_radial_stick_counts_its_range_cells():
+    # a degenerate ellipse (b = 0) along a bearing from range 100 to 400 px: both halves of the
+    # outline run along the same one or two azimuth cells, so each range cell it crosses is counted
+    size, n = 2048, 100
+    per_bin = int(np.ceil(size / 2 / n))  # 11 range cells of 1024 / 1100 px per bin
+    theta = np.deg2rad(33.0)
+    centre = 1023.5 + 250.0 * np.array([np.cos(theta), np.sin(theta)])
+    hist = polar_curve_histogram(np.array([[centre[0], centre[1], 150.0, 0.0, theta]]), size, n, 180)
+    bin_px = size / 2 / n
+    inner = np.arange(int(np.ceil(100 / bin_px)) + 1, int(400 / bin_px))  # bins fully inside [100, 400]
+    np.testing.assert_array_equal(hist[inner], per_bin)
+    assert hist[: int(100 / bin_px)].sum() == 0 and hist[int(400 / bin_px) + 1:].sum() == 0
+
+
+def test_image_histogram_equals_the_azimuth_sum_of_a_fine_polar_transform():
+    img = _scene(np.random.default_rng(4), 1024, 40)
+    shaped = draw_ellipses(cluster_ellipses(binarize(img, 128), 4), 1024)
+    closed = range_histogram(shaped, 50)
+    per = int(np.ceil(512 / 50))
+    polar = cartesian_to_polar(shaped, 1.0, n_azimuth=8192, n_range=per * 50, max_range_m=512.0)
+    explicit = polar.sum(axis=0, dtype=np.float64).reshape(50, per).sum(axis=1)
+    assert _cos(closed, explicit) > 0.999
+
+
+def test_clutter_mask_drops_near_range_clutter_and_keeps_a_target_in_it():
+    rng = np.random.default_rng(0)
+    size = 1024
+    c = (size - 1) / 2
+    i = np.arange(size) - c
+    r = np.hypot(i[:, None], i[None, :])
+    # Rayleigh-like speckle whose mean falls with range: it crosses 128 often inside ~150 px only
+    mean = 140.0 * np.exp(-r / 120.0)
+    img = np.clip(rng.rayleigh(1.0, (size, size)) * mean, 0, 255).astype(np.uint8)
+    cv2.circle(img, (int(c) + 60, int(c)), 4, 255, -1)  # a target inside the clutter
+    cv2.circle(img, (int(c) + 400, int(c)), 4, 200, -1)  # one far out in clean water
+    fixed = clutter_mask(img, 0.0, 128)
+    adaptive = clutter_mask(img, 3.0, 128)
+    near = r < 100
+    assert fixed[near].mean() > 0.25  # the fixed threshold passes over a quarter of the clutter
+    # median + 3 x (q75 - median) of Rayleigh clutter is its ~97th percentile: ~3 % pass
+    assert adaptive[near].mean() < 0.05
+    assert adaptive[int(c), int(c) + 60] == 1 and adaptive[int(c), int(c) + 400] == 1
+    np.testing.assert_array_equal(adaptive[~(r < 300)], fixed[~(r < 300)])
+    np.testing.assert_array_equal(fixed, (img >= 128).astype(np.uint8))
 
 
 def test_prefilter_returns_exactly_the_frames_within_p():

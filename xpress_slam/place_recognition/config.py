@@ -18,6 +18,12 @@ class XpressConfig(Section):
 
     binary_threshold: int = Field(128, ge=0, le=255)
     """Pixels with intensity >= this are echoes (binarisation before CCL)."""
+    clutter_k: float = Field(3.0, ge=0.0)
+    """Not in the paper (which gives no threshold at all): also require each echo pixel to reach its
+    range's sea-clutter level, median + clutter_k x (75th percentile - median) over azimuth
+    (``radar.clutter``, the same level the point extraction uses). Without it the clutter round the
+    own ship forms dozens of near-range clusters whose outlines - weighted ~1/r by the polar sum -
+    carry most of V_ESS in every frame alike. 0 = the fixed threshold only (the paper as written)."""
     mask_blind_zone: bool = True
     """Zero everything inside the radar's minimum range (``RadarSettings.min_range_m``) first."""
     min_cluster_size_px: int = Field(20, ge=1)
@@ -27,10 +33,17 @@ class XpressConfig(Section):
     near-range sea-clutter specks then dominate V_ESS (README, place recognition)."""
     descriptor_size: int = Field(100, ge=2)
     """N, the number of range bins of V_ESS. Ablation: 10 / 20 / 100 -> 100 is best (0.95 AUC)."""
+    polar_histogram: Literal["curve", "image"] = "curve"
+    """How V_ESS sums the polar ellipses: ``curve`` - the outline curves moved to (r, phi), the cells
+    of an (n_azimuth x N) polar grid they pass through counted per range bin (the paper's equations);
+    ``image`` - the drawn outline image I_cart resampled to polar and summed over azimuth, i.e. each
+    outline pixel weighted 1/r, so that near-range clusters dominate. On the held-out seed-1
+    complex_island session: ROC 0.88 (curve) vs 0.87 (image), 0.84 vs 0.65 without ``clutter_k``."""
+    n_azimuth: int = Field(180, ge=8)
+    """Azimuth cells of the polar grid of ``polar_histogram = curve`` (2 degrees, about the X-band beam
+    width; 180 / 360 / 720 gave ROC 0.88 / 0.88 / 0.88 on the held-out seed-1 complex_island)."""
     ellipse_thickness_px: int = Field(1, ge=1)
-    """Line width of the ellipse outlines drawn into I_cart."""
-    n_azimuth: int = Field(720, ge=8)
-    """Azimuth rows of the polar transform of I_cart (V_ESS sums over them)."""
+    """Line width of the ellipse outlines drawn into I_cart (``polar_histogram = image`` and figures)."""
     cluster_count_tolerance: int = Field(10, ge=0)
     """p: candidates satisfy |l_F - l_Q| <= p. Ablation: 1 / 10 / 100 -> 10 is best."""
     brute_force_max: int = Field(16384, ge=0)

@@ -1,9 +1,16 @@
 """XPRESS: the X-band radar place-recognition descriptor of the paper (section III).
 
 binarise -> mask the blind zone -> connected components (8-connectivity) -> drop small clusters ->
-one ellipse per cluster from its pixel moments -> draw the ellipse outlines (I_cart, the
-"elliptical scan shaping") -> polar transform about the own ship -> V_ESS = sum over azimuth per
-range bin (rotation invariant), plus the cluster count l_F used as the retrieval prefilter.
+one ellipse per cluster from its pixel moments (the "elliptical scan shaping", I_cart = the union of
+the ellipse outlines) -> polar transform about the own ship -> V_ESS = sum over azimuth per range bin
+(rotation invariant), plus the cluster count l_F used as the retrieval prefilter.
+
+The paper transforms the outline *curves* to (r, phi) and sums the resulting polar image I_polar over
+azimuth (its eqs. for r(t), phi(t) and I_polar). ``polar_histogram = "curve"`` (default) does exactly
+that: I_polar is the set of cells of an (n_azimuth x N) polar grid the parametric outlines pass
+through, V_ESS[k] the number of cells occupied in range bin k. ``"image"`` instead resamples the drawn
+Cartesian outline image I_cart to polar, which weights every outline pixel by 1/r (the density at
+which a polar grid samples a Cartesian image): near-range clusters then dominate V_ESS.
 
 Ellipses are in image coordinates: x = column, y = row (pointing down), theta measured from +x
 towards +y, i.e. the angle ``cv2.ellipse`` takes; a, b are the semi-axes (a = 2 sqrt(lambda_1)).
@@ -17,7 +24,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from ..radar.polar import cartesian_to_polar, range_mask
+from ..radar.clutter import clutter_mask
+from ..radar.polar import range_mask
 from ..types import RadarFrame
 from .base import Match, PlaceRecognizer, l2_normalize
 from .config import PlaceRecognitionConfig, XpressConfig
@@ -36,19 +44,24 @@ class XpressDescriptor:
     """(l_F, 5) float64 rows (xc, yc, a, b, theta) in pixels / radians (image coordinates)."""
 
 
-def binarize(image: np.ndarray, threshold: int, blind_radius_px: float = 0.0) -> np.ndarray:
-    """uint8 mask (0/1) of pixels >= threshold, with the disc of radius blind_radius_px zeroed."""
+def binarize(image: np.ndarray, threshold: int, blind_radius_px: float = 0.0, clutter_k: float = 0.0) -> np.ndarray:
+    """uint8 mask (0/1) of the echo pixels, with the disc of radius blind_radius_px zeroed.
+
+    An echo is a pixel >= threshold; with ``clutter_k`` > 0 also >= its range's sea-clutter level
+    (``radar.clutter.clutter_mask``: median + clutter_k x (75th percentile - median) over azimuth).
+    """
     image = np.asarray(image)
     if image.ndim != 2:
         raise ValueError(f"radar images must be single-channel 2-D, got shape {image.shape}")
     if image.dtype != np.uint8:
         image = np.clip(image, 0, 255).astype(np.uint8)
-    if threshold <= 0:
-        binary = np.ones(image.shape, np.uint8)
-    else:
-        _, binary = cv2.threshold(image, threshold - 1, 1, cv2.THRESH_BINARY)
+    binary = clutter_mask(image, clutter_k, threshold)
     if blind_radius_px > 0:
-        binary = cv2.bitwise_and(binary, _outside_disc(image.shape[0], float(blind_radius_px)))
+        # only the central square holds the blind disc: mask that crop, not the whole image
+        size = image.shape[0]
+        r = min(int(np.ceil(blind_radius_px)) + 1, size // 2)
+        c0, c1 = size // 2 - r, size // 2 + r
+        binary[c0:c1, c0:c1] &= _outside_disc(size, float(blind_radius_px))[c0:c1, c0:c1]
     return binary
 
 
@@ -107,17 +120,87 @@ def draw_ellipses(ellipses: np.ndarray, size_px: int, thickness_px: int = 1) -> 
     return canvas
 
 
-def range_histogram(shaped: np.ndarray, descriptor_size: int, n_azimuth: int) -> np.ndarray:
-    """V_ESS: polar transform of I_cart about the image centre, summed over azimuth, N range bins.
+def polar_curve_histogram(ellipses: np.ndarray, size_px: int, descriptor_size: int, n_azimuth: int) -> np.ndarray:
+    """V_ESS from the outline curves: the polar image I_polar of the ellipses, summed over azimuth.
 
-    The range axis covers [0, size/2] pixels (the inscribed circle), split into N equal bins.
+    I_polar is a polar grid of n_azimuth rows by ``ceil(size / 2 / N) x N`` range columns (at least
+    the image's own range resolution) over [0, size/2) pixels. Each ellipse x(t), y(t) (paper eq. for
+    I_cart) is sampled densely enough that consecutive points are less than half a cell apart in
+    range and in azimuth wherever the curve is, moved to (r(t), phi(t)) about the image centre and its
+    cells marked; V_ESS[k] counts the marked cells of the k-th group of range columns.
+    """
+    if len(ellipses) == 0:
+        return np.zeros(descriptor_size, np.float32)
+    xc, yc, a, b, theta = np.asarray(ellipses, np.float64).T
+    half = size_px / 2.0
+    c = (size_px - 1) / 2.0
+    per_bin = int(np.ceil(half / descriptor_size))
+    n_range = per_bin * descriptor_size
+    dr = half / n_range
+    # the tightest azimuth cell an ellipse meets is at its point nearest the centre
+    nearest = np.maximum(np.hypot(xc - c, yc - c) - a, 1.0)
+    step = 0.5 * np.minimum(dr, nearest * (2.0 * np.pi / n_azimuth))
+    perimeter = np.pi * (3.0 * (a + b) - np.sqrt((3.0 * a + b) * (a + 3.0 * b)))  # Ramanujan
+    n = np.minimum(np.ceil(perimeter / step).astype(np.int64) + 8, MAX_CURVE_SAMPLES)
+    which = np.repeat(np.arange(len(n)), n)
+    first = np.repeat(np.cumsum(n) - n, n)
+    t = (np.arange(which.size) - first) * (2.0 * np.pi / n[which])
+    cos_t, sin_t = np.cos(t), np.sin(t)
+    cos_th, sin_th = np.cos(theta)[which], np.sin(theta)[which]
+    x = xc[which] + a[which] * cos_t * cos_th - b[which] * sin_t * sin_th - c
+    y = yc[which] + a[which] * cos_t * sin_th + b[which] * sin_t * cos_th - c
+    r = np.hypot(x, y)
+    inside = r < half
+    col = np.minimum((r[inside] / dr).astype(np.intp), n_range - 1)
+    row = np.minimum((np.arctan2(y[inside], x[inside]) % (2.0 * np.pi) * (n_azimuth / (2.0 * np.pi))).astype(np.intp),
+                     n_azimuth - 1)
+    polar = np.zeros(n_range * n_azimuth, bool)
+    polar[col * n_azimuth + row] = True
+    return polar.reshape(descriptor_size, per_bin * n_azimuth).sum(axis=1).astype(np.float32)
+
+
+MAX_CURVE_SAMPLES = 200_000
+"""Samples of one outline at most (an ellipse round the own ship needs the finest azimuth steps)."""
+
+
+def range_histogram(shaped: np.ndarray, descriptor_size: int) -> np.ndarray:
+    """V_ESS: the polar transform of I_cart about the image centre, summed over azimuth, in N range bins.
+
+    The range axis covers [0, size/2) pixels (the inscribed circle), split into N equal bins. The
+    azimuth sum of a polar transform samples a pixel at range r about n_azimuth / (2 pi r) times, so
+    the sum is computed in closed form - each outline pixel adds its intensity / r to its range bin -
+    which is the limit of infinitely many azimuth rows: no one-pixel outline falls between two rows.
+    The scale (n_azimuth / 2 pi per range sample) is dropped; the cosine score ignores it.
     """
     size = shaped.shape[0]
-    per_bin = int(np.ceil((size / 2.0) / descriptor_size))
-    polar = cartesian_to_polar(shaped, 1.0, n_azimuth=n_azimuth, n_range=per_bin * descriptor_size,
-                               max_range_m=size / 2.0)
-    profile = polar.sum(axis=0, dtype=np.float64)
-    return profile.reshape(descriptor_size, per_bin).sum(axis=1).astype(np.float32) / 255.0
+    half = size / 2.0
+    pts = cv2.findNonZero(shaped)
+    if pts is None:
+        return np.zeros(descriptor_size, np.float32)
+    pts = pts.reshape(-1, 2)
+    c = (size - 1) / 2.0
+    r = np.hypot(pts[:, 0] - c, pts[:, 1] - c)
+    inside = r < half
+    r = r[inside]
+    value = shaped[pts[inside, 1], pts[inside, 0]].astype(np.float64) / 255.0
+    weight = value / np.maximum(r, 0.5)
+    # the polar transform interpolates linearly in range: spread each pixel over the triangle of
+    # half-width one pixel about its range and give each bin the part of it that falls inside
+    width = half / descriptor_size
+    first = np.floor((r - 1.0) / width).astype(np.intp)
+    hist = np.zeros(descriptor_size, np.float64)
+    for k in range(int(np.ceil(2.0 / width)) + 1):
+        b = first + k
+        part = _triangle_cdf((b + 1) * width - r) - _triangle_cdf(b * width - r)
+        ok = (b >= 0) & (b < descriptor_size) & (part > 0)
+        hist += np.bincount(b[ok], weight[ok] * part[ok], descriptor_size)
+    return hist.astype(np.float32)
+
+
+def _triangle_cdf(x: np.ndarray) -> np.ndarray:
+    """CDF of the unit triangle kernel on [-1, 1]."""
+    x = np.clip(x, -1.0, 1.0)
+    return np.where(x < 0, 0.5 * (1.0 + x) ** 2, 1.0 - 0.5 * (1.0 - x) ** 2)
 
 
 def xpress_descriptor(image: np.ndarray, config: XpressConfig | None = None,
@@ -127,10 +210,14 @@ def xpress_descriptor(image: np.ndarray, config: XpressConfig | None = None,
     image = np.asarray(image)
     if image.ndim != 2 or image.shape[0] != image.shape[1]:
         raise ValueError(f"radar images must be square and single-channel, got shape {image.shape}")
-    binary = binarize(image, cfg.binary_threshold, blind_radius_px if cfg.mask_blind_zone else 0.0)
+    binary = binarize(image, cfg.binary_threshold, blind_radius_px if cfg.mask_blind_zone else 0.0,
+                      cfg.clutter_k)
     ellipses = cluster_ellipses(binary, cfg.min_cluster_size_px)
-    shaped = draw_ellipses(ellipses, image.shape[0], cfg.ellipse_thickness_px)
-    hist = range_histogram(shaped, cfg.descriptor_size, cfg.n_azimuth)
+    if cfg.polar_histogram == "curve":
+        hist = polar_curve_histogram(ellipses, image.shape[0], cfg.descriptor_size, cfg.n_azimuth)
+    else:
+        hist = range_histogram(draw_ellipses(ellipses, image.shape[0], cfg.ellipse_thickness_px),
+                               cfg.descriptor_size)
     return XpressDescriptor(hist, int(len(ellipses)), ellipses)
 
 

@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 
 from ..types import RadarFrame
+from .clutter import range_clutter_level
 from .config import PointsConfig
 from .polar import cartesian_to_polar
 
@@ -151,20 +152,6 @@ def _cfar_threshold(polar_f: np.ndarray, cfg: PointsConfig) -> np.ndarray:
     return cfg.cfar_scale * mean
 
 
-def clutter_threshold(polar: np.ndarray, geo: PolarGeometry, cfg: PointsConfig) -> np.ndarray:
-    """Per range bin: max(threshold, median + clutter_k x (75th percentile - median)) over azimuth.
-
-    Sea clutter fills most bearings at a given range (strongest near the ship, falling with range),
-    land and targets only a few: robust statistics across azimuth measure the clutter and leave the
-    targets above it. The statistics use every 8th azimuth and are smoothed over 9 range bins.
-    """
-    sample = polar[::8]
-    q50, q75 = np.percentile(sample, [50.0, 75.0], axis=0)
-    level = q50 + cfg.clutter_k * (q75 - q50)
-    level = np.convolve(np.pad(level, 4, mode="edge"), np.ones(9) / 9.0, mode="valid")
-    return np.maximum(level, float(cfg.threshold)).astype(np.float32)
-
-
 def points_from_polar(polar: np.ndarray, geo: PolarGeometry, cfg: PointsConfig) -> np.ndarray:
     """Detections of a polar image -> (N, 2) float64 vessel-frame points in metres."""
     if polar.shape != (geo.n_azimuth, geo.n_range):
@@ -188,7 +175,7 @@ def points_from_polar(polar: np.ndarray, geo: PolarGeometry, cfg: PointsConfig) 
         else:
             local = None
             if cfg.clutter_k > 0:
-                level = clutter_threshold(polar, geo, cfg)
+                level = range_clutter_level(polar, cfg.clutter_k, cfg.threshold)
                 mask = polar >= level[None, :]
                 local = np.broadcast_to(level[None, :], polar.shape)
             else:
