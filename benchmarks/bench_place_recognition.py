@@ -1,11 +1,14 @@
 """Place-recognition speed: XPRESS retrieval vs database size, and descriptor extraction per frame.
 
-    .venv/bin/python benchmarks/bench_place_recognition.py [--frame PNG] [--sizes 1000,10000,100000]
+    .venv/bin/python benchmarks/bench_place_recognition.py [--frame PNG | --sequence DIR] [--sizes 1000,10000,100000]
 
 Retrieval uses synthetic descriptors (N = 100 unit vectors, cluster counts uniform in 0..300, p = 10):
 the time of one ``XpressRecognizer.query`` (k = 1) through the cluster-count index, with and without an
 id bound (the intra-session recent-window exclusion), by matrix product and through the KD-trees.
-Extraction runs on a synthetic 2048 x 2048 radar-like frame (islands, vessels, speckle) or the PNG given.
+Extraction runs on a synthetic 2048 x 2048 radar-like frame (islands, vessels, speckle), the PNG given,
+or 10 frames spread over a sequence (``--sequence``, any format ``xpress-slam info`` reads), once with
+OpenCV's default threads and once on one thread (OpenCV's labelling is parallel: with two threads the
+process CPU time exceeds the wall time).
 """
 
 from __future__ import annotations
@@ -19,8 +22,7 @@ import numpy as np
 
 from xpress_slam.place_recognition import PlaceRecognitionConfig, make_place_recognizer
 from xpress_slam.place_recognition.database import ClusterCountIndex
-from xpress_slam.place_recognition.xpress import (binarize, cluster_ellipses, draw_ellipses, range_histogram,
-                                                  xpress_descriptor)
+from xpress_slam.place_recognition.xpress import binarize, cluster_ellipses, polar_curve_histogram, xpress_descriptor
 from xpress_slam.types import RadarFrame, RadarSettings
 
 
@@ -45,15 +47,15 @@ def synthetic_frame(size: int = 2048, seed: int = 0) -> np.ndarray:
     return img
 
 
-def bench(fn, repeat: int) -> str:
-    """'wall / cpu' ms per call: on a shared machine the process CPU time (all threads) is the fairer
-    number, wall time includes waiting for a core."""
+def bench(fn, repeat: int, per_call: int = 1) -> str:
+    """'wall / cpu' ms per item (fn handles per_call items): on a shared machine the process CPU time
+    (all threads) is the fairer number, wall time includes waiting for a core."""
     fn()
     t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(repeat):
         fn()
-    wall = (time.perf_counter() - t0) / repeat * 1e3
-    cpu = (time.process_time() - c0) / repeat * 1e3
+    wall = (time.perf_counter() - t0) / (repeat * per_call) * 1e3
+    cpu = (time.process_time() - c0) / (repeat * per_call) * 1e3
     return f"{wall:8.2f} / {cpu:6.2f}"
 
 
@@ -94,40 +96,56 @@ def retrieval(sizes: list[int], n_queries: int = 500) -> None:
               f"{both('brute'):>16} {both('kd'):>16}")
 
 
-def extraction(image: np.ndarray, repeat: int = 20) -> None:
+def extraction(images: list[np.ndarray], settings: RadarSettings, repeat: int = 10) -> None:
     cfg = PlaceRecognitionConfig()
     x = cfg.xpress
-    settings = RadarSettings(image_size_px=image.shape[0])
     blind = settings.min_range_m / settings.resolution_m
-    d = xpress_descriptor(image, x, blind)
-    print(f"\nDescriptor extraction on a {image.shape[0]} x {image.shape[1]} frame "
-          f"({d.cluster_count} clusters, {int((image >= x.binary_threshold).sum())} echo pixels), "
-          "ms per frame, wall / process CPU")
-    binary = binarize(image, x.binary_threshold, blind)
-    ell = cluster_ellipses(binary, x.min_cluster_size_px)
-    shaped = draw_ellipses(ell, image.shape[0], x.ellipse_thickness_px)
-    print(f"  XPRESS total             {bench(lambda: xpress_descriptor(image, x, blind), repeat)}")
-    print(f"    binarise + blind zone  {bench(lambda: binarize(image, x.binary_threshold, blind), repeat)}")
-    print(f"    CCL + moments          {bench(lambda: cluster_ellipses(binary, x.min_cluster_size_px), repeat)}")
-    print(f"    draw ellipses          {bench(lambda: draw_ellipses(ell, image.shape[0], 1), repeat)}")
-    print(f"    polar + V_ESS          {bench(lambda: range_histogram(shaped, x.descriptor_size, x.n_azimuth), repeat)}")
-    frame = RadarFrame(0, image, settings)
+    size = images[0].shape[0]
+    ds = [xpress_descriptor(im, x, blind) for im in images]
+    echo = np.mean([int((im >= x.binary_threshold).sum()) for im in images])
+    print(f"\nDescriptor extraction on {len(images)} frame(s) of {size} x {size} px "
+          f"({np.mean([d.cluster_count for d in ds]):.0f} clusters, {echo:.0f} pixels >= {x.binary_threshold} "
+          "on average), ms per frame, wall / process CPU")
+    binaries = [binarize(im, x.binary_threshold, blind, x.clutter_k) for im in images]
+    ells = [d.ellipses for d in ds]
+
+    def row(label: str, fn) -> None:
+        print(f"  {label:<28} {bench(lambda: [fn(i) for i in range(len(images))], repeat, len(images))}")
+
+    for threads in (cv2.getNumThreads(), 1):
+        cv2.setNumThreads(threads)
+        print(f" OpenCV threads: {threads}")
+        row("XPRESS total", lambda i: xpress_descriptor(images[i], x, blind))
+        row("  binarise + clutter + blind", lambda i: binarize(images[i], x.binary_threshold, blind, x.clutter_k))
+        row("  CCL + moments", lambda i: cluster_ellipses(binaries[i], x.min_cluster_size_px))
+        row("  polar curves -> V_ESS", lambda i: polar_curve_histogram(ells[i], size, x.descriptor_size, x.n_azimuth))
+    cv2.setNumThreads(-1)
+    frame = RadarFrame(0, images[0], settings)
     for m in ("ringkey", "scancontext", "referee", "radvlad", "fft-radvlad"):
         pr = make_place_recognizer(m, cfg)
-        print(f"  {m:<24} {bench(lambda: pr.describe(frame), max(3, repeat // 4))}")
+        print(f"  {m:<28} {bench(lambda: pr.describe(frame), max(3, repeat // 2))}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frame", help="a radar PNG to time the extraction on (default: synthetic)")
+    ap.add_argument("--sequence", help="time the extraction on 10 frames spread over this sequence")
     ap.add_argument("--sizes", default="1000,10000,100000")
     args = ap.parse_args()
     print(machine())
     print(f"load average: {os.getloadavg()}")
-    image = cv2.imread(args.frame, cv2.IMREAD_GRAYSCALE) if args.frame else synthetic_frame()
-    if image is None:
-        raise SystemExit(f"cannot read {args.frame}")
-    extraction(image)
+    if args.sequence:
+        from xpress_slam.datasets import open_sequence
+        seq = open_sequence(args.sequence)
+        frames = [seq[int(i)] for i in np.linspace(0, len(seq) - 1, 10)]
+        images, settings = [f.image for f in frames], frames[0].settings
+        print(f"frames: {args.sequence} ({len(seq)} frames, 10 spread over it)")
+    else:
+        image = cv2.imread(args.frame, cv2.IMREAD_GRAYSCALE) if args.frame else synthetic_frame()
+        if image is None:
+            raise SystemExit(f"cannot read {args.frame}")
+        images, settings = [image], RadarSettings(image_size_px=image.shape[0])
+    extraction(images, settings)
     retrieval([int(s) for s in args.sizes.split(",")])
 
 

@@ -197,3 +197,20 @@ def test_recent_window_uses_the_stricter_of_frames_and_seconds():
     assert recent_window_max_id(stamps, 60, 10, 100.0) == 20  # 100 s = 40 frames
     assert recent_window_max_id(stamps, 60, 50, 10.0) == 10
     assert recent_window_max_id(stamps, 5, 50, 0.0) < 0
+
+
+def test_sweep_grid_builds_one_xpress_per_extra_value_with_that_setting():
+    from xpress_slam.place_recognition.experiment import sweep_recognizers
+
+    cfg = PlaceRecognitionConfig()
+    cfg.evaluation.sweep_clutter_k = [0.0]
+    cfg.evaluation.sweep_polar_histograms = ["image"]
+    cfg.evaluation.sweep_binary_thresholds = [192]
+    recs = sweep_recognizers(cfg, ["xpress"])
+    assert recs["xpress[k=0.0]"].config.clutter_k == 0.0
+    assert recs["xpress[hist=image]"].config.polar_histogram == "image"
+    assert recs["xpress[thr=192]"].config.binary_threshold == 192
+    assert recs["xpress[N=10]"].config.descriptor_size == 10
+    # every variant differs from the default in its one field only
+    assert recs["xpress[hist=image]"].config.clutter_k == cfg.xpress.clutter_k
+    assert recs["xpress"].config == cfg.xpress

@@ -119,6 +119,10 @@ class PrEvaluationConfig(Section):
     """Extra XPRESS sensitivity rows (not in the paper's Table III); empty = none."""
     sweep_binary_thresholds: list[int] = Field(default_factory=list)
     """Extra XPRESS sensitivity rows (not in the paper's Table III); empty = none."""
+    sweep_clutter_k: list[float] = Field(default_factory=list)
+    """Extra XPRESS sensitivity rows (``xpress.clutter_k``; 0 = the paper's fixed threshold)."""
+    sweep_polar_histograms: list[Literal["curve", "image"]] = Field(default_factory=list)
+    """Extra XPRESS sensitivity rows (``xpress.polar_histogram``)."""
 
 
 class PlaceRecognitionConfig(Section):

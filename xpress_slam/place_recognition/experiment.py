@@ -248,21 +248,26 @@ def evaluate(exp: PrExperiment, radius_m: float) -> dict[str, tuple[PrMetrics, P
     return out
 
 
+SWEEP_GRID = (("descriptor_size", "N", "sweep_descriptor_sizes"),
+              ("cluster_count_tolerance", "p", "sweep_cluster_tolerances"),
+              ("min_cluster_size_px", "min", "sweep_min_cluster_sizes_px"),
+              ("binary_threshold", "thr", "sweep_binary_thresholds"),
+              ("clutter_k", "k", "sweep_clutter_k"),
+              ("polar_histogram", "hist", "sweep_polar_histograms"))
+"""The XPRESS ablation: (XpressConfig field, run label, PrEvaluationConfig list of its values)."""
+
+
 def sweep_recognizers(config: PlaceRecognitionConfig, methods: Iterable[str]) -> dict[str, PlaceRecognizer]:
-    """The ablation grid (paper Table III): XPRESS descriptor sizes and cluster thresholds, plus the
-    listed methods at their defaults (the revisit radius is swept at evaluation time)."""
+    """The ablation grid (paper Table III): XPRESS descriptor sizes and cluster thresholds (and the
+    extra rows of ``SWEEP_GRID``), plus the listed methods at their defaults (the revisit radius is
+    swept at evaluation time)."""
     from . import make_place_recognizer
 
-    ev = config.evaluation
     recs: dict[str, PlaceRecognizer] = {m: make_place_recognizer(m, config) for m in methods}
-    grid = (("descriptor_size", "N", ev.sweep_descriptor_sizes),
-            ("cluster_count_tolerance", "p", ev.sweep_cluster_tolerances),
-            ("min_cluster_size_px", "min", ev.sweep_min_cluster_sizes_px),
-            ("binary_threshold", "thr", ev.sweep_binary_thresholds))
-    for field, label, values in grid:
-        for v in values:
+    for field, label, values in SWEEP_GRID:
+        for v in getattr(config.evaluation, values):
             c = config.model_copy(deep=True)
-            setattr(c.xpress, field, int(v))
+            setattr(c.xpress, field, type(getattr(c.xpress, field))(v))
             recs[f"xpress[{label}={v}]"] = XpressRecognizer(c)
     return recs
 
@@ -300,18 +305,10 @@ def sweep_rows(exp: PrExperiment, config: PrEvaluationConfig, radius_methods: It
         for key in radius_methods:
             if key in exp.runs:
                 add("revisit_radius_m", r, key, r)
-    for n in config.sweep_descriptor_sizes:
-        if f"xpress[N={n}]" in exp.runs:
-            add("descriptor_size", n, f"xpress[N={n}]", config.revisit_radius_m)
-    for p in config.sweep_cluster_tolerances:
-        if f"xpress[p={p}]" in exp.runs:
-            add("cluster_count_tolerance", p, f"xpress[p={p}]", config.revisit_radius_m)
-    for m in config.sweep_min_cluster_sizes_px:
-        if f"xpress[min={m}]" in exp.runs:
-            add("min_cluster_size_px", m, f"xpress[min={m}]", config.revisit_radius_m)
-    for t in config.sweep_binary_thresholds:
-        if f"xpress[thr={t}]" in exp.runs:
-            add("binary_threshold", t, f"xpress[thr={t}]", config.revisit_radius_m)
+    for field, label, values in SWEEP_GRID:
+        for v in getattr(config, values):
+            if f"xpress[{label}={v}]" in exp.runs:
+                add(field, v, f"xpress[{label}={v}]", config.revisit_radius_m)
     return rows
 
 
