@@ -35,6 +35,14 @@ def test_radar_yaml_orientation_and_config_override(tmp_path):
     assert find_targets(wrong)["starboard"] != target_positions(256)["starboard"]
 
 
+def test_pulse_length_from_radar_yaml_and_config(tmp_path):
+    lay = write_folder(tmp_path / "f", extra_yaml="pulse_length_m: 30\n")
+    assert open_sequence(lay.path).settings.pulse_length_m == 30.0
+    assert open_sequence(lay.path, DatasetConfig(pulse_length_m=12.0)).settings.pulse_length_m == 12.0
+    plain = write_folder(tmp_path / "g")
+    assert open_sequence(plain.path).settings.pulse_length_m is None  # unknown: no range correction
+
+
 def test_missing_resolution_and_unknown_keys(tmp_path):
     lay = write_folder(tmp_path / "f")
     (lay.path / "radar.yaml").write_text("min_range_m: 10\n")

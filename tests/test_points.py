@@ -50,6 +50,27 @@ def test_leading_edge_of_a_known_echo_on_the_starboard_bow():
     assert np.all(pts[:, 0] > 0) and np.all(pts[:, 1] < 0)  # ahead and to starboard (y is port)
 
 
+def test_range_offset_moves_every_edge_towards_the_ship_along_its_bearing():
+    image = sector(600.0, 680.0, 30.0, 40.0)
+    plain = extract_points(frame(image), PointsConfig())
+    moved = extract_points(frame(image), PointsConfig(range_offset_m=12.0))
+    r0, b0 = range_bearing(plain)
+    r1, b1 = range_bearing(moved)
+    np.testing.assert_allclose(r1, r0 - 12.0, atol=1e-9)
+    np.testing.assert_allclose(b1, b0, atol=1e-9)
+
+
+def test_range_offset_defaults_to_half_the_radars_pulse_length():
+    from dataclasses import replace
+
+    image = sector(600.0, 680.0, 30.0, 40.0)
+    plain = range_bearing(extract_points(frame(image), PointsConfig()))[0]  # SETTINGS: pulse unknown
+    pulsed = RadarFrame(0, image, replace(SETTINGS, pulse_length_m=22.0), 0)
+    np.testing.assert_allclose(range_bearing(extract_points(pulsed, PointsConfig()))[0], plain - 11.0, atol=1e-9)
+    np.testing.assert_allclose(range_bearing(extract_points(pulsed, PointsConfig(range_offset_m=0.0)))[0], plain,
+                               atol=1e-9)
+
+
 def test_k_nearest_edges_per_azimuth_and_echo_behind_echo():
     image = sector(300.0, 340.0, 100.0, 110.0)
     sector(500.0, 540.0, 100.0, 110.0, image=image)

@@ -39,6 +39,8 @@ class RadarSettings:
     """Antenna speed; one frame per turn."""
     inverted: bool = False
     """True when echoes are dark on a bright background (Pohang Canal)."""
+    pulse_length_m: float | None = None
+    """c tau / 2: how far the pulse stretches each echo outward in range; None = unknown."""
 
     @property
     def center_px(self) -> tuple[float, float]:

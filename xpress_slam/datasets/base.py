@@ -290,12 +290,15 @@ def read_yaml_mapping(path: Path) -> dict[str, Any]:
     return data
 
 
+RADAR_OVERRIDES = ("resolution_m", "max_range_m", "min_range_m", "inverted", "pulse_length_m")
+"""The ``dataset`` config fields that override a reader's ``RadarSettings``."""
+
+
 def apply_overrides(settings: RadarSettings, config: DatasetConfig | None) -> RadarSettings:
     """The reader's settings with the config's non-None radar fields on top."""
     if config is None:
         return settings
-    changes = {k: getattr(config, k) for k in ("resolution_m", "max_range_m", "min_range_m", "inverted")
-               if getattr(config, k) is not None}
+    changes = {k: getattr(config, k) for k in RADAR_OVERRIDES if getattr(config, k) is not None}
     return replace(settings, **changes) if changes else settings
 
 

@@ -57,6 +57,8 @@ class DatasetConfig(Section):
     resolution_m: float | None = Field(None, gt=0, description="Metres per pixel of the Cartesian image.")
     max_range_m: float | None = Field(None, gt=0)
     min_range_m: float | None = Field(None, ge=0, description="Blind zone radius.")
+    pulse_length_m: float | None = Field(None, ge=0, description="c tau / 2 of the radar's pulse (how far echoes "
+                                         "stretch outward); the point extraction corrects half of it.")
     inverted: bool | None = Field(None, description="Echoes dark on a bright background (Pohang default: true).")
     max_frames: int | None = Field(None, gt=0, description="Read only the first N frames.")
     rotate_deg: Literal[0, 90, 180, 270] | None = Field(

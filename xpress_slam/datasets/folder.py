@@ -27,8 +27,8 @@ import numpy as np
 
 from ..errors import DataError
 from ..types import GpsTrack, RadarSettings
-from .base import (ImageFolderSequence, STAMP_FACTORS_NS, check_gps_overlap, check_lat_lon, check_sorted,
-                   first_image_size, limit_frames, orientation_from, read_header_table, read_yaml_mapping, sorted_gps,
+from .base import (RADAR_OVERRIDES, STAMP_FACTORS_NS, ImageFolderSequence, check_gps_overlap, check_lat_lon,
+                   check_sorted, first_image_size, limit_frames, orientation_from, read_header_table, read_yaml_mapping, sorted_gps,
                    stamp_to_ns, stamps_to_ns, to_float)
 from .config import DatasetConfig
 
@@ -40,7 +40,7 @@ STAMPS_FILE = "timestamps.csv"
 GPS_FILE = "gps.csv"
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff")
 
-_SETTING_KEYS = {"resolution_m", "max_range_m", "min_range_m", "rotation_rpm", "inverted"}
+_SETTING_KEYS = {"resolution_m", "max_range_m", "min_range_m", "rotation_rpm", "inverted", "pulse_length_m"}
 _OPTION_KEYS = {"rotate_deg", "flip_lr", "stamp_unit", "geodetic_origin", "radar_topic", "gps_topic", "name"}
 
 
@@ -57,12 +57,11 @@ def settings_from_side_file(path: Path | None, config: DatasetConfig | None,
         raise DataError(f"unknown keys {sorted(unknown)} (known: {sorted(_SETTING_KEYS | _OPTION_KEYS)})", path)
     settings = {k: data[k] for k in _SETTING_KEYS if data.get(k) is not None}
     if config is not None:
-        settings.update({k: getattr(config, k) for k in ("resolution_m", "max_range_m", "min_range_m", "inverted")
-                         if getattr(config, k) is not None})
+        settings.update({k: getattr(config, k) for k in RADAR_OVERRIDES if getattr(config, k) is not None})
     if "resolution_m" not in settings:
         raise DataError(f"the radar resolution is unknown: write 'resolution_m: <metres per pixel>' in {SIDE_FILE} "
                         "beside the data, or set dataset.resolution_m in the config", where)
-    for key in ("resolution_m", "max_range_m", "min_range_m", "rotation_rpm"):
+    for key in ("resolution_m", "max_range_m", "min_range_m", "rotation_rpm", "pulse_length_m"):
         if key in settings:
             try:
                 settings[key] = float(settings[key])

@@ -37,11 +37,12 @@ class XpressConfig(Section):
     """How V_ESS sums the polar ellipses: ``curve`` - the outline curves moved to (r, phi), the cells
     of an (n_azimuth x N) polar grid they pass through counted per range bin (the paper's equations);
     ``image`` - the drawn outline image I_cart resampled to polar and summed over azimuth, i.e. each
-    outline pixel weighted 1/r, so that near-range clusters dominate. On the held-out seed-1
-    complex_island session: ROC 0.88 (curve) vs 0.87 (image), 0.84 vs 0.65 without ``clutter_k``."""
+    outline pixel weighted 1/r, so that near-range clusters dominate. On the held-out seed-1 sessions
+    (README, place recognition) ROC single / complex island: 0.90 / 0.89 (curve), 0.52 / 0.86 (image)."""
     n_azimuth: int = Field(180, ge=8)
     """Azimuth cells of the polar grid of ``polar_histogram = curve`` (2 degrees, about the X-band beam
-    width; 180 / 360 / 720 gave ROC 0.88 / 0.88 / 0.88 on the held-out seed-1 complex_island)."""
+    width; 180 / 360 / 720 gave ROC 0.89 / 0.89 / 0.88 on the held-out seed-1 complex_island; finer
+    cells than the pixels of small images make V_ESS jumpy)."""
     ellipse_thickness_px: int = Field(1, ge=1)
     """Line width of the ellipse outlines drawn into I_cart (``polar_histogram = image`` and figures)."""
     cluster_count_tolerance: int = Field(10, ge=0)

@@ -18,8 +18,9 @@ from .polar import cartesian_to_polar
 
 CLUTTER_AZIMUTHS = 128
 """Azimuth samples of a Cartesian image the clutter statistics are taken over."""
-CLUTTER_RANGE_PX = 4
-"""Range bin (pixels) of a Cartesian image's clutter level; the level is smoothed over 3 bins."""
+CLUTTER_RANGE_BINS = 256
+"""Range bins of a Cartesian image's clutter level over its inscribed circle (4 px each at 2048 px;
+one byte indexes them, so the per-pixel threshold is one ``cv2.LUT``); smoothed over 3 bins."""
 
 
 def range_clutter_level(polar: np.ndarray, k: float, floor: float, azimuth_step: int = 8,
@@ -39,11 +40,11 @@ def range_clutter_level(polar: np.ndarray, k: float, floor: float, azimuth_step:
 
 
 @lru_cache(maxsize=4)
-def _range_bin(size_px: int) -> np.ndarray:
-    """Per pixel: the clutter range bin (CLUTTER_RANGE_PX wide) its distance from the centre falls in."""
+def _range_bin(size_px: int, bin_px: float) -> np.ndarray:
+    """uint8 per pixel: the clutter range bin its distance from the centre falls in (clipped at 255)."""
     c = (size_px - 1) / 2.0
     i = np.arange(size_px) - c
-    b = (np.hypot(i[:, None], i[None, :]) / CLUTTER_RANGE_PX).astype(np.int32)
+    b = np.minimum(np.hypot(i[:, None], i[None, :]) / bin_px, CLUTTER_RANGE_BINS - 1).astype(np.uint8)
     b.setflags(write=False)
     return b
 
@@ -51,9 +52,11 @@ def _range_bin(size_px: int) -> np.ndarray:
 def clutter_mask(image: np.ndarray, k: float, threshold: float) -> np.ndarray:
     """uint8 (0/1) mask of a heading-up Cartesian image: 1 where a pixel reaches its range's clutter level.
 
-    The level (``range_clutter_level`` over ``CLUTTER_AZIMUTHS`` bearings in range bins of
-    ``CLUTTER_RANGE_PX`` pixels) is never below ``threshold``; only the central disc where clutter lifts it above ``threshold``
-    is compared pixel by pixel, outside it the mask is simply ``image >= threshold``.
+    The level (``range_clutter_level`` over ``CLUTTER_AZIMUTHS`` bearings in ``CLUTTER_RANGE_BINS``
+    range bins) is never below ``threshold``; only the central disc where clutter lifts it above
+    ``threshold`` is compared pixel by pixel, outside it the mask is simply ``image >= threshold``.
+    Where land fills most bearings at a range (a narrow channel) the median is land, not clutter,
+    and the level rises to the land's own brightness there.
     """
     if image.dtype != np.uint8:
         raise ValueError(f"clutter_mask needs a uint8 image, got {image.dtype}")
@@ -61,15 +64,21 @@ def clutter_mask(image: np.ndarray, k: float, threshold: float) -> np.ndarray:
     _, mask = cv2.threshold(image, float(threshold) - 1.0, 1, cv2.THRESH_BINARY)
     if k <= 0:
         return mask
-    n_range = max(size // (2 * CLUTTER_RANGE_PX), 1)
-    polar = cartesian_to_polar(image, 1.0, n_azimuth=CLUTTER_AZIMUTHS, n_range=n_range,
-                               max_range_m=float(n_range * CLUTTER_RANGE_PX), interpolation=cv2.INTER_NEAREST)
+    bin_px = (size / 2.0) / CLUTTER_RANGE_BINS
+    polar = cartesian_to_polar(image, 1.0, n_azimuth=CLUTTER_AZIMUTHS, n_range=CLUTTER_RANGE_BINS,
+                               max_range_m=size / 2.0, interpolation=cv2.INTER_NEAREST)
     level = range_clutter_level(polar, k, threshold, azimuth_step=1, smooth_bins=3)
     raised = np.flatnonzero(level > threshold)
     if raised.size == 0:
         return mask
-    r = (int(raised.max()) + 1) * CLUTTER_RANGE_PX + 1
+    r = int(np.ceil((raised.max() + 1) * bin_px)) + 1
     c0, c1 = max(size // 2 - r, 0), min(size // 2 + r, size)
-    bins = np.minimum(_range_bin(size)[c0:c1, c0:c1], n_range - 1)
-    mask[c0:c1, c0:c1] &= (image[c0:c1, c0:c1] >= level[bins]).astype(np.uint8)
+    # integer threshold per bin (pixels are integers: >= level <=> >= ceil(level)), looked up per pixel
+    table = np.ceil(level)
+    bins = _range_bin(size, bin_px)[c0:c1, c0:c1]
+    keep = cv2.compare(image[c0:c1, c0:c1], cv2.LUT(bins, np.clip(table, 0, 255).astype(np.uint8)), cv2.CMP_GE)
+    if table.max() > 255:  # a level above 255 passes no pixel, not even a saturated one
+        keep[cv2.LUT(bins, np.where(table > 255, 255, 0).astype(np.uint8)) > 0] = 0
+    crop = mask[c0:c1, c0:c1]
+    cv2.bitwise_and(crop, keep, dst=crop)  # 0/1 & 0/255 -> 0/1
     return mask

@@ -39,6 +39,13 @@ class PointsConfig(Section):
     min_echo_azimuth_deg: float = Field(1.0, ge=0, description="An echo must span at least this much azimuth "
                                         "(morphological opening): real echoes are smeared over the beam width "
                                         "(1-2 deg for X-band), sea-clutter spikes and streaks are narrower.")
+    range_offset_m: float | None = Field(None, description="Subtracted from every detection's range (a range "
+                                         "calibration). The pulse smears each echo outward, so a threshold "
+                                         "crossing lies part-way up a ramp that starts at the target's near face: "
+                                         "edges sit up to one pulse length (c tau / 2) too far out, on average "
+                                         "about half of it, which makes the odometry over-estimate motion past "
+                                         "features abeam (README, odometry). None = half the radar's "
+                                         "pulse_length_m (dataset settings; 0 when unknown); 0 = off.")
     subpixel: bool = Field(True, description="Place each edge where the intensity crosses the threshold "
                            "(linear interpolation between bins) instead of at the bin centre.")
     cfar_window_bins: int = Field(16, ge=2, description="CA-CFAR training cells on each side along range.")

@@ -41,6 +41,8 @@ class PolarGeometry:
     """First range bin whose centre is at or beyond min_range_m."""
     last_bin: int
     """Last range bin whose centre is at or before max_range_m (inclusive)."""
+    range_offset_m: float = 0.0
+    """Subtracted from every detection's range (``PointsConfig.range_offset_m``)."""
 
     def bin_range_m(self, bins: np.ndarray) -> np.ndarray:
         """Range of (fractional) bin indices, bin centres at (j + 0.5) * range_bin_m."""
@@ -59,7 +61,8 @@ def polar_geometry(frame: RadarFrame, cfg: PointsConfig) -> PolarGeometry:
     centres = (np.arange(n_range) + 0.5) * range_bin
     first = int(np.searchsorted(centres, min_range, side="left"))
     last = int(np.searchsorted(centres, max_range, side="right")) - 1
-    return PolarGeometry(int(cfg.n_azimuth), n_range, range_bin, max(first, 1), last)
+    offset = cfg.range_offset_m if cfg.range_offset_m is not None else 0.5 * float(s.pulse_length_m or 0.0)
+    return PolarGeometry(int(cfg.n_azimuth), n_range, range_bin, max(first, 1), last, float(offset))
 
 
 def polar_image(frame: RadarFrame, cfg: PointsConfig) -> tuple[np.ndarray, PolarGeometry]:
@@ -191,6 +194,8 @@ def points_from_polar(polar: np.ndarray, geo: PolarGeometry, cfg: PointsConfig) 
             rb = rb_i - 1.0 + frac
     bearing = az.astype(float) * (2.0 * np.pi / geo.n_azimuth)
     rng = geo.bin_range_m(rb)
+    if geo.range_offset_m:
+        rng = np.maximum(rng - geo.range_offset_m, 0.0)
     pts = np.stack([rng * np.cos(bearing), -rng * np.sin(bearing)], axis=-1)
     if cfg.voxel_size_m is not None and len(pts):
         pts = voxel_subsample(pts, cfg.voxel_size_m)

@@ -97,7 +97,7 @@ class RadarSensor:
         self.bearing_rad = 2.0 * np.pi * np.arange(self.n_az) / self.n_az
         self.settings = RadarSettings(resolution_m=sensor.resolution_m, max_range_m=sensor.max_range_m,
                                       min_range_m=sensor.min_range_m, image_size_px=sensor.image_size_px,
-                                      rotation_rpm=sensor.rotation_rpm)
+                                      rotation_rpm=sensor.rotation_rpm, pulse_length_m=sensor.pulse_length_m)
         self.blind_bins = int(np.ceil(sensor.min_range_m / self.dr_m))
         self.look_down = (self.antenna_height_m / self.range_m).astype(np.float32)
         arc_m = sensor.max_range_m * 2.0 * np.pi / self.n_az
