@@ -264,10 +264,10 @@ def sweep_recognizers(config: PlaceRecognitionConfig, methods: Iterable[str]) ->
     from . import make_place_recognizer
 
     recs: dict[str, PlaceRecognizer] = {m: make_place_recognizer(m, config) for m in methods}
-    for field, label, values in SWEEP_GRID:
+    for name, label, values in SWEEP_GRID:
         for v in getattr(config.evaluation, values):
             c = config.model_copy(deep=True)
-            setattr(c.xpress, field, type(getattr(c.xpress, field))(v))
+            setattr(c.xpress, name, type(getattr(c.xpress, name))(v))
             recs[f"xpress[{label}={v}]"] = XpressRecognizer(c)
     return recs
 
@@ -305,10 +305,10 @@ def sweep_rows(exp: PrExperiment, config: PrEvaluationConfig, radius_methods: It
         for key in radius_methods:
             if key in exp.runs:
                 add("revisit_radius_m", r, key, r)
-    for field, label, values in SWEEP_GRID:
+    for name, label, values in SWEEP_GRID:
         for v in getattr(config, values):
             if f"xpress[{label}={v}]" in exp.runs:
-                add(field, v, f"xpress[{label}={v}]", config.revisit_radius_m)
+                add(name, v, f"xpress[{label}={v}]", config.revisit_radius_m)
     return rows
 
 
