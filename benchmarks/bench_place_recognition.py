@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_place_recognition.py [--frame PNG | --sequence DIR] [--sizes 1000,10000,100000]
 
-Retrieval uses synthetic descriptors (N = 100 unit vectors, cluster counts uniform in 0..300, p = 10):
+Retrieval uses synthetic descriptors (N = 100 unit vectors, cluster counts uniform in 0..300, p = 10 or --p):
 the time of one ``XpressRecognizer.query`` (k = 1) through the cluster-count index, with and without an
 id bound (the intra-session recent-window exclusion), by matrix product and through the KD-trees.
 Extraction runs on a synthetic 2048 x 2048 radar-like frame (islands, vessels, speckle), the PNG given,
@@ -59,8 +59,8 @@ def bench(fn, repeat: int, per_call: int = 1) -> str:
     return f"{wall:8.2f} / {cpu:6.2f}"
 
 
-def retrieval(sizes: list[int], n_queries: int = 500) -> None:
-    print("\nXPRESS retrieval (ms per query, k = 1, N = 100, p = 10, cluster counts uniform in 0..300)")
+def retrieval(sizes: list[int], p: int = 10, n_queries: int = 500) -> None:
+    print(f"\nXPRESS retrieval (ms per query, k = 1, N = 100, p = {p}, cluster counts uniform in 0..300)")
     print("wall ms (process CPU ms in brackets)")
     print(f"{'database':>10} {'candidates':>10} {'auto':>16} {'auto+max_id':>12} {'brute':>16} {'kd-tree':>16}")
     rng = np.random.default_rng(0)
@@ -73,7 +73,7 @@ def retrieval(sizes: list[int], n_queries: int = 500) -> None:
         qc = rng.integers(0, 301, n_queries)
         times = {}
         for label, bfm in (("auto", PlaceRecognitionConfig().xpress.brute_force_max), ("brute", 10 ** 9), ("kd", 0)):
-            idx = ClusterCountIndex(10, brute_force_max=bfm)
+            idx = ClusterCountIndex(p, brute_force_max=bfm)
             for i in range(n):
                 idx.add(i, int(counts[i]), vecs[i])
             idx.rebuild()
@@ -89,7 +89,7 @@ def retrieval(sizes: list[int], n_queries: int = 500) -> None:
                 for j in range(n_queries):
                     idx.query(qs[j], int(qc[j]), 1, max_id=n - 50)
                 times["auto+max_id"] = (time.perf_counter() - t0) / n_queries * 1e3
-        cand = np.mean([np.sum(np.abs(counts - c) <= 10) for c in qc[:50]])
+        cand = np.mean([np.sum(np.abs(counts - c) <= p) for c in qc[:50]])
         def both(k: str) -> str:
             return f"{times[k]:.3f} ({times[k + '_cpu']:.3f})"
         print(f"{n:>10} {cand:>10.0f} {both('auto'):>16} {times['auto+max_id']:>12.3f} "
@@ -131,6 +131,7 @@ def main() -> None:
     ap.add_argument("--frame", help="a radar PNG to time the extraction on (default: synthetic)")
     ap.add_argument("--sequence", help="time the extraction on 10 frames spread over this sequence")
     ap.add_argument("--sizes", default="1000,10000,100000")
+    ap.add_argument("--p", type=int, default=10, help="cluster-count tolerance of the retrieval")
     args = ap.parse_args()
     print(machine())
     print(f"load average: {os.getloadavg()}")
@@ -146,7 +147,7 @@ def main() -> None:
             raise SystemExit(f"cannot read {args.frame}")
         images, settings = [image], RadarSettings(image_size_px=image.shape[0])
     extraction(images, settings)
-    retrieval([int(s) for s in args.sizes.split(",")])
+    retrieval([int(s) for s in args.sizes.split(",")], args.p)
 
 
 if __name__ == "__main__":

@@ -47,9 +47,11 @@ class XpressConfig(Section):
     """Line width of the ellipse outlines drawn into I_cart (``polar_histogram = image`` and figures)."""
     cluster_count_tolerance: int = Field(10, ge=0)
     """p: candidates satisfy |l_F - l_Q| <= p. Ablation: 1 / 10 / 100 -> 10 is best."""
-    brute_force_max: int = Field(16384, ge=0)
+    brute_force_max: int = Field(1 << 20, ge=0)
     """Candidate sets up to this size are scored by one matrix product, larger ones by the
-    per-cluster-count KD-trees (same exact answer; whichever is faster)."""
+    per-cluster-count KD-trees (the same exact answer). For N = 100 the product was faster at every
+    size measured, up to 54k candidates (``benchmarks/bench_place_recognition.py --p 100``: 1.4 ms
+    against 11.6 ms), so the trees only take over beyond a million; 0 forces them."""
     rebuild_fraction: float = Field(0.1, gt=0.0)
     """The sorted index is rebuilt when the frames added since exceed this fraction of it."""
 
