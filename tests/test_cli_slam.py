@@ -59,7 +59,7 @@ def test_demo_reuses_complete_cache(small_sequence_dir, tmp_path, monkeypatch, c
     cache = tmp_path / "cache" / "demo-0"
     cache.mkdir(parents=True)
     shutil.copytree(small_sequence_dir, cache / "demo")
-    (cache / ".complete").write_text("demo\n")
+    (cache / ".complete").write_text(f"demo seed=0 frames=None cache={slam_cli.DEMO_CACHE_VERSION}\n")
     monkeypatch.setattr(slam_cli, "demo_cache_dir", lambda seed, n: cache)
 
     def no_simulation(*args, **kwargs):
@@ -72,6 +72,25 @@ def test_demo_reuses_complete_cache(small_sequence_dir, tmp_path, monkeypatch, c
     assert code == 0
     assert "using the simulated sequence" in capsys.readouterr().out
     assert (tmp_path / "out" / "demo" / "latest" / "metrics.json").is_file()
+
+
+def test_demo_simulates_again_over_a_cache_of_an_older_version(small_sequence_dir, tmp_path, monkeypatch):
+    cache = tmp_path / "cache" / "demo-0"
+    cache.mkdir(parents=True)
+    shutil.copytree(small_sequence_dir, cache / "demo")
+    (cache / ".complete").write_text("demo seed=0 frames=None\n")  # written before cache versions
+    calls = []
+
+    def fake_simulation(scenario, folder, **kwargs):
+        calls.append(folder)
+        shutil.copytree(small_sequence_dir, folder)
+        return folder
+
+    monkeypatch.setattr("xpress_slam.simulation.simulate_to_folder", fake_simulation)
+    folder = slam_cli.ensure_demo_sequence(cache, 0, None)
+    assert calls == [cache / "demo"] and folder == cache / "demo"
+    assert f"cache={slam_cli.DEMO_CACHE_VERSION}" in (cache / ".complete").read_text()
+    assert slam_cli.ensure_demo_sequence(cache, 0, None) == folder and len(calls) == 1  # now reused
 
 
 def test_missing_dataset_is_one_line_error(tmp_path, capsys):

@@ -88,6 +88,11 @@ def run_cmd(
     console.print(result_table(result, run_dir))
 
 
+DEMO_CACHE_VERSION = 2
+"""Bumped when simulated sequences change (2: radar_meta.yaml declares the pulse length); an older
+cached demo sequence is simulated again."""
+
+
 def demo_cache_dir(seed: int, n_frames: int | None) -> Path:
     suffix = f"-{n_frames}" if n_frames else ""
     return Path.home() / ".cache" / "xpress_slam" / f"demo-{seed}{suffix}"
@@ -105,7 +110,7 @@ def ensure_demo_sequence(cache: Path, seed: int, n_frames: int | None) -> Path:
 
     folder = cache / DEFAULT_SCENARIO
     marker = cache / ".complete"
-    if marker.is_file() and folder.is_dir():
+    if marker.is_file() and folder.is_dir() and f"cache={DEMO_CACHE_VERSION}" in marker.read_text().split():
         console.print(f"using the simulated sequence in {folder}")
         return folder
     if folder.exists():
@@ -114,7 +119,7 @@ def ensure_demo_sequence(cache: Path, seed: int, n_frames: int | None) -> Path:
     total = n_frames or SCENARIOS[DEFAULT_SCENARIO].n_frames
     with progress_bar(f"simulating {DEFAULT_SCENARIO}", total) as advance:
         folder = Path(simulate_to_folder(DEFAULT_SCENARIO, folder, seed=seed, n_frames=n_frames, progress=advance))
-    marker.write_text(f"{DEFAULT_SCENARIO} seed={seed} frames={n_frames}\n")
+    marker.write_text(f"{DEFAULT_SCENARIO} seed={seed} frames={n_frames} cache={DEMO_CACHE_VERSION}\n")
     return folder
 
 
