@@ -115,6 +115,19 @@ def test_curve_histogram_of_a_radial_stick_counts_its_range_cells():
     assert hist[: int(100 / bin_px)].sum() == 0 and hist[int(400 / bin_px) + 1:].sum() == 0
 
 
+def test_curve_histogram_in_batches_equals_one_pass(monkeypatch):
+    import xpress_slam.place_recognition.xpress as xp
+
+    rng = np.random.default_rng(0)
+    e = np.column_stack([rng.uniform(200, 1800, 60), rng.uniform(200, 1800, 60), rng.uniform(1, 300, 60),
+                         rng.uniform(0, 40, 60), rng.uniform(0, 3, 60)])
+    e[:3, :2] = 1023.5 + rng.normal(0, 3, (3, 2))  # large outlines round the own ship: the most samples
+    whole = polar_curve_histogram(e, 2048, 100, 180)
+    monkeypatch.setattr(xp, "CURVE_BATCH_SAMPLES", 5000)
+    np.testing.assert_array_equal(polar_curve_histogram(e, 2048, 100, 180), whole)
+    assert whole.max() <= 180 * int(np.ceil(1024 / 100))  # never more cells than the range bin holds
+
+
 def test_image_histogram_equals_the_azimuth_sum_of_a_fine_polar_transform():
     img = _scene(np.random.default_rng(4), 1024, 40)
     shaped = draw_ellipses(cluster_ellipses(binarize(img, 128), 4), 1024)

@@ -142,25 +142,32 @@ def polar_curve_histogram(ellipses: np.ndarray, size_px: int, descriptor_size: i
     step = 0.5 * np.minimum(dr, nearest * (2.0 * np.pi / n_azimuth))
     perimeter = np.pi * (3.0 * (a + b) - np.sqrt((3.0 * a + b) * (a + 3.0 * b)))  # Ramanujan
     n = np.minimum(np.ceil(perimeter / step).astype(np.int64) + 8, MAX_CURVE_SAMPLES)
-    which = np.repeat(np.arange(len(n)), n)
-    first = np.repeat(np.cumsum(n) - n, n)
-    t = (np.arange(which.size) - first) * (2.0 * np.pi / n[which])
-    cos_t, sin_t = np.cos(t), np.sin(t)
-    cos_th, sin_th = np.cos(theta)[which], np.sin(theta)[which]
-    x = xc[which] + a[which] * cos_t * cos_th - b[which] * sin_t * sin_th - c
-    y = yc[which] + a[which] * cos_t * sin_th + b[which] * sin_t * cos_th - c
-    r = np.hypot(x, y)
-    inside = r < half
-    col = np.minimum((r[inside] / dr).astype(np.intp), n_range - 1)
-    row = np.minimum((np.arctan2(y[inside], x[inside]) % (2.0 * np.pi) * (n_azimuth / (2.0 * np.pi))).astype(np.intp),
-                     n_azimuth - 1)
     polar = np.zeros(n_range * n_azimuth, bool)
-    polar[col * n_azimuth + row] = True
+    # a few large outlines close to the ship need many samples: mark them in bounded batches
+    batch = np.cumsum(n) // CURVE_BATCH_SAMPLES
+    for k in np.unique(batch):
+        sel = np.flatnonzero(batch == k)
+        nk = n[sel]
+        which = np.repeat(sel, nk)
+        first = np.repeat(np.cumsum(nk) - nk, nk)
+        t = (np.arange(which.size) - first) * (2.0 * np.pi / n[which])
+        cos_t, sin_t = np.cos(t), np.sin(t)
+        cos_th, sin_th = np.cos(theta)[which], np.sin(theta)[which]
+        x = xc[which] + a[which] * cos_t * cos_th - b[which] * sin_t * sin_th - c
+        y = yc[which] + a[which] * cos_t * sin_th + b[which] * sin_t * cos_th - c
+        r = np.hypot(x, y)
+        inside = r < half
+        col = np.minimum((r[inside] / dr).astype(np.intp), n_range - 1)
+        row = np.minimum((np.arctan2(y[inside], x[inside]) % (2.0 * np.pi) * (n_azimuth / (2.0 * np.pi)))
+                         .astype(np.intp), n_azimuth - 1)
+        polar[col * n_azimuth + row] = True
     return polar.reshape(descriptor_size, per_bin * n_azimuth).sum(axis=1).astype(np.float32)
 
 
 MAX_CURVE_SAMPLES = 200_000
 """Samples of one outline at most (an ellipse round the own ship needs the finest azimuth steps)."""
+CURVE_BATCH_SAMPLES = 1_000_000
+"""Outline samples processed at once (bounds the memory of frames with many large clusters)."""
 
 
 def range_histogram(shaped: np.ndarray, descriptor_size: int) -> np.ndarray:
