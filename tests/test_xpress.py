@@ -115,6 +115,22 @@ def test_curve_histogram_of_a_radial_stick_counts_its_range_cells():
     assert hist[: int(100 / bin_px)].sum() == 0 and hist[int(400 / bin_px) + 1:].sum() == 0
 
 
+def test_near_clusters_do_not_outweigh_far_ones_in_the_curve_histogram():
+    # the same small blob 50 px and 800 px from the ship: the curve histogram weighs them alike
+    # (polar cells crossed), the image histogram weighs every outline pixel 1/r (16x for the near one)
+    size, n = 2048, 100
+    c = (size - 1) / 2.0
+    near, far = [c + 50.0, c], [c, c - 800.0]
+    e = np.array([[*near, 3.0, 3.0, 0.0], [*far, 3.0, 3.0, 0.0]])
+    bins = lambda r: slice(int((r - 6) / (size / 2 / n)), int((r + 6) / (size / 2 / n)) + 1)  # noqa: E731
+    curve = polar_curve_histogram(e, size, n, 180)
+    ratio_curve = curve[bins(50)].sum() / curve[bins(800)].sum()
+    image = range_histogram(draw_ellipses(e, size), n)
+    ratio_image = image[bins(50)].sum() / image[bins(800)].sum()
+    assert 0.5 < ratio_curve < 3.0
+    assert 10.0 < ratio_image < 25.0
+
+
 def test_curve_histogram_in_batches_equals_one_pass(monkeypatch):
     import xpress_slam.place_recognition.xpress as xp
 
