@@ -135,6 +135,19 @@ def test_bad_gt_pose_names_file_and_line(tmp_path):
         MoanaSequence(lay.path)
 
 
+def test_radar_meta_numbers_are_checked_and_the_pulse_is_read(tmp_path):
+    lay = write_moana(tmp_path / "s")
+    meta = lay.path / "radar_meta.yaml"
+    meta.write_text("radar:\n  resolution_m: 1.5\n  pulse_length_m: 22\n")
+    assert MoanaSequence(lay.path).settings.pulse_length_m == 22.0
+    meta.write_text("radar:\n  resolution_m: fast\n")
+    with pytest.raises(DataError, match=r"radar_meta.yaml: resolution_m must be a number, got 'fast'"):
+        MoanaSequence(lay.path)
+    meta.write_text("radar:\n  pulse_length_m: -3\n")
+    with pytest.raises(DataError, match=r"radar_meta.yaml: pulse_length_m must be positive"):
+        MoanaSequence(lay.path)
+
+
 def test_missing_gps_warns_and_gps_is_none(tmp_path, caplog):
     lay = write_moana(tmp_path / "s")
     (lay.path / "gt_pose.csv").unlink()

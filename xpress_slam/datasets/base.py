@@ -290,6 +290,28 @@ def read_yaml_mapping(path: Path) -> dict[str, Any]:
     return data
 
 
+RADAR_NUMBERS = ("resolution_m", "max_range_m", "min_range_m", "rotation_rpm", "pulse_length_m")
+"""The numeric ``RadarSettings`` fields a side file may set."""
+
+
+def check_radar_numbers(settings: dict[str, Any], where: Path | str) -> dict[str, Any]:
+    """The side-file radar settings with the numeric ones as floats; DataError naming ``where`` if
+    one is not a number or is negative (or a zero resolution)."""
+    out = dict(settings)
+    for key in RADAR_NUMBERS:
+        if out.get(key) is None:
+            continue
+        try:
+            out[key] = float(out[key])
+        except (TypeError, ValueError):
+            raise DataError(f"{key} must be a number, got {out[key]!r}", where) from None
+        if out[key] < 0 or (key == "resolution_m" and out[key] == 0):
+            raise DataError(f"{key} must be positive, got {out[key]}", where)
+    if "inverted" in out and out["inverted"] is not None:
+        out["inverted"] = bool(out["inverted"])
+    return out
+
+
 RADAR_OVERRIDES = ("resolution_m", "max_range_m", "min_range_m", "inverted", "pulse_length_m")
 """The ``dataset`` config fields that override a reader's ``RadarSettings``."""
 

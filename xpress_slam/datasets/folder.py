@@ -28,7 +28,7 @@ import numpy as np
 from ..errors import DataError
 from ..types import GpsTrack, RadarSettings
 from .base import (RADAR_OVERRIDES, STAMP_FACTORS_NS, ImageFolderSequence, check_gps_overlap, check_lat_lon,
-                   check_sorted, first_image_size, limit_frames, orientation_from, read_header_table, read_yaml_mapping, sorted_gps,
+                   check_radar_numbers, check_sorted, first_image_size, limit_frames, orientation_from, read_header_table, read_yaml_mapping, sorted_gps,
                    stamp_to_ns, stamps_to_ns, to_float)
 from .config import DatasetConfig
 
@@ -61,16 +61,7 @@ def settings_from_side_file(path: Path | None, config: DatasetConfig | None,
     if "resolution_m" not in settings:
         raise DataError(f"the radar resolution is unknown: write 'resolution_m: <metres per pixel>' in {SIDE_FILE} "
                         "beside the data, or set dataset.resolution_m in the config", where)
-    for key in ("resolution_m", "max_range_m", "min_range_m", "rotation_rpm", "pulse_length_m"):
-        if key in settings:
-            try:
-                settings[key] = float(settings[key])
-            except (TypeError, ValueError):
-                raise DataError(f"{key} must be a number, got {settings[key]!r}", path or where) from None
-            if settings[key] < 0 or (key == "resolution_m" and settings[key] == 0):
-                raise DataError(f"{key} must be positive, got {settings[key]}", path or where)
-    if "inverted" in settings:
-        settings["inverted"] = bool(settings["inverted"])
+    settings = check_radar_numbers(settings, path or where)
     rotate, flip = orientation_from(config, int(data.get("rotate_deg", 0) or 0), bool(data.get("flip_lr", False)))
     options = {"rotate_deg": rotate, "flip_lr": flip, "radar_topic": data.get("radar_topic"),
                "gps_topic": data.get("gps_topic"), "name": data.get("name"),

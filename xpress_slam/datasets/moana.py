@@ -32,9 +32,9 @@ import yaml
 
 from ..errors import DataError, XpressSlamError
 from ..types import GpsTrack, RadarSettings, Trajectory
-from .base import (ImageFolderSequence, apply_overrides, check_gps_overlap, check_lat_lon, check_sorted,
-                   first_image_size, limit_frames, orientation_from, parse_rows, read_yaml_mapping, sorted_gps,
-                   stamp_to_ns, to_float)
+from .base import (ImageFolderSequence, apply_overrides, check_gps_overlap, check_lat_lon, check_radar_numbers,
+                   check_sorted, first_image_size, limit_frames, orientation_from, parse_rows, read_yaml_mapping,
+                   sorted_gps, stamp_to_ns, to_float)
 from .config import DatasetConfig
 
 log = logging.getLogger(__name__)
@@ -181,6 +181,7 @@ class MoanaSequence(ImageFolderSequence):
         if unknown:
             raise DataError(f"unknown radar settings {sorted(unknown)}", root / META_FILE)
         if radar_meta:
+            radar_meta = check_radar_numbers(radar_meta, root / META_FILE)
             settings = RadarSettings(**{**settings.__dict__, **radar_meta})
         settings = apply_overrides(settings, config)
         rotate_deg, flip_lr = orientation_from(config)
