@@ -41,6 +41,17 @@ def test_loop_closure_lowers_ate_without_false_loops(slam_result):
     assert all(c.result.reason for c in res.candidates)
 
 
+def test_verification_in_a_worker_process_gives_the_same_loops_as_in_order(slam_result, small_sequence):
+    cfg, res = slam_result
+    assert cfg.backend.verification_workers == 1  # the fixture ran with the worker
+    inline = load_config(None, {**SHORT, "backend": {**SHORT["backend"], "verification_workers": 0}})
+    ref = SlamPipeline(inline).run(small_sequence)
+    assert [(c.query_frame, c.match_frame, c.result.decision, c.result.reason) for c in res.candidates] == \
+        [(c.query_frame, c.match_frame, c.result.decision, c.result.reason) for c in ref.candidates]
+    assert [(lp.i, lp.j) for lp in res.loops] == [(lp.i, lp.j) for lp in ref.loops]
+    np.testing.assert_allclose(res.optimized.params, ref.optimized.params, atol=1e-6)
+
+
 def test_result_summary_and_timings(slam_result):
     _, res = slam_result
     s = res.summary()

@@ -182,48 +182,57 @@ class SlamPipeline:
                 log.warning("%s; skipped", exc)
                 return None
 
-        # reading and decoding the next frame (cv2 releases the GIL) overlaps with this frame's work
-        pool = ThreadPoolExecutor(max_workers=1) if bcfg.prefetch_frames else None
-        pending = pool.submit(read, 0) if pool is not None else None
-        for i in range(n):
-            t0 = time.perf_counter()
-            if pool is not None:
-                frame = pending.result()
-                if i + 1 < n:
-                    pending = pool.submit(read, i + 1)
-            else:
-                frame = read(i)
-            t1 = time.perf_counter()
-            if frame is None:
-                poses[i] = odometry.register_missing(int(stamps[i]))
-                points = np.zeros((0, 2))
-                n_skipped += 1
-            else:
-                step = odometry.register_frame(frame)
-                poses[i], points = step.pose, step.points
-                n_degenerate += int(step.degenerate)
-            t2 = time.perf_counter()
-            if i:
-                distance += float(np.hypot(*(poses[i][:2, 2] - poses[i - 1][:2, 2])))
-            new_loops = closure.process(i, frame, poses[i], points, distance) if closure is not None else []
-            t3 = time.perf_counter()
-            graph.add_pose(poses[i])
-            if i:
-                graph.add_odometry(i - 1, i, relative_pose(poses[i - 1], poses[i]))
+        def add_loops(new_loops: list[LoopConstraint]) -> None:
             for loop in new_loops:
                 graph.add_loop(loop.i, loop.j, loop.relative)
                 loops.append(loop)
             if new_loops:
                 graph.update()  # iSAM2: fold the loop in now (no-op for batch LM)
-            t4 = time.perf_counter()
-            t_read += t1 - t0
-            t_odo += t2 - t1
-            t_graph += t4 - t3
-            if progress is not None:
-                progress(1)
 
+        # reading and decoding the next frame (cv2 releases the GIL) overlaps with this frame's work
+        pool = ThreadPoolExecutor(max_workers=1) if bcfg.prefetch_frames else None
+        pending = pool.submit(read, 0) if pool is not None else None
+        try:
+            for i in range(n):
+                t0 = time.perf_counter()
+                if pool is not None:
+                    frame = pending.result()
+                    if i + 1 < n:
+                        pending = pool.submit(read, i + 1)
+                else:
+                    frame = read(i)
+                t1 = time.perf_counter()
+                if frame is None:
+                    poses[i] = odometry.register_missing(int(stamps[i]))
+                    points = np.zeros((0, 2))
+                    n_skipped += 1
+                else:
+                    step = odometry.register_frame(frame)
+                    poses[i], points = step.pose, step.points
+                    n_degenerate += int(step.degenerate)
+                t2 = time.perf_counter()
+                if i:
+                    distance += float(np.hypot(*(poses[i][:2, 2] - poses[i - 1][:2, 2])))
+                new_loops = closure.process(i, frame, poses[i], points, distance) if closure is not None else []
+                t3 = time.perf_counter()
+                graph.add_pose(poses[i])
+                if i:
+                    graph.add_odometry(i - 1, i, relative_pose(poses[i - 1], poses[i]))
+                add_loops(new_loops)
+                t4 = time.perf_counter()
+                t_read += t1 - t0
+                t_odo += t2 - t1
+                t_graph += t4 - t3
+                if progress is not None:
+                    progress(1)
+        except BaseException:
+            if closure is not None:
+                closure.close()
+            raise
         if pool is not None:
             pool.shutdown(wait=True)
+        if closure is not None:
+            add_loops(closure.finish())  # the verifications still running in the worker
         t5 = time.perf_counter()
         optimization = graph.optimize()
         t6 = time.perf_counter()

@@ -134,6 +134,10 @@ class BackendConfig(Section):
     pose_graph: PoseGraphConfig = Field(default_factory=PoseGraphConfig)
     prefetch_frames: bool = True
     """Read the next frame in a background thread while the current one is processed."""
+    verification_workers: int = Field(1, ge=0)
+    """Processes that verify loop candidates beside the odometry (KISS-ICP holds the GIL, so threads
+    would not overlap); results are taken in keyframe order, so the loops are the same as with 0 =
+    in the main process, frame by frame."""
     false_loop_distance_m: float = Field(50.0, gt=0.0)
     """Evaluation with ground truth: an accepted loop whose frames are truly farther apart is false."""
     wrong_loop_error_m: float = Field(10.0, gt=0.0)

@@ -11,8 +11,10 @@ scores, decision and reason. Pure: no files, no plots.
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import time
 from collections import deque
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,7 +26,7 @@ from ..place_recognition.base import PlaceRecognizer
 from ..place_recognition.config import PlaceRecognitionConfig
 from ..radar.points import voxel_subsample
 from ..types import RadarFrame
-from .config import BackendConfig
+from .config import BackendConfig, VerificationConfig
 from .verification import KeyframeData, LoopVerifier, VerificationResult, keyframe_polar
 
 log = logging.getLogger(__name__)
@@ -104,6 +106,54 @@ class _Recent:
     points: np.ndarray
 
 
+@dataclass(frozen=True)
+class _Match:
+    """A candidate to verify: what a verification worker needs of it."""
+
+    rank: int
+    frame_id: int
+    score: float
+    keyframe: KeyframeData
+    odom_rel: np.ndarray
+    travelled_m: float
+
+
+@dataclass
+class _Pending:
+    """A keyframe whose candidates are being verified (``done`` holds their results once known)."""
+
+    index: int
+    stamp_ns: int
+    future: Future | None
+    done: list[tuple[_Match, VerificationResult, float]] | None = None
+
+
+_WORKER_VERIFIERS: dict[str, LoopVerifier] = {}
+
+
+def _verify_matches(config: VerificationConfig, query: KeyframeData, matches: list[_Match], min_score: float,
+                    verifier: LoopVerifier | None = None) -> list[tuple[_Match, VerificationResult, float]]:
+    """Verify a keyframe's matches best first, up to the first accepted one: (match, result, seconds).
+
+    Runs in the main process (``verifier`` given) or in a verification worker, which keeps one
+    verifier per config.
+    """
+    if verifier is None:
+        key = config.model_dump_json()
+        verifier = _WORKER_VERIFIERS.get(key) or _WORKER_VERIFIERS.setdefault(key, LoopVerifier(config))
+    out = []
+    for m in matches:
+        tv = time.perf_counter()
+        if m.score < min_score:
+            res = VerificationResult(False, f"descriptor score {m.score:.3f} < {min_score:.3f}")
+        else:
+            res = verifier.verify(m.keyframe, query, m.odom_rel, m.travelled_m)
+        out.append((m, res, time.perf_counter() - tv))
+        if res.accepted:
+            break  # one verified loop per keyframe is enough for the graph
+    return out
+
+
 class LoopClosure:
     """Stateful loop-closure stage; feed it every frame in order with ``process``."""
 
@@ -126,6 +176,8 @@ class LoopClosure:
         self._last_kf: int | None = None
         self._pending: LoopConstraint | None = None
         self._last_kf_distance = 0.0
+        self._inflight: deque[_Pending] = deque()
+        self._executor: ProcessPoolExecutor | None = None
 
     @property
     def n_keyframes(self) -> int:
@@ -156,7 +208,9 @@ class LoopClosure:
         """One frame: ``pose`` its odometry pose (3x3), ``points`` (N, 2) vessel frame, ``distance_m``
         the odometry distance travelled so far. ``frame=None`` (an unreadable frame) only keeps count.
 
-        Returns the loop constraints verified at this frame (empty unless it is a keyframe).
+        Returns the loop constraints confirmed by now: with ``verification_workers`` the candidates of a
+        keyframe are verified in a worker process and their loops come out at a later call, always in
+        keyframe order; ``finish()`` at the end returns the rest.
         """
         pose = np.asarray(pose, float)
         self._poses[index] = pose
@@ -185,28 +239,65 @@ class LoopClosure:
         self.timings.retrieval_s += t2 - t1
         self.timings.local_map_s += t3 - t2
 
-        out: list[LoopConstraint] = []
+        todo = []
         for rank, m in enumerate(matches):
             cand_kf = self.keyframes.get(m.frame_id)
             if cand_kf is None:  # not one of ours (a database filled by someone else)
                 continue
-            travelled = float(distance_m - self._distance[m.frame_id])
-            tv = time.perf_counter()
-            if m.score < c.candidates.min_score:
-                res = VerificationResult(False, f"descriptor score {m.score:.3f} < {c.candidates.min_score:.3f}")
-            else:
-                odom_rel = relative_pose(self._poses[m.frame_id], pose)
-                res = self.verifier.verify(cand_kf, kf, odom_rel, travelled)
-            dt = time.perf_counter() - tv
-            self.timings.verification_s += dt
-            cand = LoopCandidate(index, m.frame_id, int(frame.stamp_ns), self._stamps[m.frame_id], rank,
-                                 float(m.score), travelled, res, dt * 1e3)
-            self.candidates.append(cand)
-            log.debug("loop candidate %d -> %d (score %.3f): %s, %s", index, m.frame_id, m.score, res.decision,
-                      res.reason)
-            if res.accepted:
-                out += self._confirm(LoopConstraint(m.frame_id, index, res.relative, len(self.candidates) - 1))
-                break  # one verified loop per keyframe is enough for the graph
+            todo.append(_Match(rank, m.frame_id, float(m.score), cand_kf,
+                               relative_pose(self._poses[m.frame_id], pose),
+                               float(distance_m - self._distance[m.frame_id])))
+        job = _Pending(index, int(frame.stamp_ns), None)
+        if todo and c.verification_workers > 0:
+            job.future = self._pool().submit(_verify_matches, c.verification, kf, todo, c.candidates.min_score)
+        else:
+            job.done = _verify_matches(c.verification, kf, todo, c.candidates.min_score, self.verifier)
+        self._inflight.append(job)
+        return self._collect(block=False)
+
+    def finish(self) -> list[LoopConstraint]:
+        """Wait for the verifications still running; the loop constraints they give (call once, at the end)."""
+        try:
+            return self._collect(block=True)
+        finally:
+            if self._executor is not None:
+                self._executor.shutdown(wait=True)
+                self._executor = None
+
+    def close(self) -> None:
+        """Stop the verification worker without waiting for its results (after an error)."""
+        if self._executor is not None:
+            self._executor.shutdown(wait=False, cancel_futures=True)
+            self._executor = None
+        self._inflight.clear()
+
+    def _pool(self) -> ProcessPoolExecutor:
+        if self._executor is None:
+            # spawn: a forked child could inherit a lock held by the frame-reading thread
+            self._executor = ProcessPoolExecutor(self.config.verification_workers,
+                                                 mp_context=multiprocessing.get_context("spawn"))
+        return self._executor
+
+    def _collect(self, block: bool) -> list[LoopConstraint]:
+        """Take the verified keyframes in keyframe order: record their candidates, confirm their loops."""
+        out: list[LoopConstraint] = []
+        while self._inflight:
+            job = self._inflight[0]
+            if job.done is None:
+                if not block and not job.future.done():
+                    break
+                job.done = job.future.result()
+            self._inflight.popleft()
+            for m, res, dt in job.done:
+                self.timings.verification_s += dt
+                cand = LoopCandidate(job.index, m.frame_id, job.stamp_ns, self._stamps[m.frame_id], m.rank,
+                                     m.score, m.travelled_m, res, dt * 1e3)
+                self.candidates.append(cand)
+                log.debug("loop candidate %d -> %d (score %.3f): %s, %s", job.index, m.frame_id, m.score,
+                          res.decision, res.reason)
+                if res.accepted:
+                    out += self._confirm(LoopConstraint(m.frame_id, job.index, res.relative,
+                                                        len(self.candidates) - 1))
         return out
 
     def _confirm(self, loop: LoopConstraint) -> list[LoopConstraint]:
