@@ -52,8 +52,8 @@ def test_cluster_count_of_known_blobs_small_ones_dropped_diagonal_touch_joins():
 
 def test_blind_zone_is_masked():
     img = np.zeros((512, 512), np.uint8)
-    cv2.circle(img, (256, 256), 5, 255, -1)  # at the own ship
-    cv2.circle(img, (256, 60), 5, 255, -1)
+    cv2.circle(img, (256, 256), 9, 255, -1)  # at the own ship, inside the 20 px blind zone
+    cv2.circle(img, (256, 60), 9, 255, -1)  # ~250 px each: above the default minimum cluster size
     assert xpress_descriptor(img, blind_radius_px=20).cluster_count == 1
     assert xpress_descriptor(img, XpressConfig(mask_blind_zone=False), blind_radius_px=20).cluster_count == 2
 

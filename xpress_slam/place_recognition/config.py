@@ -26,11 +26,14 @@ class XpressConfig(Section):
     carry most of V_ESS in every frame alike. 0 = the fixed threshold only (the paper as written)."""
     mask_blind_zone: bool = True
     """Zero everything inside the radar's minimum range (``RadarSettings.min_range_m``) first."""
-    min_cluster_size_px: int = Field(20, ge=1)
+    min_cluster_size_px: int = Field(150, ge=1)
     """Connected components (8-connectivity, the paper's N(p)) with fewer pixels are dropped. The paper
-    gives no value; 20 px (about one radar resolution cell at 1 km: 1.2 deg x 3 bins at 3.25 m/px) was
-    chosen on the held-out ``demo`` route, where 10 to 100 px all gave ROC ~0.9 and 4 px 0.77 because
-    near-range sea-clutter specks then dominate V_ESS (README, place recognition)."""
+    gives no value. 150 px was chosen on the held-out seed-1 sessions of single_island and
+    complex_island (best mean ROC-AUC of 20 / 40 / 60 / 100 / 150 / 200 / 300 / 500 px: 0.91 / 0.95
+    at 150; README, place recognition); it is about one radar resolution cell (1.5 deg beam x 22 m
+    pulse) at 2.5 km on 3.25 m/px images: smaller clusters are mostly fragments and small targets
+    near the detection limit, which come and go from turn to turn and move the cluster count. Scale
+    it with the pixel area for other resolutions."""
     descriptor_size: int = Field(100, ge=2)
     """N, the number of range bins of V_ESS. Ablation: 10 / 20 / 100 -> 100 is best (0.95 AUC)."""
     polar_histogram: Literal["curve", "image"] = "curve"
