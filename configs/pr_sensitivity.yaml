@@ -5,7 +5,7 @@
 #       --config configs/pr_sensitivity.yaml
 place_recognition:
   evaluation:
-    sweep_min_cluster_sizes_px: [1, 4, 100]
+    sweep_min_cluster_sizes_px: [1, 20, 60, 300]
     sweep_binary_thresholds: [64, 192]
     sweep_clutter_k: [0]
     sweep_polar_histograms: [image]
