@@ -41,7 +41,7 @@ class XpressConfig(Section):
     of an (n_azimuth x N) polar grid they pass through counted per range bin (the paper's equations);
     ``image`` - the drawn outline image I_cart resampled to polar and summed over azimuth, i.e. each
     outline pixel weighted 1/r, so that near-range clusters dominate. On the held-out seed-1 sessions
-    (README, place recognition) ROC single / complex island: 0.90 / 0.89 (curve), 0.52 / 0.86 (image)."""
+    (README, place recognition) ROC single / complex island: 0.91 / 0.95 (curve), 0.51 / 0.93 (image)."""
     n_azimuth: int = Field(180, ge=8)
     """Azimuth cells of the polar grid of ``polar_histogram = curve`` (2 degrees, about the X-band beam
     width; 180 / 360 / 720 gave ROC 0.89 / 0.89 / 0.88 on the held-out seed-1 complex_island; finer
