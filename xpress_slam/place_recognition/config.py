@@ -44,8 +44,8 @@ class XpressConfig(Section):
     (README, place recognition) ROC single / complex island: 0.91 / 0.95 (curve), 0.51 / 0.93 (image)."""
     n_azimuth: int = Field(180, ge=8)
     """Azimuth cells of the polar grid of ``polar_histogram = curve`` (2 degrees, about the X-band beam
-    width; 180 / 360 / 720 gave ROC 0.89 / 0.89 / 0.88 on the held-out seed-1 complex_island (20 px clusters); finer
-    cells than the pixels of small images make V_ESS jumpy)."""
+    width; 180 / 360 / 720 gave ROC 0.89 / 0.89 / 0.88 on the held-out seed-1 complex_island with
+    20 px clusters; finer cells than the pixels of small images make V_ESS jumpy)."""
     ellipse_thickness_px: int = Field(1, ge=1)
     """Line width of the ellipse outlines drawn into I_cart (``polar_histogram = image`` and figures)."""
     cluster_count_tolerance: int = Field(10, ge=0)
