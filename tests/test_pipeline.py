@@ -52,6 +52,31 @@ def test_verification_in_a_worker_process_gives_the_same_loops_as_in_order(slam_
     np.testing.assert_allclose(res.optimized.params, ref.optimized.params, atol=1e-6)
 
 
+def test_a_broken_verification_worker_falls_back_to_this_process(slam_result, small_sequence, monkeypatch, caplog):
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    from xpress_slam.backend import loop_closure
+
+    class Broken:  # a pool whose worker died (e.g. a script without a main guard under spawn)
+        def submit(self, *args, **kwargs):
+            f = Future()
+            f.set_exception(BrokenProcessPool("the child crashed"))
+            return f
+
+        def shutdown(self, **kwargs):
+            pass
+
+    monkeypatch.setattr(loop_closure.LoopClosure, "_pool", lambda self: Broken())
+    cfg, res = slam_result
+    with caplog.at_level("WARNING"):
+        again = SlamPipeline(cfg).run(small_sequence)
+    assert "verifying in this process" in caplog.text
+    assert [(c.query_frame, c.match_frame, c.result.decision) for c in again.candidates] == \
+        [(c.query_frame, c.match_frame, c.result.decision) for c in res.candidates]
+    np.testing.assert_allclose(again.optimized.params, res.optimized.params, atol=1e-6)
+
+
 def test_result_summary_and_timings(slam_result):
     _, res = slam_result
     s = res.summary()

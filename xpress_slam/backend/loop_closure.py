@@ -15,6 +15,7 @@ import multiprocessing
 import time
 from collections import deque
 from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any
 
@@ -124,7 +125,9 @@ class _Pending:
 
     index: int
     stamp_ns: int
-    future: Future | None
+    query: KeyframeData
+    matches: list[_Match]
+    future: Future | None = None
     done: list[tuple[_Match, VerificationResult, float]] | None = None
 
 
@@ -178,6 +181,7 @@ class LoopClosure:
         self._last_kf_distance = 0.0
         self._inflight: deque[_Pending] = deque()
         self._executor: ProcessPoolExecutor | None = None
+        self._workers = self.config.verification_workers
 
     @property
     def n_keyframes(self) -> int:
@@ -247,11 +251,11 @@ class LoopClosure:
             todo.append(_Match(rank, m.frame_id, float(m.score), cand_kf,
                                relative_pose(self._poses[m.frame_id], pose),
                                float(distance_m - self._distance[m.frame_id])))
-        job = _Pending(index, int(frame.stamp_ns), None)
-        if todo and c.verification_workers > 0:
+        job = _Pending(index, int(frame.stamp_ns), kf, todo)
+        if todo and self._workers > 0:
             job.future = self._pool().submit(_verify_matches, c.verification, kf, todo, c.candidates.min_score)
         else:
-            job.done = _verify_matches(c.verification, kf, todo, c.candidates.min_score, self.verifier)
+            job.done = self._verify_here(job)
         self._inflight.append(job)
         return self._collect(block=False)
 
@@ -278,6 +282,10 @@ class LoopClosure:
                                                  mp_context=multiprocessing.get_context("spawn"))
         return self._executor
 
+    def _verify_here(self, job: _Pending) -> list[tuple[_Match, VerificationResult, float]]:
+        return _verify_matches(self.config.verification, job.query, job.matches, self.config.candidates.min_score,
+                               self.verifier)
+
     def _collect(self, block: bool) -> list[LoopConstraint]:
         """Take the verified keyframes in keyframe order: record their candidates, confirm their loops."""
         out: list[LoopConstraint] = []
@@ -286,7 +294,16 @@ class LoopClosure:
             if job.done is None:
                 if not block and not job.future.done():
                     break
-                job.done = job.future.result()
+                try:
+                    job.done = job.future.result()
+                except BrokenProcessPool as exc:
+                    if self._workers > 0:
+                        log.warning("the loop-verification worker process failed (%s): verifying in this process "
+                                    "from now on. A script must start the pipeline under `if __name__ == "
+                                    "'__main__':` for a worker to start; or set backend.verification_workers: 0",
+                                    exc)
+                        self._workers = 0
+                    job.done = self._verify_here(job)
             self._inflight.popleft()
             for m, res, dt in job.done:
                 self.timings.verification_s += dt
