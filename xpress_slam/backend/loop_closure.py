@@ -143,7 +143,9 @@ def _verify_matches(config: VerificationConfig, query: KeyframeData, matches: li
     """
     if verifier is None:
         key = config.model_dump_json()
-        verifier = _WORKER_VERIFIERS.get(key) or _WORKER_VERIFIERS.setdefault(key, LoopVerifier(config))
+        verifier = _WORKER_VERIFIERS.get(key)
+        if verifier is None:
+            verifier = _WORKER_VERIFIERS[key] = LoopVerifier(config)
     out = []
     for m in matches:
         tv = time.perf_counter()

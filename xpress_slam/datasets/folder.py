@@ -27,9 +27,9 @@ import numpy as np
 
 from ..errors import DataError
 from ..types import GpsTrack, RadarSettings
-from .base import (RADAR_OVERRIDES, STAMP_FACTORS_NS, ImageFolderSequence, check_gps_overlap, check_lat_lon,
-                   check_radar_numbers, check_sorted, first_image_size, limit_frames, orientation_from, read_header_table, read_yaml_mapping, sorted_gps,
-                   stamp_to_ns, stamps_to_ns, to_float)
+from .base import (RADAR_NUMBERS, RADAR_OVERRIDES, STAMP_FACTORS_NS, ImageFolderSequence, check_gps_overlap,
+                   check_lat_lon, check_radar_numbers, check_sorted, first_image_size, limit_frames, orientation_from,
+                   read_header_table, read_yaml_mapping, sorted_gps, stamp_to_ns, stamps_to_ns, to_float)
 from .config import DatasetConfig
 
 log = logging.getLogger(__name__)
@@ -40,7 +40,7 @@ STAMPS_FILE = "timestamps.csv"
 GPS_FILE = "gps.csv"
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff")
 
-_SETTING_KEYS = {"resolution_m", "max_range_m", "min_range_m", "rotation_rpm", "inverted", "pulse_length_m"}
+_SETTING_KEYS = {*RADAR_NUMBERS, "inverted"}
 _OPTION_KEYS = {"rotate_deg", "flip_lr", "stamp_unit", "geodetic_origin", "radar_topic", "gps_topic", "name"}
 
 

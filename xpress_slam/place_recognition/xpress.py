@@ -120,6 +120,12 @@ def draw_ellipses(ellipses: np.ndarray, size_px: int, thickness_px: int = 1) -> 
     return canvas
 
 
+MAX_CURVE_SAMPLES = 200_000
+"""Samples of one outline at most (an ellipse round the own ship needs the finest azimuth steps)."""
+CURVE_BATCH_SAMPLES = 1_000_000
+"""Outline samples processed at once (bounds the memory of frames with many large clusters)."""
+
+
 def polar_curve_histogram(ellipses: np.ndarray, size_px: int, descriptor_size: int, n_azimuth: int) -> np.ndarray:
     """V_ESS from the outline curves: the polar image I_polar of the ellipses, summed over azimuth.
 
@@ -162,12 +168,6 @@ def polar_curve_histogram(ellipses: np.ndarray, size_px: int, descriptor_size: i
                          .astype(np.intp), n_azimuth - 1)
         polar[col * n_azimuth + row] = True
     return polar.reshape(descriptor_size, per_bin * n_azimuth).sum(axis=1).astype(np.float32)
-
-
-MAX_CURVE_SAMPLES = 200_000
-"""Samples of one outline at most (an ellipse round the own ship needs the finest azimuth steps)."""
-CURVE_BATCH_SAMPLES = 1_000_000
-"""Outline samples processed at once (bounds the memory of frames with many large clusters)."""
 
 
 def range_histogram(shaped: np.ndarray, descriptor_size: int) -> np.ndarray:
