@@ -146,3 +146,25 @@ def test_unreadable_frame_keeps_its_slot_and_backend_off_is_odometry(small_seque
     assert res.n_frames == 20 and res.n_skipped == 1
     assert res.candidates == [] and res.loops == []
     np.testing.assert_allclose(res.optimized.xy, res.odometry.xy, atol=1e-6)
+
+
+class _FailsAt(_Broken):
+    """A sequence whose frame 3 raises an error that is not a read error (a bug in a reader)."""
+
+    def __getitem__(self, i):
+        if i == 3:
+            raise RuntimeError("reader bug at frame 3")
+        return self._seq[i]
+
+
+def test_an_error_mid_run_leaves_no_frame_reading_thread(small_sequence):
+    """The prefetching thread pool is shut down on the error path too (no live worker left behind,
+    even while the traceback still holds the pipeline's frames)."""
+    import threading
+
+    cfg = load_config(None, {"backend": {"enabled": False, "prefetch_frames": True}})
+    before = set(threading.enumerate())
+    with pytest.raises(RuntimeError, match="reader bug") as excinfo:
+        SlamPipeline(cfg).run(_FailsAt(small_sequence))
+    left = [t for t in threading.enumerate() if t not in before and t.is_alive()]
+    assert excinfo.value is not None and left == []

@@ -18,7 +18,7 @@ __version__ = "0.1.0"
 # ``import xpress_slam`` stays light and free of import cycles.
 _LAZY = {
     "SlamPipeline": "pipeline", "SlamResult": "pipeline", "run_slam": "pipeline",
-    "RadarOdometry": "odometry", "run_odometry": "odometry",
+    "RadarOdometry": "odometry", "OdometryPipeline": "odometry", "run_odometry": "odometry",
     "extract_points": "radar.points",
     "make_place_recognizer": "place_recognition",
     "LoopClosure": "backend.loop_closure", "LoopVerifier": "backend.verification",

@@ -22,7 +22,8 @@ import pickle
 from concurrent.futures import Executor, Future
 from typing import Any
 
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
+"""2: the state of the frame loop (``odometry.pipeline.FrameLoopState``)."""
 
 
 class ResolvedFuture:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import logging
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
@@ -18,16 +17,17 @@ import numpy as np
 
 from .backend.loop_closure import LoopCandidate, LoopClosure, LoopConstraint
 from .backend.pose_graph import OptimizationResult, PoseGraph
-from .checkpoint import JournaledGraph, dumps_state, loads_state
+from .checkpoint import JournaledGraph
 from .config import XpressSlamConfig
 from .datasets.filtered import with_clutter_filter
-from .errors import FrameReadError, XpressSlamError
+from .errors import XpressSlamError
 from .evaluation.loops import LoopEvaluation, evaluate_loops, is_wrong
-from .evaluation.trajectory import TrajectoryMetrics, default_origin, evaluate_trajectory, gps_reference
+from .evaluation.trajectory import TrajectoryMetrics, evaluate_run
 from .geometry import relative_pose
-from .odometry import RadarOdometry
+from .odometry import OdometryStep
 from .odometry.deskew import deskew_image
-from .types import Sequence, Trajectory
+from .odometry.pipeline import FrameLoopState, OdometryPipeline
+from .types import RadarFrame, Sequence, Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -177,11 +177,28 @@ class SlamResult:
         return rows
 
 
-class SlamPipeline:
-    """Radar odometry + loop closure + pose graph over one sequence, built from the whole config."""
+@dataclass
+class _SlamState(FrameLoopState):
+    """The frame loop's state plus the loop closure's and the graph's (pickled into a checkpoint)."""
+
+    closure: LoopClosure | None = None
+    graph: JournaledGraph | None = None
+    loops: list[LoopConstraint] = field(default_factory=list)
+    """The accepted loops that went into the graph."""
+    distance_m: float = 0.0
+    """Odometry distance travelled so far (the keyframe spacing)."""
+
+
+class SlamPipeline(OdometryPipeline):
+    """Radar odometry + loop closure + pose graph over one sequence, built from the whole config: the
+    odometry's frame loop (``OdometryPipeline``) with the loop closure and the graph after each frame."""
+
+    state_type = _SlamState
+    run_kind = "a SLAM run"
 
     def __init__(self, config: XpressSlamConfig | None = None):
-        self.config = config or XpressSlamConfig()
+        config = config or XpressSlamConfig()
+        super().__init__(config, prefetch=config.backend.prefetch_frames)
         self.n_loops_so_far = 0
         """Loops in the graph so far during ``run`` (for a progress display)."""
 
@@ -195,213 +212,147 @@ class SlamPipeline:
         same sequence and config) continues at the next frame and ends as the uninterrupted run would.
         A KeyboardInterrupt inside a frame ends the run too, without a checkpoint.
         """
-        cfg = self.config
-        sequence = with_clutter_filter(sequence, cfg.clutter_filter)  # before any stage uses a frame
-        bcfg = cfg.backend
-        n = len(sequence)
-        if n == 0:
+        sequence = with_clutter_filter(sequence, self.config.clutter_filter)  # before any stage uses a frame
+        if len(sequence) == 0:
             raise XpressSlamError(f"sequence {sequence.name!r} has no frames")
-        stamps = np.asarray(sequence.stamps_ns, np.int64)
-        odometry = RadarOdometry(cfg.odometry, cfg.points)
-        closure = LoopClosure(bcfg, cfg.place_recognition) if bcfg.enabled else None
-        graph = JournaledGraph(PoseGraph(bcfg.pose_graph))
-        poses = np.zeros((n, 3, 3))
-        loops: list[LoopConstraint] = []
-        t_read = t_odo = t_graph = 0.0
-        n_skipped = n_degenerate = 0
-        distance = 0.0
-        t_start = time.perf_counter()
-        # -- interrupt and resume (state at a frame boundary) --
-        start, elapsed_before, interrupted, checkpoint = 0, 0.0, False, None
-        if resume is not None:
-            state = _restore(resume, sequence, stamps, cfg)
-            start, elapsed_before = state.next_index, state.elapsed_s
-            odometry, closure, graph, loops = state.odometry, state.closure, state.graph, state.loops
-            poses[:start] = state.poses
-            t_read, t_odo, t_graph = state.t_read, state.t_odo, state.t_graph
-            n_skipped, n_degenerate, distance = state.n_skipped, state.n_degenerate, state.distance
-            log.info("%s: resuming at frame %d of %d", sequence.name, start, n)
-        n_done = start
+        state, checkpoint = self.run_frames(sequence, progress, stop, resume)
+        self._add_loops(state, state.closure.finish() if state.closure is not None else [])  # still in the worker
+        optimization = self._optimize(state)
+        result = self._result(sequence, state, optimization, checkpoint)
+        result.resumed_from_frame = self._resumed_from if resume is not None else None
+        self._evaluate(sequence, result)
+        log.info("%s: %d frames at %.1f frames/s, %d keyframes, %d/%d loops accepted", sequence.name,
+                 result.n_frames, result.frames_per_second, result.n_keyframes, len(result.accepted),
+                 len(result.candidates))
+        return result
 
-        def read(k: int):
-            try:
-                return sequence[k]
-            except FrameReadError as exc:
-                log.warning("%s; skipped", exc)
-                return None
+    # ------------------------------------------------------------------ the frame loop's SLAM steps
+    def _new_state(self, stamps: np.ndarray, **extra: Any) -> _SlamState:
+        cfg = self.config
+        closure = LoopClosure(cfg.backend, cfg.place_recognition) if cfg.backend.enabled else None
+        state = super()._new_state(stamps, closure=closure, graph=JournaledGraph(PoseGraph(cfg.backend.pose_graph)))
+        state.timings_s["graph"] = 0.0
+        return state
 
-        def add_loops(new_loops: list[LoopConstraint]) -> None:
-            for loop in new_loops:
-                graph.add_loop(loop.i, loop.j, loop.relative)
-                loops.append(loop)
-            if new_loops:
-                graph.update()  # iSAM2: fold the loop in now (no-op for batch LM)
-            self.n_loops_so_far = len(loops)
+    def _restore(self, data: bytes, sequence: Sequence, stamps: np.ndarray) -> _SlamState:
+        state = super()._restore(data, sequence, stamps)
+        self._resumed_from = state.next_index
+        self.n_loops_so_far = len(state.loops)
+        return state
 
-        # reading and decoding the next frame (cv2 releases the GIL) overlaps with this frame's work
-        pool = ThreadPoolExecutor(max_workers=1) if bcfg.prefetch_frames else None
-        pending = pool.submit(read, start) if pool is not None else None
-        try:
-            for i in range(start, n):
-                t0 = time.perf_counter()
-                if pool is not None:
-                    frame = pending.result()
-                    if i + 1 < n:
-                        pending = pool.submit(read, i + 1)
-                else:
-                    frame = read(i)
-                t1 = time.perf_counter()
-                if frame is None:
-                    poses[i] = odometry.register_missing(int(stamps[i]))
-                    points = np.zeros((0, 2))
-                    n_skipped += 1
-                else:
-                    step = odometry.register_frame(frame)
-                    poses[i], points = step.pose, step.points
-                    n_degenerate += int(step.degenerate)
-                t2 = time.perf_counter()
-                if i:
-                    distance += float(np.hypot(*(poses[i][:2, 2] - poses[i - 1][:2, 2])))
-                if closure is not None and frame is not None and step.motion_per_turn is not None and \
-                        closure.is_keyframe(i, distance):  # the place recognition sees the deskewed turn too
-                    frame = replace(frame, image=deskew_image(frame.image, frame.settings, step.motion_per_turn))
-                new_loops = closure.process(i, frame, poses[i], points, distance) if closure is not None else []
-                t3 = time.perf_counter()
-                graph.add_pose(poses[i])
-                if i:
-                    graph.add_odometry(i - 1, i, relative_pose(poses[i - 1], poses[i]))
-                add_loops(new_loops)
-                t4 = time.perf_counter()
-                t_read += t1 - t0
-                t_odo += t2 - t1
-                t_graph += t4 - t3
-                if progress is not None:
-                    progress(1)
-                n_done = i + 1
-                if stop is not None and n_done < n and stop(i):
-                    interrupted = True
-                    checkpoint = dumps_state(_PipelineState(
-                        cfg, n_done, stamps, poses[:n_done].copy(), odometry, closure, graph, loops, distance,
-                        n_skipped, n_degenerate, t_read, t_odo, t_graph,
-                        elapsed_before + time.perf_counter() - t_start))
-                    break
-        except KeyboardInterrupt:  # inside a frame: its state is half-updated, so no checkpoint
-            interrupted = True
-            if closure is not None:
-                closure.close()
-        except BaseException:
-            if closure is not None:
-                closure.close()
-            raise
-        if pool is not None:
-            pool.shutdown(wait=True)
-        if closure is not None:
-            add_loops(closure.finish())  # the verifications still running in the worker
-        t5 = time.perf_counter()
-        optimization = graph.optimize()
-        t6 = time.perf_counter()
-        if interrupted:  # the frames done so far
-            stamps, poses = stamps[:n_done], poses[:n_done]
-            optimization.poses = optimization.poses[:n_done]
-        odom_traj = Trajectory.from_matrices(stamps, poses, frame="odom")
-        opt_traj = Trajectory.from_matrices(stamps, optimization.poses, frame="odom")
-        lc_t = closure.timings if closure is not None else None
-        timings = {"read": t_read, "odometry": t_odo,
-                   "descriptor": lc_t.descriptor_s if lc_t else 0.0,
-                   "retrieval": lc_t.retrieval_s if lc_t else 0.0,
-                   "verification": (lc_t.verification_s + lc_t.local_map_s) if lc_t else 0.0,
-                   "graph": t_graph, "optimization": t6 - t5, "total": elapsed_before + t6 - t_start}
+    def _after_frame(self, i: int, frame: RadarFrame | None, step: OdometryStep | None, state: _SlamState) -> None:
+        """Frame ``i`` after its odometry: the loop closure, then its pose, odometry edge and new loops
+        into the graph."""
+        poses = state.poses
+        if i:
+            state.distance_m += float(np.hypot(*(poses[i][:2, 2] - poses[i - 1][:2, 2])))
+        new_loops = self._close_loops(i, frame, step, state)
+        t0 = time.perf_counter()
+        state.graph.add_pose(poses[i])
+        if i:
+            state.graph.add_odometry(i - 1, i, relative_pose(poses[i - 1], poses[i]))
+        self._add_loops(state, new_loops)
+        state.timings_s["graph"] += time.perf_counter() - t0
 
-        result = SlamResult(sequence.name, odom_traj, opt_traj, closure.candidates if closure else [], loops,
-                            graph.graph, optimization, timings, closure.n_keyframes if closure else 0, n_skipped,
-                            n_degenerate, keyframes=sorted(closure.keyframes) if closure else [],
-                            interrupted=interrupted, checkpoint=checkpoint,
-                            resumed_from_frame=start if resume is not None else None)
-        if interrupted:
-            result.notes.append(f"interrupted after frame {n_done - 1} of {n}")
+    def _close_loops(self, i: int, frame: RadarFrame | None, step: OdometryStep | None,
+                     state: _SlamState) -> list[LoopConstraint]:
+        """The loop constraints confirmed by now (``LoopClosure.process``); a keyframe's place recognition
+        sees its turn deskewed as the odometry deskewed its points."""
+        closure = state.closure
+        if closure is None:
+            return []
+        if step is not None and step.motion_per_turn is not None and closure.is_keyframe(i, state.distance_m):
+            frame = replace(frame, image=deskew_image(frame.image, frame.settings, step.motion_per_turn))
+        points = step.points if step is not None else np.zeros((0, 2))
+        return closure.process(i, frame, state.poses[i], points, state.distance_m)
+
+    def _add_loops(self, state: _SlamState, new_loops: list[LoopConstraint]) -> None:
+        for loop in new_loops:
+            state.graph.add_loop(loop.i, loop.j, loop.relative)
+            state.loops.append(loop)
+        if new_loops:
+            state.graph.update()  # iSAM2: fold the loop in now (no-op for batch LM)
+        self.n_loops_so_far = len(state.loops)
+
+    def _abort(self, state: _SlamState) -> None:
+        if state.closure is not None:
+            state.closure.close()
+
+    # ------------------------------------------------------------------ after the loop
+    def _optimize(self, state: _SlamState) -> OptimizationResult:
+        t0 = time.perf_counter()
+        optimization = state.graph.optimize()
+        state.timings_s["optimization"] = time.perf_counter() - t0
+        state.timings_s["total"] = self.elapsed_s()
+        optimization.poses = optimization.poses[:state.next_index]  # (interrupted: the frames done so far)
+        return optimization
+
+    def _result(self, sequence: Sequence, state: _SlamState, optimization: OptimizationResult,
+                checkpoint: bytes | None) -> SlamResult:
+        """The result of the frames done, before its evaluation."""
+        n, closure = state.next_index, state.closure
+        stamps = state.stamps_ns[:n]
+        result = SlamResult(
+            sequence.name, Trajectory.from_matrices(stamps, state.poses[:n], frame="odom"),
+            Trajectory.from_matrices(stamps, optimization.poses, frame="odom"),
+            closure.candidates if closure else [], state.loops, state.graph.graph, optimization,
+            _stage_timings(state), closure.n_keyframes if closure else 0, int(state.skipped[:n].sum()),
+            int(state.degenerate[:n].sum()), keyframes=sorted(closure.keyframes) if closure else [],
+            interrupted=state.interrupted, checkpoint=checkpoint)
+        if state.interrupted:
+            result.notes.append(f"interrupted after frame {n - 1} of {state.n_frames}")
         if closure is not None:
             result.keyframe_points = {k: kf.points for k, kf in closure.keyframes.items()}
             result.map_resolution_m = float(np.median([kf.resolution_m for kf in closure.keyframes.values()])
                                             if closure.keyframes else 0.0)
-        t7 = time.perf_counter()
-        self._evaluate(sequence, result)
-        timings["evaluation"] = time.perf_counter() - t7
-        log.info("%s: %d frames at %.1f frames/s, %d keyframes, %d/%d loops accepted", sequence.name,
-                 result.n_frames, result.frames_per_second, result.n_keyframes, len(result.accepted), len(result.candidates))
         return result
 
     def _evaluate(self, sequence: Sequence, result: SlamResult) -> None:
         """Metrics of both trajectories against GPS; the loops judged by their pose against ground truth."""
-        cfg = self.config
+        t0 = time.perf_counter()
         gt = getattr(sequence, "ground_truth", None)
         if gt is not None and len(gt) >= 2:
-            truth = gt.interpolate(result.odometry.stamps_ns)
-            result.ground_truth = truth
-            cands = result.candidates
-            rel = np.array([c.result.relative if c.result.relative is not None else np.full((3, 3), np.nan)
-                            for c in cands]).reshape(-1, 3, 3)
-            ev, err_m, err_deg = evaluate_loops(
-                np.array([c.query_frame for c in cands], np.int64), np.array([c.match_frame for c in cands], np.int64),
-                rel, np.array([c.accepted for c in cands], bool), truth.se2(), np.array(result.keyframes, np.int64),
-                cfg.backend.candidates.recent_window_frames, cfg.evaluation.loops)
-            result.loop_evaluation = ev
-            wrong = is_wrong(np.nan_to_num(err_m, nan=np.inf), np.nan_to_num(err_deg, nan=np.inf), cfg.evaluation.loops)
-            for k, c in enumerate(cands):
-                c.true_distance_m = float(np.hypot(truth.x[c.query_frame] - truth.x[c.match_frame],
-                                                   truth.y[c.query_frame] - truth.y[c.match_frame]))
-                c.true_error_m, c.true_error_deg = float(err_m[k]), float(err_deg[k])
-                c.wrong = bool(c.accepted and wrong[k])
-        gps = getattr(sequence, "gps", None)
-        if gps is None or len(gps) < 2:
-            result.notes.append("no GPS: trajectories not evaluated")
-            return
-        origin = getattr(sequence, "geodetic_origin", None)
-        try:
-            result.geodetic_origin = default_origin(gps, origin)
-            result.gps = gps_reference(gps, origin, result.odometry.stamps_ns, cfg.evaluation)
-            result.metrics_odometry = evaluate_trajectory(result.odometry, gps, origin, cfg.evaluation)
-            result.metrics_optimized = evaluate_trajectory(result.optimized, gps, origin, cfg.evaluation)
-        except XpressSlamError as exc:
-            log.warning("%s: evaluation against GPS failed: %s", sequence.name, exc)
-            result.notes.append(f"evaluation failed: {exc}")
+            result.ground_truth = gt.interpolate(result.odometry.stamps_ns)
+            result.loop_evaluation = judge_candidates(result.candidates, result.ground_truth, result.keyframes,
+                                                      self.config)
+        ev = evaluate_run({"odometry": result.odometry, "optimized": result.optimized}, getattr(sequence, "gps", None),
+                          getattr(sequence, "geodetic_origin", None), None, self.config.evaluation)
+        result.geodetic_origin, result.gps = ev.geodetic_origin, ev.gps_reference
+        result.metrics_odometry, result.metrics_optimized = ev.gps.get("odometry"), ev.gps.get("optimized")
+        result.notes += ev.notes
+        if ev.gps_error is not None:
+            log.warning("%s: %s", sequence.name, ev.gps_error)
+        result.timings_s["evaluation"] = time.perf_counter() - t0
 
 
-@dataclass
-class _PipelineState:
-    """What ``SlamPipeline.run`` needs to continue after a frame (pickled into a checkpoint)."""
-
-    config: XpressSlamConfig
-    next_index: int
-    stamps_ns: np.ndarray
-    poses: np.ndarray
-    odometry: RadarOdometry
-    closure: LoopClosure | None
-    graph: JournaledGraph
-    loops: list[LoopConstraint]
-    distance: float
-    n_skipped: int
-    n_degenerate: int
-    t_read: float
-    t_odo: float
-    t_graph: float
-    elapsed_s: float
+def _stage_timings(state: _SlamState) -> dict[str, float]:
+    """Total seconds per stage: the loop's, the loop closure's and the optimisation's."""
+    t = state.timings_s
+    lc_t = state.closure.timings if state.closure is not None else None
+    return {"read": t["read"], "odometry": t["odometry"],
+            "descriptor": lc_t.descriptor_s if lc_t else 0.0,
+            "retrieval": lc_t.retrieval_s if lc_t else 0.0,
+            "verification": (lc_t.verification_s + lc_t.local_map_s) if lc_t else 0.0,
+            "graph": t["graph"], "optimization": t["optimization"], "total": t["total"]}
 
 
-def _restore(data: bytes, sequence: Sequence, stamps: np.ndarray, config: XpressSlamConfig) -> _PipelineState:
-    """The state of a checkpoint, checked to be of this sequence and config (XpressSlamError if not)."""
-    try:
-        state = loads_state(data)
-    except ValueError as exc:
-        raise XpressSlamError(f"cannot resume: {exc}") from None
-    if not isinstance(state, _PipelineState):
-        raise XpressSlamError("cannot resume: the checkpoint is not of a SLAM run")
-    if len(state.stamps_ns) != len(stamps) or not np.array_equal(state.stamps_ns, stamps):
-        raise XpressSlamError(f"cannot resume: the checkpoint is of other frames than those of {sequence.name!r} "
-                              f"({len(state.stamps_ns)} frames then, {len(stamps)} now)")
-    if state.config != config:
-        raise XpressSlamError("cannot resume: the checkpoint was made with another config (resume with the run "
-                              "folder's config.yaml)")
-    return state
+def judge_candidates(candidates: list[LoopCandidate], truth: Trajectory, keyframes: list[int],
+                     config: XpressSlamConfig) -> LoopEvaluation:
+    """The loop evaluation against the true poses at the frame stamps; each candidate gets its true
+    distance and pose error, and ``wrong`` when it was accepted with a wrong pose."""
+    rel = np.array([c.result.relative if c.result.relative is not None else np.full((3, 3), np.nan)
+                    for c in candidates]).reshape(-1, 3, 3)
+    ev, err_m, err_deg = evaluate_loops(
+        np.array([c.query_frame for c in candidates], np.int64), np.array([c.match_frame for c in candidates], np.int64),
+        rel, np.array([c.accepted for c in candidates], bool), truth.se2(), np.array(keyframes, np.int64),
+        config.backend.candidates.recent_window_frames, config.evaluation.loops)
+    wrong = is_wrong(np.nan_to_num(err_m, nan=np.inf), np.nan_to_num(err_deg, nan=np.inf), config.evaluation.loops)
+    for k, c in enumerate(candidates):
+        c.true_distance_m = float(np.hypot(truth.x[c.query_frame] - truth.x[c.match_frame],
+                                           truth.y[c.query_frame] - truth.y[c.match_frame]))
+        c.true_error_m, c.true_error_deg = float(err_m[k]), float(err_deg[k])
+        c.wrong = bool(c.accepted and wrong[k])
+    return ev
 
 
 def run_slam(sequence: Sequence, config: XpressSlamConfig | None = None,

@@ -81,7 +81,7 @@ def multisession_table(ms, run_dir: Path | None = None) -> Table:
 
 def localization_errors(loc, sequence, alignment: np.ndarray | None, origin, cfg: XpressSlamConfig):
     """(ENU trajectory, GPS reference, per-frame error m with NaN where GPS is missing) or Nones."""
-    from ..evaluation.trajectory import gps_reference
+    from ..evaluation.trajectory import gps_reference, position_errors
 
     gps = getattr(sequence, "gps", None)
     if alignment is None or gps is None or len(gps) < 2 or not len(loc.trajectory):
@@ -89,10 +89,7 @@ def localization_errors(loc, sequence, alignment: np.ndarray | None, origin, cfg
     enu = loc.trajectory.transformed(alignment)
     enu.frame = "enu"
     ref = gps_reference(gps, origin, enu.stamps_ns, cfg.evaluation)
-    err = np.full(len(enu), np.nan)
-    sel = np.isin(enu.stamps_ns, ref.stamps_ns)
-    err[sel] = np.hypot(*(enu.xy[sel] - ref.xy).T)
-    return enu, ref, err
+    return enu, ref, position_errors(enu, ref)
 
 
 @app.command("localize")

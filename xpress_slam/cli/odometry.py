@@ -13,12 +13,11 @@ from ..datasets.filtered import with_clutter_filter
 from ..datasets.registry import open_sequence
 from ..io.report import fmt
 from ..errors import DataError
-from ..evaluation.trajectory import (EvaluationError, default_origin, evaluate_against_ground_truth,
-                                     evaluate_trajectory)
+from ..evaluation.trajectory import EvaluationError, default_origin, evaluate_run, evaluate_trajectory
 from ..io.results import write_json, write_odometry_run
 from ..io.run_folder import RunFolder
 from ..io.trajectory_files import read_tum
-from ..odometry import check_usable_frames, run_odometry
+from ..odometry import OdometryPipeline, OdometryResult, check_usable_frames
 from .app import (RunInterrupted, app, console, frame_overrides, frames_option, graceful_interrupt, jump_option,
                   open_window, out_dir_option, progress_bar)
 
@@ -60,33 +59,35 @@ def odometry_cmd(
     seq = with_clutter_filter(open_window(dataset_dir, cfg.dataset, format, jump), cfg.clutter_filter)
     folder = RunFolder.create(out, seq.name, "odometry")
     try:
-        with progress_bar(f"odometry {seq.name}", len(seq)) as advance, graceful_interrupt() as stop:
-            result = run_odometry(seq, cfg, progress=advance, stop=stop)
-        check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
-                            cfg.odometry.max_unusable_share, complete=not result.interrupted)
+        result = _run_odometry(seq, cfg)
+        ev = evaluate_run({"odometry": result.trajectory}, seq.gps, seq.geodetic_origin, seq.ground_truth,
+                          cfg.evaluation)
+        for note in ev.notes:
+            console.print(f"[yellow]{note}[/]")
+        metrics, gt_metrics = ev.gps.get("odometry"), ev.truth.get("odometry")
+        run_dir = write_odometry_run(out, seq, result, cfg, metrics, gt_metrics, ev.geodetic_origin, folder)
     except BaseException:
         folder.abandon()
         raise
-    metrics = gt_metrics = None
-    origin = None
-    if seq.gps is not None and len(seq.gps) >= 2:
-        origin = default_origin(seq.gps, seq.geodetic_origin)
-        try:
-            metrics = evaluate_trajectory(result.trajectory, seq.gps, origin, cfg.evaluation)
-        except EvaluationError as exc:
-            console.print(f"[yellow]no GPS evaluation: {exc}[/]")
-    if seq.ground_truth is not None and len(seq.ground_truth) >= 2:
-        try:
-            gt_metrics = evaluate_against_ground_truth(result.trajectory, seq.ground_truth, cfg.evaluation)
-        except EvaluationError as exc:
-            console.print(f"[yellow]no ground-truth evaluation: {exc}[/]")
-    try:
-        run_dir = write_odometry_run(out, seq, result, cfg, metrics, gt_metrics, origin, folder)
-    except BaseException:
-        folder.abandon()
-        raise
+    console.print(_odometry_table(seq.name, result, metrics, gt_metrics))
+    console.print(f"results in [bold]{run_dir}[/]")
+    if result.interrupted:
+        raise RunInterrupted(f"{result.n_frames} of {len(seq)} frames done, results in {run_dir}")
 
-    table = Table(title=f"odometry: {seq.name}", show_header=True, header_style="bold")
+
+def _run_odometry(seq, cfg) -> OdometryResult:
+    """The odometry with a progress bar, stopped after the current frame by Ctrl-C; an error when too
+    many frames were unusable."""
+    with progress_bar(f"odometry {seq.name}", len(seq)) as advance, graceful_interrupt() as stop:
+        result = OdometryPipeline(cfg).run(seq, progress=advance, stop=stop)
+    check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
+                        cfg.odometry.max_unusable_share, complete=not result.interrupted)
+    return result
+
+
+def _odometry_table(name: str, result: OdometryResult, metrics, gt_metrics) -> Table:
+    """Counts, median timings and the metrics against GPS and truth; one value per cell."""
+    table = Table(title=f"odometry: {name}", show_header=True, header_style="bold")
     table.add_column("quantity")
     table.add_column("value", justify="right")
     s = result.summary()
@@ -100,10 +101,7 @@ def odometry_cmd(
         _metrics_rows(table, "GPS", metrics)
     if gt_metrics is not None:
         _metrics_rows(table, "truth", gt_metrics)
-    console.print(table)
-    console.print(f"results in [bold]{run_dir}[/]")
-    if result.interrupted:
-        raise RunInterrupted(f"{result.n_frames} of {len(seq)} frames done, results in {run_dir}")
+    return table
 
 
 @app.command("evaluate")

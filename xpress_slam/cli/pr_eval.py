@@ -14,8 +14,7 @@ from ..config import XpressSlamConfig, load_config, save_config
 from ..datasets.filtered import with_clutter_filter
 from ..errors import ConfigError, DataError, XpressSlamError
 from ..executor import Task
-from ..evaluation.place_recognition import gps_positions
-from ..evaluation.trajectory import default_origin
+from ..evaluation.trajectory import default_origin, gps_at_stamps
 from ..io.pr_results import SWEEP_COLUMNS, markdown_table, write_curves, write_queries, write_table
 from ..io.report import fmt, write_pr_report
 from ..io.results import write_json
@@ -36,7 +35,7 @@ def _positions(seq, origin, max_gap_s: float) -> np.ndarray:
     if seq.gps is None or len(seq.gps) < 2:
         raise DataError("the sequence has no GPS track: place recognition is scored against GPS",
                         getattr(seq, "root", seq.name))
-    xy = gps_positions(seq.gps, origin, seq.stamps_ns, max_gap_s)
+    xy, _ = gps_at_stamps(seq.gps, origin, seq.stamps_ns, max_gap_s)
     if not np.isfinite(xy).all(axis=1).any():
         raise DataError("no radar frame has a GPS position", getattr(seq, "root", seq.name))
     return xy

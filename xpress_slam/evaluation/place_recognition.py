@@ -26,23 +26,6 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..geodesy import LocalFrame
-from ..types import GpsTrack
-from .trajectory import default_origin, interpolate_positions
-
-
-def gps_positions(gps: GpsTrack | None, origin: tuple[float, float] | None, stamps_ns: np.ndarray,
-                  max_gap_s: float = 5.0) -> np.ndarray:
-    """(N, 2) ENU metres of the GPS at each stamp about ``origin`` (lat, lon); NaN where there is no fix."""
-    stamps_ns = np.asarray(stamps_ns, np.int64)
-    if gps is None or len(gps) == 0:
-        return np.full((len(stamps_ns), 2), np.nan)
-    frame = LocalFrame(*default_origin(gps, origin))
-    en = frame.to_local(gps.lat_deg, gps.lon_deg)
-    order = np.argsort(gps.stamps_ns, kind="stable")
-    pos, _ = interpolate_positions(gps.stamps_ns[order], en[order], stamps_ns, int(round(max_gap_s * 1e9)))
-    return pos
-
 
 def revisit_ground_truth(query_xy: np.ndarray, db_xy: np.ndarray, max_db_index: np.ndarray | None,
                          radius_m: float) -> np.ndarray:

@@ -103,6 +103,20 @@ def course_over_ground(xy: np.ndarray, window_m: float) -> np.ndarray:
     return np.arctan2(dy, dx)
 
 
+def gps_at_stamps(gps: GpsTrack | None, origin: tuple[float, float] | None, stamps_ns: np.ndarray,
+                  max_gap_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """GPS at the radar stamps: (N, 2) local ENU metres about ``origin`` (lat, lon; None = the first fix),
+    linearly interpolated between fixes at most ``max_gap_s`` apart, and the (N,) mask of the stamps that
+    got a position (NaN rows where not)."""
+    stamps_ns = np.asarray(stamps_ns, np.int64)
+    if gps is None or len(gps) == 0:
+        return np.full((len(stamps_ns), 2), np.nan), np.zeros(len(stamps_ns), bool)
+    frame = LocalFrame(*default_origin(gps, origin))
+    en = frame.to_local(gps.lat_deg, gps.lon_deg)
+    order = np.argsort(gps.stamps_ns, kind="stable")
+    return interpolate_positions(gps.stamps_ns[order], en[order], stamps_ns, int(round(max_gap_s * 1e9)))
+
+
 def gps_reference(gps: GpsTrack, origin: tuple[float, float] | None, stamps_ns: np.ndarray,
                   cfg: EvaluationConfig | None = None) -> Trajectory:
     """GPS in local ENU metres at the radar stamps that have a fix within the gap limit.
@@ -113,15 +127,20 @@ def gps_reference(gps: GpsTrack, origin: tuple[float, float] | None, stamps_ns: 
     cfg = cfg or EvaluationConfig()
     if gps is None or len(gps) < 2:
         raise EvaluationError("need at least two GPS fixes to build a reference")
-    frame = LocalFrame(*default_origin(gps, origin))
-    en = frame.to_local(gps.lat_deg, gps.lon_deg)
-    order = np.argsort(gps.stamps_ns, kind="stable")
-    pos, valid = interpolate_positions(gps.stamps_ns[order], en[order], stamps_ns,
-                                       int(round(cfg.max_gps_gap_s * 1e9)))
+    pos, valid = gps_at_stamps(gps, origin, stamps_ns, cfg.max_gps_gap_s)
     stamps = np.asarray(stamps_ns, np.int64)[valid]
     xy = pos[valid]
     yaw = course_over_ground(xy, cfg.course_window_m)
     return Trajectory(stamps, xy[:, 0], xy[:, 1], yaw, frame="enu")
+
+
+def position_errors(est: Trajectory, ref: Trajectory) -> np.ndarray:
+    """Per pose of ``est``: its distance to the reference position at the same stamp (NaN where the
+    reference has none); no alignment (both in one frame)."""
+    err = np.full(len(est), np.nan)
+    _, ie, ir = np.intersect1d(est.stamps_ns, ref.stamps_ns, return_indices=True)
+    err[ie] = np.hypot(*(est.xy[ie] - ref.xy[ir]).T)
+    return err
 
 
 # ---------------------------------------------------------------------------------------------- alignment
@@ -339,7 +358,11 @@ def evaluate_trajectory(est: Trajectory, gps: GpsTrack, origin: tuple[float, flo
                         cfg: EvaluationConfig | None = None) -> TrajectoryMetrics:
     """Metrics of an estimated trajectory against GPS (``origin``: (lat, lon), None = first fix)."""
     cfg = cfg or EvaluationConfig()
-    ref = gps_reference(gps, origin, est.stamps_ns, cfg)
+    return _against_gps(est, gps_reference(gps, origin, est.stamps_ns, cfg), cfg)
+
+
+def _against_gps(est: Trajectory, ref: Trajectory, cfg: EvaluationConfig) -> TrajectoryMetrics:
+    """Metrics of ``est`` against the GPS reference at its stamps (``gps_reference``)."""
     if len(ref) < 2:
         raise EvaluationError(f"only {len(ref)} of {len(est)} frames have a GPS fix within "
                               f"{cfg.max_gps_gap_s} s; nothing to evaluate")
@@ -356,3 +379,47 @@ def evaluate_against_ground_truth(est: Trajectory, truth: Trajectory,
     ref = truth.interpolate(t[inside])
     ref.frame = truth.frame
     return evaluate_against_reference(est, ref, cfg, n_frames=len(est), reference_has_heading=True)
+
+
+@dataclass
+class RunEvaluation:
+    """The trajectories of one run (by name, all at the same stamps) against GPS and ground truth."""
+
+    geodetic_origin: tuple[float, float] | None = None
+    """(lat, lon) of the local ENU frame of the GPS reference and metrics (None without GPS)."""
+    gps_reference: Trajectory | None = None
+    """GPS at the radar stamps (local ENU; ``gps_reference``), when the run has GPS."""
+    gps: dict[str, TrajectoryMetrics] = field(default_factory=dict)
+    """Per trajectory: its metrics against GPS (all of them, or none when the evaluation failed)."""
+    truth: dict[str, TrajectoryMetrics] = field(default_factory=dict)
+    """Per trajectory: its metrics against the true poses (when asked for and possible)."""
+    gps_error: str | None = None
+    """Why the GPS evaluation failed (None: it did not, or there was no GPS)."""
+    truth_error: str | None = None
+    notes: list[str] = field(default_factory=list)
+    """One line per evaluation not done, and why."""
+
+
+def evaluate_run(trajectories: dict[str, Trajectory], gps: GpsTrack | None, origin: tuple[float, float] | None,
+                 truth: Trajectory | None = None, cfg: EvaluationConfig | None = None) -> RunEvaluation:
+    """Every trajectory of a run against the GPS (at least two fixes; one reference at the radar stamps
+    for all) and, when ``truth`` is given, against the true poses. A failed evaluation is a note."""
+    cfg = cfg or EvaluationConfig()
+    out = RunEvaluation()
+    if gps is None or len(gps) < 2:
+        out.notes.append("no GPS: trajectories not evaluated")
+    else:
+        try:
+            out.geodetic_origin = default_origin(gps, origin)
+            out.gps_reference = gps_reference(gps, origin, next(iter(trajectories.values())).stamps_ns, cfg)
+            out.gps = {name: _against_gps(est, out.gps_reference, cfg) for name, est in trajectories.items()}
+        except XpressSlamError as exc:
+            out.gps_error = f"evaluation against GPS failed: {exc}"
+            out.notes.append(out.gps_error)
+    if truth is not None and len(truth) >= 2:
+        try:
+            out.truth = {name: evaluate_against_ground_truth(est, truth, cfg) for name, est in trajectories.items()}
+        except XpressSlamError as exc:
+            out.truth_error = f"evaluation against ground truth failed: {exc}"
+            out.notes.append(out.truth_error)
+    return out

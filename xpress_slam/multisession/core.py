@@ -29,7 +29,7 @@ from ..backend.verification import KeyframeData, LoopVerifier, VerificationResul
 from ..config import XpressSlamConfig
 from ..errors import FrameReadError, XpressSlamError
 from ..evaluation.loops import is_wrong, loop_pose_errors
-from ..evaluation.trajectory import gps_reference, umeyama_se2
+from ..evaluation.trajectory import gps_reference, position_errors, umeyama_se2
 from ..geometry import relative_pose, se2_inverse, se2_params
 from ..pipeline import SlamResult
 from ..place_recognition import XpressDescriptor, make_place_recognizer
@@ -432,6 +432,5 @@ class MultiSessionMapper:
         for k, (t, ref) in enumerate(zip(out.trajectories, refs)):
             if ref is None or not out.anchored[k]:
                 continue
-            sel = np.isin(t.stamps_ns, ref.stamps_ns)
-            err = np.hypot(*(t.transformed(out.alignment_se2).xy[sel] - ref.xy).T)
-            out.ate_rmse_m[k] = float(np.sqrt(np.mean(err ** 2)))
+            err = position_errors(t.transformed(out.alignment_se2), ref)
+            out.ate_rmse_m[k] = float(np.sqrt(np.nanmean(err ** 2)))

@@ -1,7 +1,8 @@
 """Scan-to-map radar odometry (KISS-ICP on radar points, seeded by a polar yaw prior)."""
 
 from .config import OdometryConfig
-from .radar_odometry import OdometryResult, OdometryStep, RadarOdometry, check_usable_frames, run_odometry
+from .pipeline import OdometryPipeline, OdometryResult, check_usable_frames, run_odometry
+from .radar_odometry import OdometryStep, RadarOdometry
 
-__all__ = ["OdometryConfig", "OdometryResult", "OdometryStep", "RadarOdometry", "check_usable_frames",
-           "run_odometry"]
+__all__ = ["OdometryConfig", "OdometryPipeline", "OdometryResult", "OdometryStep", "RadarOdometry",
+           "check_usable_frames", "run_odometry"]

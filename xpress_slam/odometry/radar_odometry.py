@@ -1,8 +1,8 @@
 """Scan-to-map radar odometry: radar points -> KISS-ICP (z = 0) seeded by a polar yaw prior -> SE(2).
 
 One stateful class, ``RadarOdometry``, in the manner of ``kiss_icp.KissICP``: ``register_frame``
-takes a radar frame and returns its world pose (the first frame defines the world, 'odom'), and
-``run_odometry`` runs it over a sequence.
+takes a radar frame and returns its world pose (the first frame defines the world, 'odom');
+``odometry.pipeline.OdometryPipeline`` runs it over a sequence.
 
 Why the derived defaults (MOANA Island: 3.25 m/px, 3.3 km, 24 rpm, a ship at ~12 kn moves ~15 m per
 turn):
@@ -27,7 +27,6 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import Callable
 
 import cv2
 import numpy as np
@@ -36,13 +35,12 @@ from kiss_icp.pybind import kiss_icp_pybind
 from kiss_icp.registration import Registration
 from kiss_icp.voxelization import voxel_down_sample
 
-from ..errors import FrameReadError, XpressSlamError
 from ..geometry import se2, se2_inverse, se2_params, se2_to_se3, se3_to_se2
 from ..radar.config import PointsConfig
 from ..radar.points import points_from_polar, polar_image
 from ..radar.polar import cartesian_to_polar
 from ..radar.rotation import azimuth_spectrum, rotation_from_spectra
-from ..types import RadarFrame, RadarSettings, Sequence, Trajectory
+from ..types import RadarFrame, RadarSettings
 from .config import OdometryConfig
 from .deskew import deskew_image, deskew_points, motion_per_turn
 
@@ -396,116 +394,3 @@ class RadarOdometry:
         if self._map is None:
             return np.zeros((0, 2))
         return self._map.point_cloud()[:, :2]
-
-
-@dataclass
-class OdometryResult:
-    """An odometry run over a sequence: one pose per frame stamp, counts and timings."""
-
-    trajectory: Trajectory
-    n_degenerate: int
-    n_skipped: int
-    timings_ms: dict[str, np.ndarray]
-    """Per registered frame: 'points', 'rotation', 'icp', 'total' (ms)."""
-    degenerate: np.ndarray
-    """(N,) bool per frame stamp: constant-velocity prediction because of too few points."""
-    skipped: np.ndarray
-    """(N,) bool per frame stamp: the frame could not be read."""
-    n_points: np.ndarray
-    """(N,) points extracted per frame (0 for skipped frames)."""
-    yaw_prior_rad: np.ndarray
-    """(N,) yaw prior per frame (NaN when not used)."""
-    points: list[np.ndarray] | None = None
-    """Per frame (N_i, 2) vessel-frame points when ``keep_points`` was asked for (empty for skipped)."""
-    interrupted: bool = False
-    """Stopped before the last frame (``stop``); every array ends at the last frame registered."""
-
-    @property
-    def n_frames(self) -> int:
-        return len(self.trajectory)
-
-    def summary(self) -> dict[str, float | int]:
-        """JSON-ready counts and median timings."""
-        out: dict[str, float | int] = {"n_frames": self.n_frames, "n_degenerate": self.n_degenerate,
-                                       "n_skipped": self.n_skipped, "interrupted": self.interrupted,
-                                       "mean_points": float(np.mean(self.n_points)) if len(self.n_points) else 0.0}
-        for k, v in self.timings_ms.items():
-            out[f"median_{k}_ms"] = float(np.median(v)) if len(v) else float("nan")
-        return out
-
-
-def check_usable_frames(name: str, n_frames: int, n_skipped: int, n_degenerate: int, max_share: float,
-                        complete: bool = True) -> None:
-    """XpressSlamError when no frame of a run was usable (unreadable or degenerate), or, for a complete
-    run, when more than ``max_share`` of them were not: its trajectory would be guesses."""
-    bad = n_skipped + n_degenerate
-    if n_frames == 0 or bad < n_frames and (not complete or bad <= max_share * n_frames):
-        return
-    what = f"{n_skipped} unreadable and {n_degenerate} degenerate (too few radar points)"
-    if bad >= n_frames:
-        raise XpressSlamError(f"{name}: no usable frame: all {n_frames} are {what}")
-    raise XpressSlamError(f"{name}: {bad} of {n_frames} frames ({100.0 * bad / n_frames:.0f} %) are {what}, "
-                          f"more than odometry.max_unusable_share = {max_share:g}")
-
-
-def run_odometry(sequence: Sequence, config, progress: Callable[[int], None] | None = None,
-                 keep_points: bool = False, stop: Callable[[int], bool] | None = None) -> OdometryResult:
-    """Run the odometry over every frame of ``sequence`` (``config``: ``XpressSlamConfig``).
-
-    Unreadable frames (``FrameReadError``) keep their stamp slot with a constant-velocity pose and
-    are counted as skipped; ``progress(n)`` is called after each frame. ``stop(i)`` True after frame
-    ``i`` (a Ctrl-C flag) ends the run there, and so does a KeyboardInterrupt: the result holds the
-    frames done and ``interrupted``.
-    """
-    odo = RadarOdometry(config.odometry, config.points)
-    stamps = np.asarray(sequence.stamps_ns, np.int64)
-    n = len(stamps)
-    poses = np.zeros((n, 3, 3))
-    degenerate = np.zeros(n, bool)
-    skipped = np.zeros(n, bool)
-    n_points = np.zeros(n, np.int64)
-    yaw_prior = np.full(n, np.nan)
-    timings: dict[str, list[float]] = {"points": [], "rotation": [], "icp": [], "total": []}
-    kept: list[np.ndarray] | None = [] if keep_points else None
-    n_done = 0
-    try:
-        for i in range(n):
-            try:
-                frame = sequence[i]
-            except FrameReadError as exc:
-                log.warning("%s; skipped", exc)
-                poses[i] = odo.register_missing(int(stamps[i]))
-                skipped[i] = True
-                if kept is not None:
-                    kept.append(np.zeros((0, 2)))
-            else:
-                step = odo.register_frame(frame)
-                poses[i] = step.pose
-                degenerate[i] = step.degenerate
-                n_points[i] = len(step.points)
-                yaw_prior[i] = step.yaw_prior_rad
-                for k in timings:
-                    timings[k].append(step.timings_ms[k])
-                if kept is not None:
-                    kept.append(step.points)
-            if progress is not None:
-                progress(1)
-            n_done = i + 1
-            if stop is not None and n_done < n and stop(i):
-                break
-    except KeyboardInterrupt:
-        pass
-    interrupted = n_done < n
-    if interrupted:
-        n = n_done
-        stamps, poses, degenerate, skipped = stamps[:n], poses[:n], degenerate[:n], skipped[:n]
-        n_points, yaw_prior = n_points[:n], yaw_prior[:n]
-        if kept is not None:
-            kept = kept[:n]
-        log.warning("odometry interrupted after %d frames", n)
-    traj = Trajectory.from_matrices(stamps, poses, frame="odom")
-    if odo.n_degenerate or odo.n_missing:
-        log.warning("odometry: %d degenerate and %d skipped frames of %d", odo.n_degenerate, odo.n_missing, n)
-    return OdometryResult(traj, int(degenerate.sum()), int(skipped.sum()),
-                          {k: np.asarray(v) for k, v in timings.items()}, degenerate, skipped, n_points,
-                          yaw_prior, kept, interrupted)

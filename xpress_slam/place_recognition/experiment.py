@@ -17,8 +17,8 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from ..errors import FrameReadError
 from ..evaluation.place_recognition import PrCurves, PrMetrics, match_is_correct, pr_metrics, revisit_ground_truth
+from ..frames import readable_frames
 from ..types import Sequence
 from .base import PlaceRecognizer
 from .config import PlaceRecognitionConfig, PrEvaluationConfig
@@ -103,12 +103,7 @@ def _fit_all(recognizers: dict[str, PlaceRecognizer], db: Sequence, stride: int,
     if not need:
         return
     train: dict[str, list] = {n: [] for n in need}
-    for i in range(0, len(db), stride):
-        try:
-            frame = db[i]
-        except FrameReadError as exc:
-            log.warning("skipping frame %d for the vocabulary: %s", i, exc)
-            continue
+    for _, frame in readable_frames(db, range(0, len(db), stride)):
         for n, r in need.items():
             train[n].append(r.describe(frame))
         if advance:
@@ -116,15 +111,6 @@ def _fit_all(recognizers: dict[str, PlaceRecognizer], db: Sequence, stride: int,
     for n, r in need.items():
         log.info("fitting the %s vocabulary on %d frames", n, len(train[n]))
         r.fit(train[n])
-
-
-def _frames(seq: Sequence, indices: Iterable[int], skipped: list[int]):
-    for i in indices:
-        try:
-            yield i, seq[i]
-        except FrameReadError as exc:
-            log.warning("skipping unreadable frame %d: %s", i, exc)
-            skipped.append(i)
 
 
 def _empty_runs(recognizers: dict[str, PlaceRecognizer], n: int, intra: bool) -> dict[str, dict[str, list]]:
@@ -179,7 +165,7 @@ def run_intra_session(sequence: Sequence, recognizers: dict[str, PlaceRecognizer
     counts = np.full(n, -1, np.int64)
     skipped: list[int] = []
     stamps = np.asarray(sequence.stamps_ns, np.int64)[:n]
-    for i, frame in _frames(sequence, range(n), skipped):
+    for i, frame in readable_frames(sequence, range(n), skipped):
         descs = describer(frame)
         max_id = recent_window_max_id(stamps, i, cfg.exclude_recent_frames, cfg.exclude_recent_s)
         is_query = i % cfg.query_stride == 0 and max_id >= 0 and np.all(np.isfinite(xy[i]))
@@ -210,7 +196,7 @@ def run_inter_session(database: Sequence, queries: Sequence, recognizers: dict[s
     _fit_all(recognizers, database, vocabulary_stride, advance)
     describer = _Describer(recognizers)
     skipped: list[int] = []
-    for i, frame in _frames(database, range(n_db), skipped):
+    for i, frame in readable_frames(database, range(n_db), skipped):
         descs = describer(frame)
         for name, rec in recognizers.items():
             rec.add(i, descs[name])
@@ -219,7 +205,7 @@ def run_inter_session(database: Sequence, queries: Sequence, recognizers: dict[s
     accs = _empty_runs(recognizers, n_q, False)
     counts = np.full(n_q, -1, np.int64)
     q_idx = [i for i in range(0, n_q, cfg.query_stride) if np.all(np.isfinite(query_xy[i]))]
-    for i, frame in _frames(queries, q_idx, skipped):
+    for i, frame in readable_frames(queries, q_idx, skipped):
         descs = describer(frame)
         for name, rec in recognizers.items():
             d = descs[name]

@@ -1,0 +1,258 @@
+"""The frame loop: radar odometry over a sequence's frames, as KISS-ICP's ``OdometryPipeline``.
+
+``OdometryPipeline(config).run(sequence)`` reads each frame (``frames.FrameReader``; an unreadable
+frame is logged once, gets the constant-velocity pose of ``RadarOdometry.register_missing`` and is
+counted as skipped), registers it, times both stages and calls ``progress(1)``. ``stop(i)``, asked
+after frame ``i`` (a Ctrl-C flag), ends the run at that frame boundary with a checkpoint that
+``run(resume=...)`` continues from, to the result the uninterrupted run gives; a KeyboardInterrupt
+inside a frame ends the run too, without a checkpoint. ``SlamPipeline`` builds on this loop: it adds
+its per-frame work in ``_after_frame`` and its state to ``FrameLoopState``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Callable
+
+import numpy as np
+
+from ..checkpoint import dumps_state, loads_state
+from ..datasets.filtered import with_clutter_filter
+from ..errors import XpressSlamError
+from ..frames import FrameReader
+from ..types import RadarFrame, Sequence, Trajectory
+from .radar_odometry import OdometryStep, RadarOdometry
+
+if TYPE_CHECKING:
+    from ..config import XpressSlamConfig
+
+log = logging.getLogger(__name__)
+
+STEP_TIMINGS = ("points", "rotation", "icp", "total")
+"""The per-frame timings of ``OdometryStep.timings_ms`` an odometry run keeps."""
+
+
+@dataclass
+class OdometryResult:
+    """An odometry run over a sequence: one pose per frame stamp, counts and timings."""
+
+    trajectory: Trajectory
+    n_degenerate: int
+    n_skipped: int
+    timings_ms: dict[str, np.ndarray]
+    """Per registered frame: 'points', 'rotation', 'icp', 'total' (ms)."""
+    degenerate: np.ndarray
+    """(N,) bool per frame stamp: constant-velocity prediction because of too few points."""
+    skipped: np.ndarray
+    """(N,) bool per frame stamp: the frame could not be read."""
+    n_points: np.ndarray
+    """(N,) points extracted per frame (0 for skipped frames)."""
+    yaw_prior_rad: np.ndarray
+    """(N,) yaw prior per frame (NaN when not used)."""
+    points: list[np.ndarray] | None = None
+    """Per frame (N_i, 2) vessel-frame points when ``keep_points`` was asked for (empty for skipped)."""
+    interrupted: bool = False
+    """Stopped before the last frame (``stop``); every array ends at the last frame registered."""
+    checkpoint: bytes | None = None
+    """The run's state after the last frame of a run stopped by ``stop`` (for ``run(resume=...)``)."""
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.trajectory)
+
+    def summary(self) -> dict[str, float | int]:
+        """JSON-ready counts and median timings."""
+        out: dict[str, float | int] = {"n_frames": self.n_frames, "n_degenerate": self.n_degenerate,
+                                       "n_skipped": self.n_skipped, "interrupted": self.interrupted,
+                                       "mean_points": float(np.mean(self.n_points)) if len(self.n_points) else 0.0}
+        for k, v in self.timings_ms.items():
+            out[f"median_{k}_ms"] = float(np.median(v)) if len(v) else float("nan")
+        return out
+
+
+@dataclass
+class FrameLoopState:
+    """What a run has done up to a frame boundary: what its result is made of, and what a checkpoint holds."""
+
+    config: Any
+    stamps_ns: np.ndarray
+    odometry: RadarOdometry
+    poses: np.ndarray
+    """(N, 3, 3) odometry pose per frame stamp (rows from ``next_index`` on not yet filled)."""
+    degenerate: np.ndarray
+    skipped: np.ndarray
+    n_points: np.ndarray
+    yaw_prior_rad: np.ndarray
+    step_timings_ms: dict[str, list[float]]
+    points: list[np.ndarray] | None = None
+    timings_s: dict[str, float] = field(default_factory=dict)
+    """Total seconds per stage of the loop ('read': waiting for the frame, 'odometry', ...)."""
+    next_index: int = 0
+    elapsed_s: float = 0.0
+    """Seconds the run had taken when this state was saved (a checkpoint's; 0 for a new run)."""
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.stamps_ns)
+
+    @property
+    def interrupted(self) -> bool:
+        return self.next_index < self.n_frames
+
+
+class OdometryPipeline:
+    """Radar odometry over every frame of a sequence (the frame loop ``SlamPipeline`` builds on)."""
+
+    state_type: type[FrameLoopState] = FrameLoopState
+    run_kind = "an odometry run"
+
+    def __init__(self, config: XpressSlamConfig | None = None, keep_points: bool = False, prefetch: bool = False):
+        if config is None:
+            from ..config import XpressSlamConfig
+
+            config = XpressSlamConfig()
+        self.config = config
+        self.keep_points = keep_points
+        self.prefetch = prefetch
+        """Read the next frame in a worker thread while this one is registered."""
+
+    def run(self, sequence: Sequence, progress: Callable[[int], None] | None = None,
+            stop: Callable[[int], bool] | None = None, resume: bytes | None = None) -> OdometryResult:
+        """Register every frame of ``sequence`` (or, with ``resume``, those after the checkpoint's)."""
+        state, checkpoint = self.run_frames(sequence, progress, stop, resume)
+        result = odometry_result(state)
+        result.checkpoint = checkpoint
+        return result
+
+    # ------------------------------------------------------------------ the frame loop
+    def run_frames(self, sequence: Sequence, progress: Callable[[int], None] | None = None,
+                   stop: Callable[[int], bool] | None = None,
+                   resume: bytes | None = None) -> tuple[FrameLoopState, bytes | None]:
+        """The loop over the frames: the state at its end, and a checkpoint when ``stop`` ended it."""
+        sequence = with_clutter_filter(sequence, self.config.clutter_filter)  # before any stage sees a frame
+        stamps = np.asarray(sequence.stamps_ns, np.int64)
+        state = self._restore(resume, sequence, stamps) if resume is not None else self._new_state(stamps)
+        if resume is not None:
+            log.info("%s: resuming at frame %d of %d", sequence.name, state.next_index, state.n_frames)
+        self._started_s = time.perf_counter() - state.elapsed_s
+        checkpoint = None
+        with FrameReader(sequence, state.next_index, self.prefetch) as reader:
+            try:
+                checkpoint = self._loop(reader, state, progress, stop)
+            except KeyboardInterrupt:  # inside a frame: its state is half-updated, so no checkpoint
+                self._abort(state)
+            except BaseException:
+                self._abort(state)
+                raise
+        return state, checkpoint
+
+    def elapsed_s(self) -> float:
+        """Seconds since the run started (its earlier part included when it was resumed)."""
+        return time.perf_counter() - self._started_s
+
+    def _loop(self, reader: FrameReader, state: FrameLoopState, progress: Callable[[int], None] | None,
+              stop: Callable[[int], bool] | None) -> bytes | None:
+        n = state.n_frames
+        for i in range(state.next_index, n):
+            t0 = time.perf_counter()
+            frame = reader.read(i)
+            t1 = time.perf_counter()
+            step = self._register(i, frame, state)
+            state.timings_s["read"] += t1 - t0
+            state.timings_s["odometry"] += time.perf_counter() - t1
+            self._after_frame(i, frame, step, state)
+            if progress is not None:
+                progress(1)
+            state.next_index = i + 1
+            if stop is not None and i + 1 < n and stop(i):
+                state.elapsed_s = self.elapsed_s()
+                return dumps_state(state)
+        return None
+
+    def _register(self, i: int, frame: RadarFrame | None, state: FrameLoopState) -> OdometryStep | None:
+        """Frame ``i`` through the odometry (None: it could not be read, its pose is predicted)."""
+        if frame is None:
+            state.poses[i] = state.odometry.register_missing(int(state.stamps_ns[i]))
+            state.skipped[i] = True
+            if state.points is not None:
+                state.points.append(np.zeros((0, 2)))
+            return None
+        step = state.odometry.register_frame(frame)
+        state.poses[i], state.degenerate[i] = step.pose, step.degenerate
+        state.n_points[i], state.yaw_prior_rad[i] = len(step.points), step.yaw_prior_rad
+        for k, times in state.step_timings_ms.items():
+            times.append(step.timings_ms[k])
+        if state.points is not None:
+            state.points.append(step.points)
+        return step
+
+    # ------------------------------------------------------------------ what a subclass adds
+    def _new_state(self, stamps: np.ndarray, **extra: Any) -> FrameLoopState:
+        n = len(stamps)
+        return self.state_type(
+            self.config, stamps, RadarOdometry(self.config.odometry, self.config.points), np.zeros((n, 3, 3)),
+            np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, np.int64), np.full(n, np.nan),
+            {k: [] for k in STEP_TIMINGS}, [] if self.keep_points else None,
+            {"read": 0.0, "odometry": 0.0}, **extra)
+
+    def _after_frame(self, i: int, frame: RadarFrame | None, step: OdometryStep | None,
+                     state: FrameLoopState) -> None:
+        """The work after frame ``i``'s odometry (none here; the SLAM pipeline's loop closure and graph)."""
+
+    def _abort(self, state: FrameLoopState) -> None:
+        """Clean-up when the loop ends by an exception (none here; the SLAM pipeline stops its workers)."""
+
+    # ------------------------------------------------------------------ checkpoints
+    def _restore(self, data: bytes, sequence: Sequence, stamps: np.ndarray) -> FrameLoopState:
+        """The state of a checkpoint, checked to be of this kind of run, sequence and config."""
+        try:
+            state = loads_state(data)
+        except ValueError as exc:
+            raise XpressSlamError(f"cannot resume: {exc}") from None
+        if type(state) is not self.state_type:
+            raise XpressSlamError(f"cannot resume: the checkpoint is not of {self.run_kind}")
+        if len(state.stamps_ns) != len(stamps) or not np.array_equal(state.stamps_ns, stamps):
+            raise XpressSlamError(f"cannot resume: the checkpoint is of other frames than those of {sequence.name!r} "
+                                  f"({len(state.stamps_ns)} frames then, {len(stamps)} now)")
+        if state.config != self.config:
+            raise XpressSlamError("cannot resume: the checkpoint was made with another config (resume with the run "
+                                  "folder's config.yaml)")
+        return state
+
+
+def odometry_result(state: FrameLoopState) -> OdometryResult:
+    """The odometry of the frames a run has done (all of them unless it was interrupted)."""
+    n = state.next_index
+    if state.interrupted:
+        log.warning("odometry interrupted after %d frames", n)
+    odo = state.odometry
+    if odo.n_degenerate or odo.n_missing:
+        log.warning("odometry: %d degenerate and %d skipped frames of %d", odo.n_degenerate, odo.n_missing, n)
+    return OdometryResult(
+        Trajectory.from_matrices(state.stamps_ns[:n], state.poses[:n], frame="odom"),
+        int(state.degenerate[:n].sum()), int(state.skipped[:n].sum()),
+        {k: np.asarray(v) for k, v in state.step_timings_ms.items()}, state.degenerate[:n], state.skipped[:n],
+        state.n_points[:n], state.yaw_prior_rad[:n], state.points[:n] if state.points is not None else None,
+        state.interrupted)
+
+
+def check_usable_frames(name: str, n_frames: int, n_skipped: int, n_degenerate: int, max_share: float,
+                        complete: bool = True) -> None:
+    """XpressSlamError when no frame of a run was usable (unreadable or degenerate), or, for a complete
+    run, when more than ``max_share`` of them were not: its trajectory would be guesses."""
+    bad = n_skipped + n_degenerate
+    if n_frames == 0 or bad < n_frames and (not complete or bad <= max_share * n_frames):
+        return
+    what = f"{n_skipped} unreadable and {n_degenerate} degenerate (too few radar points)"
+    if bad >= n_frames:
+        raise XpressSlamError(f"{name}: no usable frame: all {n_frames} are {what}")
+    raise XpressSlamError(f"{name}: {bad} of {n_frames} frames ({100.0 * bad / n_frames:.0f} %) are {what}, "
+                          f"more than odometry.max_unusable_share = {max_share:g}")
+
+
+def run_odometry(sequence: Sequence, config: XpressSlamConfig, progress: Callable[[int], None] | None = None,
+                 keep_points: bool = False, stop: Callable[[int], bool] | None = None) -> OdometryResult:
+    """``OdometryPipeline(config, keep_points).run(sequence, progress, stop)``."""
+    return OdometryPipeline(config, keep_points).run(sequence, progress, stop)
