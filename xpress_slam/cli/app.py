@@ -134,20 +134,6 @@ def _interrupt_in(exc: BaseException) -> KeyboardInterrupt | None:
     return None
 
 
-def out_dir_option(default: str = "results") -> Path:
-    return typer.Option(Path(default), "--out", "-o", help="Root folder of run folders (never overwritten).")
-
-
-def frames_option() -> int | None:
-    """``--frames/-n N``: use N frames (``--max-frames`` is the older name of the same option)."""
-    return typer.Option(None, "--frames", "--max-frames", "-n", min=1, help="Use only N frames (after --jump).")
-
-
-def jump_option() -> int:
-    """``--jump/-j K``: start at frame K (KISS-ICP's name)."""
-    return typer.Option(0, "--jump", "-j", min=0, help="Start at this frame (0-based).")
-
-
 def frame_overrides(frames: int | None, jump: int) -> dict | None:
     """The config override that makes the reader read far enough for ``--jump`` + ``--frames``."""
     return {"dataset": {"max_frames": jump + frames}} if frames else None
@@ -159,19 +145,6 @@ def open_window(path: Path, dataset_config, format: str | None, jump: int = 0):
     from ..datasets.window import frame_window
 
     return frame_window(open_sequence(path, dataset_config, format), jump)
-def workers_option() -> int | None:
-    return typer.Option(None, "--workers", "-w", min=1, help="Local worker processes (default: one per core); "
-                        "1 = everything in this process, one task after the other (debugging).")
-
-
-def scheduler_option() -> str | None:
-    return typer.Option(None, "--scheduler", envvar="DASK_SCHEDULER_ADDRESS",
-                        help="Address of a running Dask scheduler (tcp://host:8786): the tasks go to its cluster.")
-
-
-def task_memory_option() -> str | None:
-    return typer.Option(None, "--task-memory", help="Memory one task may use (e.g. 3GB; default 1GiB): Dask "
-                        "places tasks so that the workers' memory holds them.")
 
 
 def run_tasks(executor, tasks: list, description: str) -> list:

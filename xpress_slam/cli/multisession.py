@@ -14,7 +14,8 @@ from ..config import XpressSlamConfig, load_config
 from ..errors import XpressSlamError
 from ..io.report import fmt
 from ..pipeline import SlamPipeline
-from .app import app, console, frame_overrides, frames_option, jump_option, open_window, out_dir_option, progress_bar
+from .app import app, console, frame_overrides, open_window, progress_bar
+from .options import ConfigOption, DEFAULT_OUT, FormatOption, FramesOption, JumpOption, OutOption
 
 log = logging.getLogger(__name__)
 
@@ -96,11 +97,11 @@ def localization_errors(loc, sequence, alignment: np.ndarray | None, origin, cfg
 def localize_cmd(
     map_dir: Path = typer.Argument(..., help="Run folder of a multi-session run (it holds map.npz)."),
     dataset_dir: Path = typer.Argument(..., help="Sequence folder of the session to place in that map."),
-    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML file overriding the defaults."),
-    out: Path = out_dir_option(),
-    format: Optional[str] = typer.Option(None, "--format", "-f", help="Dataset reader; default: detect."),
-    frames: Optional[int] = frames_option(),
-    jump: int = jump_option(),
+    config: ConfigOption = None,
+    out: OutOption = DEFAULT_OUT,
+    format: FormatOption = None,
+    frames: FramesOption = None,
+    jump: JumpOption = 0,
 ) -> None:
     """Place a new session in an existing map without changing the map: first fix from inter-session
     place recognition + ICP, then odometry, re-anchored by further loops to the map. Reports the time

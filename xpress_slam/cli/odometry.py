@@ -18,8 +18,8 @@ from ..io.results import write_json, write_odometry_run
 from ..io.run_folder import RunFolder
 from ..io.trajectory_files import read_tum
 from ..odometry import OdometryPipeline, OdometryResult, check_usable_frames
-from .app import (RunInterrupted, app, console, frame_overrides, frames_option, graceful_interrupt, jump_option,
-                  open_window, out_dir_option, progress_bar)
+from .app import RunInterrupted, app, console, frame_overrides, graceful_interrupt, open_window, progress_bar
+from .options import DEFAULT_OUT, ConfigOption, DatasetArgument, FormatOption, FramesOption, JumpOption, OutOption
 
 
 def _metrics_rows(table: Table, label: str, m) -> None:
@@ -40,12 +40,12 @@ def _metrics_rows(table: Table, label: str, m) -> None:
 
 @app.command("odometry")
 def odometry_cmd(
-    dataset_dir: Path = typer.Argument(..., help="Sequence folder (MOANA layout, the simulator's, ...)."),
-    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML file overriding the defaults."),
-    out: Path = out_dir_option(),
-    format: Optional[str] = typer.Option(None, "--format", "-f", help="Dataset reader; default: detect."),
-    frames: Optional[int] = frames_option(),
-    jump: int = jump_option(),
+    dataset_dir: DatasetArgument,
+    config: ConfigOption = None,
+    out: OutOption = DEFAULT_OUT,
+    format: FormatOption = None,
+    frames: FramesOption = None,
+    jump: JumpOption = 0,
 ) -> None:
     """Radar odometry (points -> KISS-ICP with a polar yaw prior) over a sequence, scored against GPS.
 
@@ -109,8 +109,8 @@ def evaluate_cmd(
     est_tum: Path = typer.Argument(..., help="Estimated trajectory, TUM format (any tool's)."),
     gps: Path = typer.Option(..., "--gps", help="Sequence folder whose GPS is the reference."),
     align: str = typer.Option("umeyama", "--align", help="Headline alignment: umeyama | first."),
-    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML file overriding the defaults."),
-    format: Optional[str] = typer.Option(None, "--format", "-f", help="Dataset reader; default: detect."),
+    config: ConfigOption = None,
+    format: FormatOption = None,
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the metrics to this JSON file."),
 ) -> None:
     """ATE (Umeyama and first-pose alignment) and KITTI-style drift of a TUM trajectory against a sequence's GPS.

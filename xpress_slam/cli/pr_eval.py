@@ -24,8 +24,9 @@ from ..place_recognition.base import PlaceRecognizer
 from ..place_recognition.experiment import (SWEEP_GRID, PrExperiment, evaluate, run_inter_session,
                                             run_intra_session, summary_rows, sweep_rows, sweep_variants)
 from ..place_recognition.xpress import XpressRecognizer
-from .app import (app, console, frame_overrides, frames_option, jump_option, open_window, out_dir_option,
-                  progress_bar, run_tasks, scheduler_option, task_memory_option, workers_option)
+from .app import app, console, frame_overrides, open_window, progress_bar, run_tasks
+from .options import (ConfigOption, DEFAULT_OUT, FormatOption, FramesOption,
+                      JumpOption, OutOption, SchedulerOption, TaskMemoryOption, WorkersOption)
 from .slam import make_executor
 
 DEFAULT_METHODS = "xpress,ringkey,referee,radvlad,fft-radvlad"
@@ -116,17 +117,17 @@ def pr_eval_cmd(
     db: Optional[Path] = typer.Option(None, "--db", help="Database sequence: inter-session evaluation."),
     methods: str = typer.Option(DEFAULT_METHODS, "--methods", "-m",
                                 help=f"Comma-separated, from: {', '.join(METHODS)}."),
-    out: Path = out_dir_option(),
-    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML file overriding the defaults."),
-    format: Optional[str] = typer.Option(None, "--format", "-f", help="Dataset reader; default: detect."),
+    out: OutOption = DEFAULT_OUT,
+    config: ConfigOption = None,
+    format: FormatOption = None,
     sweep: bool = typer.Option(False, "--sweep", help="Also run the ablation grid (paper Table III)."),
     figure_frame: Optional[int] = typer.Option(None, "--figure-frame", help="Write the Fig. 4-like plot of this frame."),
-    frames: Optional[int] = frames_option(),
-    jump: int = jump_option(),
+    frames: FramesOption = None,
+    jump: JumpOption = 0,
     radius: Optional[float] = typer.Option(None, "--radius", help="Revisit radius in metres (default: config, 100)."),
-    workers: Optional[int] = workers_option(),
-    scheduler: Optional[str] = scheduler_option(),
-    task_memory: Optional[str] = task_memory_option(),
+    workers: WorkersOption = None,
+    scheduler: SchedulerOption = None,
+    task_memory: TaskMemoryOption = None,
 ) -> None:
     """Place recognition as in the XPRESS paper: top-1 per query (every 5th frame), PR/ROC AUC, F1, Recall@1.
 

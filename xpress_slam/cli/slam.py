@@ -20,9 +20,10 @@ from ..io.run_folder import CHECKPOINT_FILE, RunFolder, create_run_dir, write_at
 from ..io.slam_results import write_slam_run, write_table
 from ..odometry import check_usable_frames
 from ..pipeline import SlamPipeline, SlamResult
-from .app import (RunInterrupted, app, console, err_console, frame_overrides, frames_option, graceful_interrupt,
-                  jump_option, open_window, out_dir_option, progress_bar, run_tasks, scheduler_option,
-                  task_memory_option, workers_option)
+from .app import (RunInterrupted, app, console, err_console, frame_overrides, graceful_interrupt, open_window,
+                  progress_bar, run_tasks)
+from .options import (ConfigOption, DEFAULT_OUT, FormatOption, FramesOption,
+                      JumpOption, OutOption, SchedulerOption, TaskMemoryOption, WorkersOption)
 
 log = logging.getLogger(__name__)
 
@@ -118,11 +119,11 @@ def run_cmd(
     dataset_dirs: Optional[list[Path]] = typer.Argument(
         None, help="Sequence folder (MOANA layout, the simulator's, Pohang, ...); not with --resume. Several "
                    "folders: one multi-session map of them (the first fixes the frame)."),
-    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML file overriding the defaults."),
-    out: Path = out_dir_option(),
-    format: Optional[str] = typer.Option(None, "--format", "-f", help="Dataset reader; default: detect."),
-    frames: Optional[int] = frames_option(),
-    jump: int = jump_option(),
+    config: ConfigOption = None,
+    out: OutOption = DEFAULT_OUT,
+    format: FormatOption = None,
+    frames: FramesOption = None,
+    jump: JumpOption = 0,
     resume: Optional[Path] = typer.Option(
         None, "--resume", help="Continue the interrupted run in this run folder (its sequence and config)."),
 ) -> None:
@@ -217,10 +218,10 @@ def ensure_demo_sequence(cache: Path, seed: int, n_frames: int | None) -> Path:
 
 @app.command("demo")
 def demo_cmd(
-    out: Path = out_dir_option(),
+    out: OutOption = DEFAULT_OUT,
     seed: int = typer.Option(0, "--seed", help="Simulation seed."),
     frames: Optional[int] = typer.Option(None, "--frames", "-n", min=2, help="Simulate only this many frames."),
-    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML file overriding the defaults."),
+    config: ConfigOption = None,
 ) -> None:
     """Simulate the default scenario (kept in the user cache folder, or in $XPRESS_SLAM_CACHE) and run the
     full SLAM pipeline on it.
@@ -342,14 +343,14 @@ def write_batch_summary(batch_dir: Path, rows: list[dict[str, Any]], title: str 
 @app.command("batch")
 def batch_cmd(
     root: Path = typer.Argument(..., help="Folder whose sub-folders are sequences."),
-    config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML file overriding the defaults."),
-    out: Path = out_dir_option(),
-    format: Optional[str] = typer.Option(None, "--format", "-f", help="Dataset reader; default: detect."),
-    frames: Optional[int] = frames_option(),
-    jump: int = jump_option(),
-    workers: Optional[int] = workers_option(),
-    scheduler: Optional[str] = scheduler_option(),
-    task_memory: Optional[str] = task_memory_option(),
+    config: ConfigOption = None,
+    out: OutOption = DEFAULT_OUT,
+    format: FormatOption = None,
+    frames: FramesOption = None,
+    jump: JumpOption = 0,
+    workers: WorkersOption = None,
+    scheduler: SchedulerOption = None,
+    task_memory: TaskMemoryOption = None,
 ) -> None:
     """The SLAM pipeline on every sequence folder under ROOT, in parallel (one task per sequence, each
     writing its own run folder), then one summary (CSV, Markdown and report.html linking each sequence's

@@ -16,8 +16,9 @@ from ..io.run_folder import create_run_dir
 from ..io.slam_results import write_table
 from ..sweep import load_grid, setting_table
 from ..io.report import fmt
-from .app import (app, console, err_console, frame_overrides, frames_option, jump_option, out_dir_option, run_tasks,
-                  scheduler_option, task_memory_option, workers_option)
+from .app import app, console, err_console, frame_overrides, run_tasks
+from .options import (DEFAULT_OUT, FormatOption, FramesOption, JumpOption,
+                      OutOption, SchedulerOption, TaskMemoryOption, WorkersOption)
 from .slam import find_sequences, make_executor, outcome_row, slam_task
 
 
@@ -26,13 +27,13 @@ def sweep_cmd(
     grid_file: Path = typer.Argument(..., help="YAML grid: 'grid:' mapping config fields (dotted paths) to values."),
     root: Path = typer.Argument(..., help="Folder whose sub-folders are sequences."),
     config: Optional[Path] = typer.Option(None, "--config", "-c", help="Base config the grid values override."),
-    out: Path = out_dir_option(),
-    format: Optional[str] = typer.Option(None, "--format", "-f", help="Dataset reader; default: detect."),
-    frames: Optional[int] = frames_option(),
-    jump: int = jump_option(),
-    workers: Optional[int] = workers_option(),
-    scheduler: Optional[str] = scheduler_option(),
-    task_memory: Optional[str] = task_memory_option(),
+    out: OutOption = DEFAULT_OUT,
+    format: FormatOption = None,
+    frames: FramesOption = None,
+    jump: JumpOption = 0,
+    workers: WorkersOption = None,
+    scheduler: SchedulerOption = None,
+    task_memory: TaskMemoryOption = None,
 ) -> None:
     """The full SLAM pipeline for every setting of a parameter grid (the cross product of its value lists)
     on every sequence under ROOT: one task per (setting, sequence), in parallel as in `batch`.
