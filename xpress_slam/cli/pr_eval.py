@@ -141,31 +141,50 @@ def pr_eval_cmd(
 
       xpress-slam pr-eval data/single_island --db data/island_expedition --methods xpress,ringkey
     """
-    names = [m.strip().lower() for m in methods.split(",") if m.strip()]
-    bad = [m for m in names if m not in METHODS]
-    if bad or not names:
-        raise ConfigError(f"unknown method(s) {', '.join(bad) or '(none)'}; known: {', '.join(METHODS)}")
-    max_frames = frames
+    names = _method_names(methods)
     overrides = frame_overrides(frames, jump)
     if radius is not None:
         overrides = {**(overrides or {}), "place_recognition": {"evaluation": {"revisit_radius_m": radius}}}
     cfg = load_config(config, overrides)
-    pr_cfg = cfg.place_recognition
-    ev = pr_cfg.evaluation
     query_seq = with_clutter_filter(open_window(dataset, cfg.dataset, format, jump), cfg.clutter_filter)  # --figure-frame
+    if figure_frame is not None and not 0 <= figure_frame < len(query_seq):
+        raise ConfigError(f"--figure-frame {figure_frame} is outside 0..{len(query_seq) - 1}")
     run_name = query_seq.name if db is None else f"{query_seq.name}__vs__{open_window(db, cfg.dataset, format, jump).name}"
     folder = RunFolder.create(out, run_name, "pr-eval")  # checked for writing before any computation
     try:
         if sweep:
-            exp = _sweep_experiment(dataset, db, cfg, format, names, max_frames,
+            exp = _sweep_experiment(dataset, db, cfg, format, names, frames,
                                     make_executor(workers, scheduler, task_memory), jump)
         else:
-            recs = {m: make_place_recognizer(m, pr_cfg) for m in names}
-            exp = run_experiment(dataset, db, cfg, format, recs, max_frames, progress_bar, jump)
+            recs = {m: make_place_recognizer(m, cfg.place_recognition) for m in names}
+            exp = run_experiment(dataset, db, cfg, format, recs, frames, progress_bar, jump)
+        run_dir, title, rows, srows = _write_pr_run(folder, exp, names, cfg, sweep, query_seq, figure_frame)
     except BaseException:
         folder.abandon()
         raise
+    console.print(_results_table(title, rows))
+    if rows:
+        console.print(f"queries: {rows[0]['n_queries']}, with a revisit: {rows[0]['n_with_revisit']}, "
+                      f"skipped frames: {exp.skipped_frames}")
+    if sweep:
+        console.print(markdown_table(srows, SWEEP_COLUMNS), markup=False, highlight=False)
+    console.print(f"results in [bold]{run_dir}[/] (open report.html)")
 
+
+def _method_names(methods: str) -> list[str]:
+    """The --methods list, checked against the known methods."""
+    names = [m.strip().lower() for m in methods.split(",") if m.strip()]
+    bad = [m for m in names if m not in METHODS]
+    if bad or not names:
+        raise ConfigError(f"unknown method(s) {', '.join(bad) or '(none)'}; known: {', '.join(METHODS)}")
+    return names
+
+
+def _write_pr_run(folder: RunFolder, exp: PrExperiment, names: list[str], cfg: XpressSlamConfig, sweep: bool,
+                  query_seq, figure_frame: int | None) -> tuple[Path, str, list[dict], list[dict]]:
+    """The run folder's tables, curves, plots, summary and report; returns (run folder, title, rows,
+    sweep rows)."""
+    ev = cfg.place_recognition.evaluation
     results = evaluate(exp, ev.revisit_radius_m)
     main = {k: v for k, v in results.items() if k in names}
     rows = summary_rows(exp, main, ev.revisit_radius_m)
@@ -175,41 +194,40 @@ def pr_eval_cmd(
     title = f"{kind} place recognition: {exp.query_name}" + (
         f" against {exp.database_name}" if exp.kind == "inter" else "") + f" (revisit radius {ev.revisit_radius_m:g} m)"
     write_table(run_dir, "results", rows, title=title)
-    for name, run in exp.runs.items():
+    for run in exp.runs.values():
         write_queries(run_dir, run, exp.query_xy, exp.database_xy)
     write_curves(run_dir, {k: c for k, (_, c) in results.items()})
+    _plot_pr_run(run_dir, exp, main, cfg, query_seq, figure_frame)
+    srows = sweep_rows(exp, ev) if sweep else []
+    if sweep:
+        write_table(run_dir, "sweep", srows, SWEEP_COLUMNS, title=f"ablation: {exp.query_name}")
+    write_json(run_dir / "summary.json", {"kind": exp.kind, "query": exp.query_name, "database": exp.database_name,
+                                          "skipped_frames": exp.skipped_frames, "rows": rows})
+    write_pr_report(run_dir, title, rows, cfg, srows)
+    return folder.commit(), title, rows, srows
 
+
+def _plot_pr_run(run_dir: Path, exp: PrExperiment, main: dict, cfg: XpressSlamConfig, query_seq,
+                 figure_frame: int | None) -> None:
+    """pr_curve.png, roc_curve.png and, with --figure-frame, the XPRESS figure of that frame."""
     from ..plotting.place_recognition import plot_pr_curves, plot_roc_curves, plot_xpress_frame
 
     curves = {DISPLAY_NAMES.get(k, k): c for k, (_, c) in main.items()}
     metrics = {DISPLAY_NAMES.get(k, k): m for k, (m, _) in main.items()}
     plot_pr_curves(run_dir / "pr_curve.png", curves, metrics, title=f"{exp.query_name}: precision-recall")
     plot_roc_curves(run_dir / "roc_curve.png", curves, metrics, title=f"{exp.query_name}: ROC")
-    if sweep:
-        srows = sweep_rows(exp, ev)
-        write_table(run_dir, "sweep", srows, SWEEP_COLUMNS, title=f"ablation: {exp.query_name}")
     if figure_frame is not None:
-        if not 0 <= figure_frame < len(query_seq):
-            raise ConfigError(f"--figure-frame {figure_frame} is outside 0..{len(query_seq) - 1}")
-        xp = XpressRecognizer(pr_cfg)
+        xp = XpressRecognizer(cfg.place_recognition)
         frame = query_seq[figure_frame]
         plot_xpress_frame(run_dir / f"xpress_frame_{figure_frame}.png", frame.image, xp.describe(frame),
                           exp.cluster_counts, figure_frame, title=f"{exp.query_name} frame {figure_frame}")
-    write_json(run_dir / "summary.json", {"kind": exp.kind, "query": exp.query_name, "database": exp.database_name,
-                                          "skipped_frames": exp.skipped_frames, "rows": rows})
-    write_pr_report(run_dir, title, rows, cfg, srows if sweep else ())
-    run_dir = folder.commit()
 
+
+def _results_table(title: str, rows: list[dict]) -> Table:
     table = Table(title=title, show_header=True, header_style="bold")
     for col in ("Method", "Time (ms)", "AUC", "F1", "ROC", "Recall@1", "Describe (ms)"):
         table.add_column(col, justify="left" if col == "Method" else "right")
     for r in rows:
         table.add_row(r["method"], fmt(r["time_ms"]), fmt(r["auc"]), fmt(r["f1"]), fmt(r["roc"]),
                       fmt(r["recall_at_1"]), fmt(r["describe_ms"]))
-    console.print(table)
-    if rows:
-        console.print(f"queries: {rows[0]['n_queries']}, with a revisit: {rows[0]['n_with_revisit']}, "
-                      f"skipped frames: {exp.skipped_frames}")
-    if sweep:
-        console.print(markdown_table(srows, SWEEP_COLUMNS), markup=False, highlight=False)
-    console.print(f"results in [bold]{run_dir}[/] (open report.html)")
+    return table
