@@ -59,11 +59,7 @@ def sweep_cmd(
     with make_executor(workers, scheduler, task_memory) as executor:  # the cluster is up (or reached) first
         sweep_dir = create_run_dir(out, "sweep", kind="sweep")
         shutil.copyfile(grid_file, sweep_dir / "grid.yaml")
-        for s in settings:  # each task makes its run folder below its setting's folder
-            (sweep_dir / "runs" / s.folder).mkdir(parents=True)
-        tasks = [Task(f"{s.folder}/{p.name}", slam_task, (p.resolve(), cfg, (sweep_dir / "runs" / s.folder).resolve(),
-                                                           format, jump), {"sequence": p.name, "setting": s.label})
-                 for s, cfg in zip(settings, configs) for p in sequences]
+        tasks = _sweep_tasks(sweep_dir, settings, configs, sequences, format, jump)
         console.print(f"{len(settings)} settings x {len(sequences)} sequences = {len(tasks)} runs")
         outcomes = run_tasks(executor, tasks, f"sweep {grid_file.name}")
     rows = [outcome_row(o, setting=o.task.labels["setting"],
@@ -76,15 +72,7 @@ def sweep_cmd(
 
     png = plot_sweep(sweep_dir / "sweep.png", [s.label for s in settings], names, rows,
                      title=f"sweep {grid_file.name} over {root.name}")
-
-    table = Table(title=f"sweep {grid_file.name}: {len(names)} sequences under {root}", header_style="bold")
-    for col in ("setting", "ok / failed", "ATE closed (m)", "ATE odo (m)", "loops", "wrong", "recall (%)"):
-        table.add_column(col, justify="left" if col == "setting" else "right")
-    for r in per_setting:
-        recall = r.get("mean_loop_recall")
-        table.add_row(r["setting"], f"{r['sequences_ok']} / {r['sequences_failed']}", fmt(r["mean_ate_loop_closed_m"]),
-                      fmt(r["mean_ate_odometry_m"]), fmt(r["mean_loops_accepted"], 1),
-                      fmt(r["mean_wrong_loops"], 1), fmt(100 * recall if recall is not None else None, 1))
+    table = _settings_table(f"sweep {grid_file.name}: {len(names)} sequences under {root}", per_setting)
     table.caption = f"means over the sequences that ran; per setting: {paths['md']}; every run: {run_paths['md']}; " \
                     f"plot: {png}"
     console.print(table)
@@ -95,3 +83,26 @@ def sweep_cmd(
     if failed:
         err_console.print(f"[bold red]{len(failed)} of {len(outcomes)} runs failed")
         raise typer.Exit(1)
+
+
+def _sweep_tasks(sweep_dir: Path, settings: list, configs: list, sequences: list[Path], format: str | None,
+                 jump: int) -> list[Task]:
+    """One task per (setting, sequence), each making its run folder below its setting's folder."""
+    for s in settings:
+        (sweep_dir / "runs" / s.folder).mkdir(parents=True)
+    return [Task(f"{s.folder}/{p.name}", slam_task, (p.resolve(), cfg, (sweep_dir / "runs" / s.folder).resolve(),
+                                                      format, jump), {"sequence": p.name, "setting": s.label})
+            for s, cfg in zip(settings, configs) for p in sequences]
+
+
+def _settings_table(title: str, per_setting: list[dict]) -> Table:
+    """Per setting: runs ok / failed and the mean headline metrics; one value per cell."""
+    table = Table(title=title, header_style="bold")
+    for col in ("setting", "ok / failed", "ATE closed (m)", "ATE odo (m)", "loops", "wrong", "recall (%)"):
+        table.add_column(col, justify="left" if col == "setting" else "right")
+    for r in per_setting:
+        recall = r.get("mean_loop_recall")
+        table.add_row(r["setting"], f"{r['sequences_ok']} / {r['sequences_failed']}", fmt(r["mean_ate_loop_closed_m"]),
+                      fmt(r["mean_ate_odometry_m"]), fmt(r["mean_loops_accepted"], 1),
+                      fmt(r["mean_wrong_loops"], 1), fmt(100 * recall if recall is not None else None, 1))
+    return table

@@ -105,15 +105,11 @@ def write_slam_run(out_root: str | Path, result: Any, config: Any, folder: RunFo
     config; with GPS the ENU copies, the plots and the tracks as GeoJSON/GPX; the map files;
     metrics.json; report.html last (it embeds the figures and lists the files).
     """
-    from ..plotting.slam import plot_loop_candidates, plot_slam_trajectories
-    from ..plotting.trajectory import plot_error_over_distance
-    from .geo import write_tracks
     from .report import write_slam_report
 
     folder = folder or RunFolder.create(out_root, result.sequence_name, "run")
     run_dir = folder.staging
-    mo, mc = result.metrics_odometry, result.metrics_optimized
-    truth = result.ground_truth
+    mc, truth = result.metrics_optimized, result.ground_truth
     kitti = common_stamps(result.odometry, mc.reference if mc is not None else None, truth)
     files: dict[str, Path] = {}
     files["odometry"] = write_trajectory(run_dir, "odometry", result.odometry, kitti)["tum"]
@@ -124,42 +120,52 @@ def write_slam_run(out_root: str | Path, result: Any, config: Any, folder: RunFo
     files["graph"] = write_g2o(run_dir / "graph.g2o", result.graph, result.optimization.poses)
     files["config"] = write_effective_config(run_dir, config)
 
-    edges = [(lp.i, lp.j) for lp in result.loops]
-    pairs = np.array([(c.query_frame, c.match_frame) for c in result.candidates], int).reshape(-1, 2)
-    decisions = result.decisions()
-    title = f"{result.sequence_name}"
-    if mo is not None and mc is not None:
-        files["gps_reference"] = write_trajectory(run_dir, "gps_reference", reference_in_estimate_frame(mc),
-                                                  kitti)["tum"]
-        files["gps_reference_enu"] = write_trajectory(run_dir, "gps_reference_enu", mc.reference, kitti)["tum"]
-        _, odo_enu, opt_enu = result.aligned_trajectories()
-        files["odometry_enu"] = write_trajectory(run_dir, "odometry_enu", odo_enu, kitti)["tum"]
-        files["optimized_enu"] = write_trajectory(run_dir, "optimized_enu", opt_enu, kitti)["tum"]
-        files["trajectories_png"] = plot_slam_trajectories(
-            run_dir / "trajectories.png", mc.reference, odo_enu, opt_enu, edges,
-            f"{title}: ATE {mo.ate_rmse_m:.1f} m -> {mc.ate_rmse_m:.1f} m ({mc.alignment})")
-        files["error_png"] = plot_error_over_distance(
-            run_dir / "error_over_distance.png",
-            {"odometry": (mo.distance_m, mo.errors_m), "loop-closed": (mc.distance_m, mc.errors_m)}, title)
-        files["candidates_png"] = plot_loop_candidates(run_dir / "loop_candidates.png", opt_enu, pairs, decisions,
-                                                       mc.reference, f"{title}: loop candidates")
-        tracks = {"GPS": mc.reference, "odometry": odo_enu, "loop-closed": opt_enu}
-        if truth is not None:
-            tracks["ground truth"] = truth
-        files.update({f"tracks_{k}": v for k, v in write_tracks(run_dir, tracks, result.geodetic_origin).items()})
-        map_poses, map_track, map_origin = opt_enu.se2(), opt_enu, result.geodetic_origin
-    else:
-        files["trajectories_png"] = plot_slam_trajectories(run_dir / "trajectories.png", None, result.odometry,
-                                                           result.optimized, edges, f"{title} (no GPS)")
-        files["candidates_png"] = plot_loop_candidates(run_dir / "loop_candidates.png", result.optimized, pairs,
-                                                       decisions, None, f"{title}: loop candidates")
-        map_poses, map_track, map_origin = result.optimized.se2(), result.optimized, None
-    files.update(write_map_files(run_dir, result, map_poses, map_track, map_origin))
+    map_track, map_origin = _write_figures_and_tracks(run_dir, result, kitti, files)
+    files.update(write_map_files(run_dir, result, map_track.se2(), map_track, map_origin))
     data = result.summary()
     data["files"] = {k: Path(v).name for k, v in files.items()}
     write_json(run_dir / "metrics.json", data)
     write_slam_report(run_dir, result, config)
     return folder.commit()
+
+
+def _write_figures_and_tracks(run_dir: Path, result: Any, kitti: Any, files: dict[str, Path]
+                              ) -> tuple[Any, tuple[float, float] | None]:
+    """The plots and, with GPS, the ENU poses and the tracks (GeoJSON, GPX), named into ``files``;
+    returns the loop-closed track the map is placed by (ENU with GPS, else 'odom') and its origin."""
+    from ..plotting.slam import plot_loop_candidates, plot_slam_trajectories
+    from ..plotting.trajectory import plot_error_over_distance
+    from .geo import write_tracks
+
+    mo, mc, truth = result.metrics_odometry, result.metrics_optimized, result.ground_truth
+    edges = [(lp.i, lp.j) for lp in result.loops]
+    pairs = np.array([(c.query_frame, c.match_frame) for c in result.candidates], int).reshape(-1, 2)
+    decisions = result.decisions()
+    title = f"{result.sequence_name}"
+    if mo is None or mc is None:
+        files["trajectories_png"] = plot_slam_trajectories(run_dir / "trajectories.png", None, result.odometry,
+                                                           result.optimized, edges, f"{title} (no GPS)")
+        files["candidates_png"] = plot_loop_candidates(run_dir / "loop_candidates.png", result.optimized, pairs,
+                                                       decisions, None, f"{title}: loop candidates")
+        return result.optimized, None
+    files["gps_reference"] = write_trajectory(run_dir, "gps_reference", reference_in_estimate_frame(mc), kitti)["tum"]
+    files["gps_reference_enu"] = write_trajectory(run_dir, "gps_reference_enu", mc.reference, kitti)["tum"]
+    _, odo_enu, opt_enu = result.aligned_trajectories()
+    files["odometry_enu"] = write_trajectory(run_dir, "odometry_enu", odo_enu, kitti)["tum"]
+    files["optimized_enu"] = write_trajectory(run_dir, "optimized_enu", opt_enu, kitti)["tum"]
+    files["trajectories_png"] = plot_slam_trajectories(
+        run_dir / "trajectories.png", mc.reference, odo_enu, opt_enu, edges,
+        f"{title}: ATE {mo.ate_rmse_m:.1f} m -> {mc.ate_rmse_m:.1f} m ({mc.alignment})")
+    files["error_png"] = plot_error_over_distance(
+        run_dir / "error_over_distance.png",
+        {"odometry": (mo.distance_m, mo.errors_m), "loop-closed": (mc.distance_m, mc.errors_m)}, title)
+    files["candidates_png"] = plot_loop_candidates(run_dir / "loop_candidates.png", opt_enu, pairs, decisions,
+                                                   mc.reference, f"{title}: loop candidates")
+    tracks = {"GPS": mc.reference, "odometry": odo_enu, "loop-closed": opt_enu}
+    if truth is not None:
+        tracks["ground truth"] = truth
+    files.update({f"tracks_{k}": v for k, v in write_tracks(run_dir, tracks, result.geodetic_origin).items()})
+    return opt_enu, result.geodetic_origin
 
 
 def write_map_files(run_dir: Path, result: Any, poses: np.ndarray, track: Any,
