@@ -95,98 +95,127 @@ def localize(map_keyframes: SessionKeyframes, session: SessionKeyframes, odometr
              config: XpressSlamConfig | None = None) -> LocalizationResult:
     """Place ``session`` (its keyframes, with ``poses`` from its odometry) in the map whose keyframes
     (poses in the map frame) are ``map_keyframes``; ``odometry`` has every frame of the session."""
-    cfg = config or XpressSlamConfig()
-    ms = cfg.multi_session
-    verifier = inter_session_verifier(cfg)
-    recognizer = make_place_recognizer(cfg.place_recognition.method, cfg.place_recognition)
-    for k, desc in enumerate(map_keyframes.descriptors):
-        recognizer.add(k, desc)
-    odo = odometry.se2()
-    dist = odometry.path_length_m()
-    n_map = len(map_keyframes)
-    cands: list[InterSessionCandidate] = []
-    window: list[tuple[int, InterSessionCandidate]] = []  # (map keyframe, accepted loop) before the fix
-    fix: np.ndarray | None = None  # session odometry frame -> map frame
-    fix_frame, fix_kf, fixes = None, None, []
-    pending: InterSessionCandidate | None = None  # the last loop after the fix, awaiting a second one
-    used: set[int] = set()  # ids of the loops the fixes rest on
-    poses = np.concatenate([map_keyframes.poses, odo])  # the map's keyframes, then the session's frames
-    d = np.concatenate([np.zeros(n_map), dist])
+    loc = _Localizer(map_keyframes, session, odometry, config or XpressSlamConfig())
+    for q in range(len(session)):
+        if loc.fix is None:
+            loc.try_first_fix(q)
+        else:
+            loc.try_reanchor(q)
+    loc.drop_unconfirmed()
+    if loc.fix is None:
+        return LocalizationResult(session.name, Trajectory.empty("map"), None, None, None, loc.candidates)
+    t0 = odometry.stamps_ns[0]
+    return LocalizationResult(session.name, loc.placed_trajectory(), loc.fix_keyframe, loc.fix_frame,
+                              float((odometry.stamps_ns[loc.fix_frame] - t0) * 1e-9), loc.candidates, loc.fixes)
 
-    def query(q: int, guess_of: np.ndarray | None) -> InterSessionCandidate | None:
-        f = int(session.frames[q])
-        for rank, m in enumerate(recognizer.query(session.descriptors[q], k=ms.top_k)):
+
+class _Localizer:
+    """The state of one relocalisation as the session's keyframes come in (see the module docstring)."""
+
+    def __init__(self, map_keyframes: SessionKeyframes, session: SessionKeyframes, odometry: Trajectory,
+                 cfg: XpressSlamConfig):
+        self.map, self.session, self.odometry, self.cfg = map_keyframes, session, odometry, cfg
+        self.verifier = inter_session_verifier(cfg)
+        self.recognizer = make_place_recognizer(cfg.place_recognition.method, cfg.place_recognition)
+        for k, desc in enumerate(map_keyframes.descriptors):
+            self.recognizer.add(k, desc)
+        self.odo = odometry.se2()
+        self.dist = odometry.path_length_m()
+        self.n_map = len(map_keyframes)
+        self.poses = np.concatenate([map_keyframes.poses, self.odo])  # the map's keyframes, then the session's frames
+        self.d = np.concatenate([np.zeros(self.n_map), self.dist])
+        self.candidates: list[InterSessionCandidate] = []
+        self.window: list[tuple[int, InterSessionCandidate]] = []  # (map keyframe, accepted loop) before the fix
+        self.fix: np.ndarray | None = None  # session odometry frame -> map frame
+        self.fix_frame: int | None = None
+        self.fix_keyframe: int | None = None
+        self.fixes: list[int] = []
+        self.pending: InterSessionCandidate | None = None  # the last loop after the fix, awaiting a second one
+        self.used: set[int] = set()  # ids of the loops the fixes rest on
+
+    def query(self, q: int, guess_of: np.ndarray | None) -> InterSessionCandidate | None:
+        """Keyframe ``q``'s matches in the map, verified in rank order (with the odometry from ``guess_of``
+        as the guess when given); the first accepted one, or None."""
+        ms, f = self.cfg.multi_session, int(self.session.frames[q])
+        for rank, m in enumerate(self.recognizer.query(self.session.descriptors[q], k=ms.top_k)):
             if m.score < ms.min_score:
                 continue
-            guess = None if guess_of is None else relative_pose(map_keyframes.poses[m.frame_id], guess_of @ odo[f])
-            travelled = 0.0 if fixes == [] else float(dist[f] - dist[fixes[-1]])
-            res = verifier.verify(map_keyframes.keyframes[m.frame_id], session.keyframes[q], guess, travelled)
-            c = InterSessionCandidate(1, 0, f, int(map_keyframes.frames[m.frame_id]), rank, float(m.score), res,
-                                      m.frame_id)
-            cands.append(c)
+            guess = None if guess_of is None else relative_pose(self.map.poses[m.frame_id], guess_of @ self.odo[f])
+            travelled = 0.0 if self.fixes == [] else float(self.dist[f] - self.dist[self.fixes[-1]])
+            res = self.verifier.verify(self.map.keyframes[m.frame_id], self.session.keyframes[q], guess, travelled)
+            c = InterSessionCandidate(1, 0, f, int(self.map.frames[m.frame_id]), rank, float(m.score), res, m.frame_id)
+            self.candidates.append(c)
             if res.accepted:
                 return c
         return None
 
-    for q in range(len(session)):
-        f = int(session.frames[q])
-        if fix is None:
-            c = query(q, None)
-            if c is None:
-                continue
-            window.append((c.match_keyframe, c))
-            window = [(m, w) for m, w in window if q - _kf_of(session, w.query_frame) < ms.localize_window_keyframes]
-            if len(window) < ms.localize_min_loops:
-                continue
-            res = consistent_loops(np.array([m for m, _ in window]), np.array([w.query_frame for _, w in window]) + n_map,
-                                   np.array([w.result.relative for _, w in window]), poses, d, cfg.backend.consistency)
-            if len(res.kept) < ms.localize_min_loops:
-                continue
-            used.update(id(window[k][1]) for k in res.kept)
-            last_m, last = window[res.kept[-1]]
-            fix = map_keyframes.poses[last_m] @ last.result.relative @ se2_inverse(odo[last.query_frame])
-            fix_frame, fix_kf = f, q
-            fixes.append(last.query_frame)
-            log.info("%s: first fix at keyframe %d (frame %d) from %d consistent loops", session.name, q, f,
-                     len(res.kept))
-        else:
-            c = query(q, fix)
-            if c is None:
-                continue
-            # re-anchor only on two loops that agree (one wrong ICP fit rarely repeats the same error)
-            if pending is not None:
-                pair = [pending, c]
-                res = consistent_loops(np.array([p.match_keyframe for p in pair]),
-                                       np.array([p.query_frame for p in pair]) + n_map,
-                                       np.array([p.result.relative for p in pair]), poses, d, cfg.backend.consistency)
-                if len(res.kept) == 2:
-                    fix = map_keyframes.poses[c.match_keyframe] @ c.result.relative @ se2_inverse(odo[f])
-                    fixes.append(f)
-                    used.update((id(pending), id(c)))
-            pending = c
-    for c in cands:  # a verified loop no fix rests on was not trusted (no second loop agreed with it)
-        if c.accepted and id(c) not in used:
-            c.result.accepted, c.result.gate = False, "unconfirmed"
-            c.result.reason = "verified, but no other loop to the map agreed with it"
-    if fix is None:
-        return LocalizationResult(session.name, Trajectory.empty("map"), None, None, None, cands)
-    # frames from the first fix on, each placed by the latest fix at or before it
-    frames = np.arange(fix_frame, len(odometry))
-    placed = np.empty((len(frames), 3, 3))
-    current, k = None, 0
-    fix_at = {c.query_frame: c for c in cands if c.accepted and c.query_frame in fixes}
-    anchors = sorted(fixes)
-    for n, f in enumerate(frames):
-        while k < len(anchors) and anchors[k] <= f:
-            a = anchors[k]
-            c = fix_at[a]
-            current = map_keyframes.poses[c.match_keyframe] @ c.result.relative @ se2_inverse(odo[a])
-            k += 1
-        placed[n] = current @ odo[f]
-    traj = Trajectory.from_matrices(odometry.stamps_ns[frames], placed, frame="map")
-    t0 = odometry.stamps_ns[0]
-    return LocalizationResult(session.name, traj, fix_kf, fix_frame, float((odometry.stamps_ns[fix_frame] - t0) * 1e-9),
-                              cands, fixes)
+    def consistent(self, loops: list[tuple[int, InterSessionCandidate]]):
+        """PCM over (map keyframe, loop) pairs, the map's keyframe poses taken as exact."""
+        return consistent_loops(np.array([m for m, _ in loops]), np.array([c.query_frame for _, c in loops]) + self.n_map,
+                                np.array([c.result.relative for _, c in loops]), self.poses, self.d,
+                                self.cfg.backend.consistency)
+
+    def anchor(self, c: InterSessionCandidate, frame: int) -> np.ndarray:
+        """The session odometry -> map transform that loop ``c`` (at session frame ``frame``) gives."""
+        return self.map.poses[c.match_keyframe] @ c.result.relative @ se2_inverse(self.odo[frame])
+
+    def try_first_fix(self, q: int) -> None:
+        """Before the fix: keyframe ``q``'s loop joins the window; the fix when enough of it agree."""
+        ms = self.cfg.multi_session
+        c = self.query(q, None)
+        if c is None:
+            return
+        self.window.append((c.match_keyframe, c))
+        self.window = [(m, w) for m, w in self.window
+                       if q - _kf_of(self.session, w.query_frame) < ms.localize_window_keyframes]
+        if len(self.window) < ms.localize_min_loops:
+            return
+        res = self.consistent(self.window)
+        if len(res.kept) < ms.localize_min_loops:
+            return
+        self.used.update(id(self.window[k][1]) for k in res.kept)
+        _, last = self.window[res.kept[-1]]
+        self.fix = self.anchor(last, last.query_frame)
+        self.fix_frame, self.fix_keyframe = int(self.session.frames[q]), q
+        self.fixes.append(last.query_frame)
+        log.info("%s: first fix at keyframe %d (frame %d) from %d consistent loops", self.session.name, q,
+                 self.fix_frame, len(res.kept))
+
+    def try_reanchor(self, q: int) -> None:
+        """After the fix: re-anchor only on two loops that agree (one wrong ICP fit rarely repeats the
+        same error)."""
+        c = self.query(q, self.fix)
+        if c is None:
+            return
+        if self.pending is not None:
+            res = self.consistent([(p.match_keyframe, p) for p in (self.pending, c)])
+            if len(res.kept) == 2:
+                f = int(self.session.frames[q])
+                self.fix = self.anchor(c, f)
+                self.fixes.append(f)
+                self.used.update((id(self.pending), id(c)))
+        self.pending = c
+
+    def drop_unconfirmed(self) -> None:
+        """A verified loop no fix rests on was not trusted (no second loop agreed with it)."""
+        for c in self.candidates:
+            if c.accepted and id(c) not in self.used:
+                c.result.accepted, c.result.gate = False, "unconfirmed"
+                c.result.reason = "verified, but no other loop to the map agreed with it"
+
+    def placed_trajectory(self) -> Trajectory:
+        """The frames from the first fix on, each placed by the latest fix at or before it."""
+        frames = np.arange(self.fix_frame, len(self.odometry))
+        placed = np.empty((len(frames), 3, 3))
+        current, k = None, 0
+        fix_at = {c.query_frame: c for c in self.candidates if c.accepted and c.query_frame in self.fixes}
+        anchors = sorted(self.fixes)
+        for n, f in enumerate(frames):
+            while k < len(anchors) and anchors[k] <= f:
+                current = self.anchor(fix_at[anchors[k]], anchors[k])
+                k += 1
+            placed[n] = current @ self.odo[f]
+        return Trajectory.from_matrices(self.odometry.stamps_ns[frames], placed, frame="map")
 
 
 def _kf_of(session: SessionKeyframes, frame: int) -> int:
