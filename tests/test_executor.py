@@ -139,14 +139,56 @@ def test_a_failing_task_is_reported_with_its_sequence_and_setting(small_sequence
     assert "Traceback" not in text
 
 
-def test_executor_keeps_task_order_and_reports_a_raising_task(cluster):
-    tasks = [Task(f"sqrt{x}", math.sqrt, (x,), {"value": str(x)}) for x in (16.0, -1.0, 9.0, 4.0)]
-    with Executor(scheduler=cluster.scheduler_address) as ex:
-        outcomes = ex.run(tasks)
-    assert [o.task.key for o in outcomes] == ["sqrt16.0", "sqrt-1.0", "sqrt9.0", "sqrt4.0"]
-    assert [o.status for o in outcomes] == ["ok", "failed", "ok", "ok"]
+class _FakeFuture:
+    """A Dask future whose task has run: its result, or the error of a worker that died."""
+
+    def __init__(self, fn, args, died: bool):
+        self._value = None if died else fn(*args)
+        self._died = died
+
+    def result(self):
+        if self._died:
+            raise OSError("worker lost")
+        return self._value
+
+
+class _FakeClient:
+    """Runs each submitted task at once; the task keyed ``dies-...`` loses its worker."""
+
+    def __init__(self):
+        self.submitted: list[str] = []
+
+    def submit(self, fn, *args, key: str, **kwargs):
+        self.submitted.append(key)
+        return _FakeFuture(fn, args, died=key.startswith("dies-"))
+
+    def nthreads(self):
+        return {"w0": 1, "w1": 1}
+
+    def cancel(self, futures, force=False):
+        pass
+
+
+def test_executor_keeps_task_order_whatever_order_the_tasks_finish_in(monkeypatch):
+    """The outcomes come in task order though the futures complete in reverse; a raising task and a lost
+    worker are 'failed' outcomes in their places."""
+    import distributed
+
+    monkeypatch.setattr(distributed, "as_completed", lambda futures: reversed(list(futures)))
+    tasks = [Task(f"sqrt{x}", math.sqrt, (x,), {"value": str(x)}) for x in (16.0, -1.0, 9.0)]
+    tasks.append(Task("dies", math.sqrt, (1.0,)))
+    tasks.append(Task("sqrt4.0", math.sqrt, (4.0,)))
+    ex = Executor(scheduler="tcp://nowhere:8786", threads_per_task=0)
+    ex._client = client = _FakeClient()
+    updates = []
+    outcomes = ex.run(tasks, lambda done, running, failed, out: updates.append((done, failed)))
+    assert len(client.submitted) == 5
+    assert [o.task.key for o in outcomes] == ["sqrt16.0", "sqrt-1.0", "sqrt9.0", "dies", "sqrt4.0"]
+    assert [o.status for o in outcomes] == ["ok", "failed", "ok", "failed", "ok"]
     assert [o.value for o in outcomes if o.ok] == [4.0, 3.0, 2.0]
     assert "math domain error" in outcomes[1].error and "ValueError" in outcomes[1].traceback
+    assert outcomes[3].error == "OSError: worker lost"
+    assert updates[-1] == (5, 2)
 
 
 def test_batch_on_an_existing_cluster_by_its_address(small_sequence_dir, slam_config, cluster, tmp_path,
