@@ -14,7 +14,7 @@ from ..errors import XpressSlamError
 from ..io.report import fmt
 from ..pipeline import SlamPipeline
 from .app import app, console, frame_overrides, open_window, progress_bar
-from .options import ConfigOption, DEFAULT_OUT, FormatOption, FramesOption, JumpOption, OutOption
+from .options import DEFAULT_OUT, ConfigOption, FormatOption, FramesOption, JumpOption, OutOption
 
 log = logging.getLogger(__name__)
 
@@ -99,8 +99,7 @@ def localize_cmd(
     config: ConfigOption = None,
     out: OutOption = DEFAULT_OUT,
     format: FormatOption = None,
-    frames: FramesOption = None,
-    jump: JumpOption = 0,
+    frames: FramesOption = None, jump: JumpOption = 0,
 ) -> None:
     """Place a new session in an existing map without changing the map: first fix from inter-session
     place recognition + ICP, then odometry, re-anchored by further loops to the map. Reports the time

@@ -19,7 +19,8 @@ from ..io.run_folder import RunFolder
 from ..io.trajectory_files import read_tum
 from ..odometry import OdometryPipeline, OdometryResult, check_usable_frames
 from .app import RunInterrupted, app, console, frame_overrides, graceful_interrupt, open_window, progress_bar
-from .options import DEFAULT_OUT, ConfigOption, DatasetArgument, FormatOption, FramesOption, JumpOption, OutOption
+from .options import (DEFAULT_OUT, ConfigOption, DatasetArgument, FormatOption, FramesOption, JumpOption,
+                      OutOption)
 
 
 def _metrics_rows(table: Table, label: str, m) -> None:
@@ -44,8 +45,7 @@ def odometry_cmd(
     config: ConfigOption = None,
     out: OutOption = DEFAULT_OUT,
     format: FormatOption = None,
-    frames: FramesOption = None,
-    jump: JumpOption = 0,
+    frames: FramesOption = None, jump: JumpOption = 0,
 ) -> None:
     """Radar odometry (points -> KISS-ICP with a polar yaw prior) over a sequence, scored against GPS.
 

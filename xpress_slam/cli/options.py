@@ -15,6 +15,7 @@ DEFAULT_OUT = Path("results")
 
 DatasetArgument = Annotated[Path, typer.Argument(
     help="Sequence folder (MOANA layout, the simulator's, Pohang, ...).")]
+RootArgument = Annotated[Path, typer.Argument(help="Folder whose sub-folders are sequences.")]
 ConfigOption = Annotated[Optional[Path], typer.Option("--config", "-c", help="YAML file overriding the defaults.")]
 FormatOption = Annotated[Optional[str], typer.Option("--format", "-f", help="Dataset reader; default: detect.")]
 OutOption = Annotated[Path, typer.Option("--out", "-o", help="Root folder of run folders (never overwritten).")]

@@ -25,8 +25,8 @@ from ..place_recognition.experiment import (SWEEP_GRID, PrExperiment, evaluate, 
                                             run_intra_session, summary_rows, sweep_rows, sweep_variants)
 from ..place_recognition.xpress import XpressRecognizer
 from .app import app, console, frame_overrides, open_window, progress_bar, run_tasks
-from .options import (ConfigOption, DEFAULT_OUT, FormatOption, FramesOption,
-                      JumpOption, OutOption, SchedulerOption, TaskMemoryOption, WorkersOption)
+from .options import (DEFAULT_OUT, ConfigOption, FormatOption, FramesOption, JumpOption, OutOption,
+                      SchedulerOption, TaskMemoryOption, WorkersOption)
 from .slam import make_executor
 
 DEFAULT_METHODS = "xpress,ringkey,referee,radvlad,fft-radvlad"
@@ -122,12 +122,9 @@ def pr_eval_cmd(
     format: FormatOption = None,
     sweep: bool = typer.Option(False, "--sweep", help="Also run the ablation grid (paper Table III)."),
     figure_frame: Optional[int] = typer.Option(None, "--figure-frame", help="Write the Fig. 4-like plot of this frame."),
-    frames: FramesOption = None,
-    jump: JumpOption = 0,
+    frames: FramesOption = None, jump: JumpOption = 0,
     radius: Optional[float] = typer.Option(None, "--radius", help="Revisit radius in metres (default: config, 100)."),
-    workers: WorkersOption = None,
-    scheduler: SchedulerOption = None,
-    task_memory: TaskMemoryOption = None,
+    workers: WorkersOption = None, scheduler: SchedulerOption = None, task_memory: TaskMemoryOption = None,
 ) -> None:
     """Place recognition as in the XPRESS paper: top-1 per query (every 5th frame), PR/ROC AUC, F1, Recall@1.
 

@@ -22,8 +22,8 @@ from ..odometry import check_usable_frames
 from ..pipeline import SlamPipeline, SlamResult
 from .app import (RunInterrupted, app, console, err_console, frame_overrides, graceful_interrupt, open_window,
                   progress_bar, run_tasks)
-from .options import (ConfigOption, DEFAULT_OUT, FormatOption, FramesOption,
-                      JumpOption, OutOption, SchedulerOption, TaskMemoryOption, WorkersOption)
+from .options import (DEFAULT_OUT, ConfigOption, FormatOption, FramesOption, JumpOption, OutOption,
+                      RootArgument, SchedulerOption, TaskMemoryOption, WorkersOption)
 
 log = logging.getLogger(__name__)
 
@@ -122,8 +122,7 @@ def run_cmd(
     config: ConfigOption = None,
     out: OutOption = DEFAULT_OUT,
     format: FormatOption = None,
-    frames: FramesOption = None,
-    jump: JumpOption = 0,
+    frames: FramesOption = None, jump: JumpOption = 0,
     resume: Optional[Path] = typer.Option(
         None, "--resume", help="Continue the interrupted run in this run folder (its sequence and config)."),
 ) -> None:
@@ -342,15 +341,12 @@ def write_batch_summary(batch_dir: Path, rows: list[dict[str, Any]], title: str 
 
 @app.command("batch")
 def batch_cmd(
-    root: Path = typer.Argument(..., help="Folder whose sub-folders are sequences."),
+    root: RootArgument,
     config: ConfigOption = None,
     out: OutOption = DEFAULT_OUT,
     format: FormatOption = None,
-    frames: FramesOption = None,
-    jump: JumpOption = 0,
-    workers: WorkersOption = None,
-    scheduler: SchedulerOption = None,
-    task_memory: TaskMemoryOption = None,
+    frames: FramesOption = None, jump: JumpOption = 0,
+    workers: WorkersOption = None, scheduler: SchedulerOption = None, task_memory: TaskMemoryOption = None,
 ) -> None:
     """The SLAM pipeline on every sequence folder under ROOT, in parallel (one task per sequence, each
     writing its own run folder), then one summary (CSV, Markdown and report.html linking each sequence's

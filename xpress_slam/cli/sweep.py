@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
-from typing import Optional
+from typing import Annotated, Optional
 
 import typer
 from rich.table import Table
@@ -17,23 +17,20 @@ from ..io.slam_results import write_table
 from ..sweep import load_grid, setting_table
 from ..io.report import fmt
 from .app import app, console, err_console, frame_overrides, run_tasks
-from .options import (DEFAULT_OUT, FormatOption, FramesOption, JumpOption,
-                      OutOption, SchedulerOption, TaskMemoryOption, WorkersOption)
+from .options import (DEFAULT_OUT, FormatOption, FramesOption, JumpOption, OutOption, RootArgument,
+                      SchedulerOption, TaskMemoryOption, WorkersOption)
 from .slam import find_sequences, make_executor, outcome_row, slam_task
 
 
 @app.command("sweep")
 def sweep_cmd(
-    grid_file: Path = typer.Argument(..., help="YAML grid: 'grid:' mapping config fields (dotted paths) to values."),
-    root: Path = typer.Argument(..., help="Folder whose sub-folders are sequences."),
+    grid_file: Annotated[Path, typer.Argument(help="YAML grid: 'grid:' mapping config fields (dotted paths) to values.")],
+    root: RootArgument,
     config: Optional[Path] = typer.Option(None, "--config", "-c", help="Base config the grid values override."),
     out: OutOption = DEFAULT_OUT,
     format: FormatOption = None,
-    frames: FramesOption = None,
-    jump: JumpOption = 0,
-    workers: WorkersOption = None,
-    scheduler: SchedulerOption = None,
-    task_memory: TaskMemoryOption = None,
+    frames: FramesOption = None, jump: JumpOption = 0,
+    workers: WorkersOption = None, scheduler: SchedulerOption = None, task_memory: TaskMemoryOption = None,
 ) -> None:
     """The full SLAM pipeline for every setting of a parameter grid (the cross product of its value lists)
     on every sequence under ROOT: one task per (setting, sequence), in parallel as in `batch`.
