@@ -191,3 +191,45 @@ def test_cli_evaluate_any_tum_and_bad_files(tmp_path, capsys):
     assert "bad.tum:2" in err.replace("\n", "") and "fields" in err
     with pytest.raises(DataError, match="bad.tum:2"):
         read_tum(bad)
+
+
+def test_evaluate_run_scores_every_trajectory_against_one_gps_reference_and_the_truth():
+    from xpress_slam.evaluation.trajectory import evaluate_run
+
+    truth = loop_trajectory(60)
+    moved = truth.transformed(se2(40.0, -10.0, np.deg2rad(20.0)))
+    bent = Trajectory(truth.stamps_ns, truth.x, truth.y + 0.05 * np.arange(60) ** 1.5, truth.yaw)
+    ev = evaluate_run({"moved": moved, "bent": bent}, as_gps(truth), ORIGIN, truth)
+    assert ev.notes == [] and ev.geodetic_origin == ORIGIN
+    assert len(ev.gps_reference) == 60 and np.allclose(ev.gps_reference.xy, truth.xy, atol=1e-3)
+    assert ev.gps["moved"].ate_rmse_m < 1e-3 and ev.gps["bent"].ate_rmse_m > 1.0
+    assert ev.truth["moved"].ate_rmse_m < 1e-6
+    assert ev.truth["bent"].ate_rmse_m == pytest.approx(ev.gps["bent"].ate_rmse_m, rel=1e-3)
+    for m in ev.gps.values():  # one reference for all, the GPS at the radar stamps
+        np.testing.assert_array_equal(m.reference.xy, ev.gps_reference.xy)
+
+
+def test_evaluate_run_turns_a_missing_or_useless_gps_into_a_note():
+    from xpress_slam.evaluation.trajectory import evaluate_run
+
+    est = loop_trajectory(20)
+    none = evaluate_run({"odometry": est}, None, None)
+    assert none.gps == {} and none.gps_reference is None and none.notes == ["no GPS: trajectories not evaluated"]
+    later = GpsTrack(est.stamps_ns + 10**12, *LocalFrame(*ORIGIN).to_geodetic(est.x, est.y), np.zeros(20))
+    failed = evaluate_run({"odometry": est}, later, ORIGIN)
+    assert failed.gps == {} and failed.gps_error.startswith("evaluation against GPS failed: only 0 of 20 frames")
+    assert failed.notes == [failed.gps_error] and failed.geodetic_origin == ORIGIN
+
+
+def test_gps_at_stamps_and_position_errors_mark_the_stamps_without_a_fix():
+    from xpress_slam.evaluation.trajectory import gps_at_stamps, position_errors
+
+    truth = loop_trajectory(10)
+    gps = as_gps(truth.subset(np.r_[0:4, 7:10]))  # fixes 4-6 missing: a 4-turn (10 s) gap
+    xy, valid = gps_at_stamps(gps, ORIGIN, truth.stamps_ns, max_gap_s=5.0)
+    assert valid.tolist() == [True] * 4 + [False] * 3 + [True] * 3
+    assert np.isnan(xy[~valid]).all() and np.allclose(xy[valid], truth.xy[valid], atol=1e-3)
+    ref = gps_reference(gps, ORIGIN, truth.stamps_ns, EvaluationConfig(max_gps_gap_s=5.0))
+    shifted = Trajectory(truth.stamps_ns, truth.x + 3.0, truth.y + 4.0, truth.yaw)
+    err = position_errors(shifted, ref)
+    assert np.isnan(err[4:7]).all() and np.allclose(err[valid], 5.0, atol=1e-3)
