@@ -219,7 +219,7 @@ class SlamPipeline(OdometryPipeline):
         self._add_loops(state, state.closure.finish() if state.closure is not None else [])  # still in the worker
         optimization = self._optimize(state)
         result = self._result(sequence, state, optimization, checkpoint)
-        result.resumed_from_frame = self._resumed_from if resume is not None else None
+        result.resumed_from_frame = self.resumed_from_frame
         self._evaluate(sequence, result)
         log.info("%s: %d frames at %.1f frames/s, %d keyframes, %d/%d loops accepted", sequence.name,
                  result.n_frames, result.frames_per_second, result.n_keyframes, len(result.accepted),
@@ -236,7 +236,6 @@ class SlamPipeline(OdometryPipeline):
 
     def _restore(self, data: bytes, sequence: Sequence, stamps: np.ndarray) -> _SlamState:
         state = super()._restore(data, sequence, stamps)
-        self._resumed_from = state.next_index
         self.n_loops_so_far = len(state.loops)
         return state
 

@@ -117,6 +117,8 @@ class OdometryPipeline:
         self.keep_points = keep_points
         self.prefetch = prefetch
         """Read the next frame in a worker thread while this one is registered."""
+        self.resumed_from_frame: int | None = None
+        """The first frame of the last ``run`` when it continued a checkpoint."""
 
     def run(self, sequence: Sequence, progress: Callable[[int], None] | None = None,
             stop: Callable[[int], bool] | None = None, resume: bytes | None = None) -> OdometryResult:
@@ -134,6 +136,7 @@ class OdometryPipeline:
         sequence = with_clutter_filter(sequence, self.config.clutter_filter)  # before any stage sees a frame
         stamps = np.asarray(sequence.stamps_ns, np.int64)
         state = self._restore(resume, sequence, stamps) if resume is not None else self._new_state(stamps)
+        self.resumed_from_frame = state.next_index if resume is not None else None
         if resume is not None:
             log.info("%s: resuming at frame %d of %d", sequence.name, state.next_index, state.n_frames)
         self._started_s = time.perf_counter() - state.elapsed_s
