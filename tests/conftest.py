@@ -9,6 +9,11 @@
     GPS with metre-level noise; ``true_pose.csv`` the true ENU poses; ``radar_meta.yaml`` the radar
     settings, the geodetic origin and the simulator's summary. It takes about a second to make.
 
+``distorted_sequence`` (session scope)
+    The first 12 turns of ``small_loop`` rendered spoke by spoke (``sensor.intra_scan_motion``: each
+    spoke from the ship's pose when it is swept, the ship turning up to 12 deg a turn), in memory
+    (a ``SimulatedSequence``: ``.motion`` gives the true pose at any time).
+
 ``small_sequence`` (session scope)
     That folder opened with ``xpress_slam.datasets.open_sequence``: ``len() == 80``,
     ``.ground_truth`` (ENU, same stamps as the frames), ``.gps``, ``.settings``, ``.geodetic_origin``.
@@ -36,3 +41,12 @@ def small_sequence(small_sequence_dir: Path):
     from xpress_slam.datasets import open_sequence
 
     return open_sequence(small_sequence_dir)
+
+
+@pytest.fixture(scope="session")
+def distorted_sequence():
+    from xpress_slam.simulation import simulate
+    from xpress_slam.simulation.scenarios import get_scenario
+
+    scenario = get_scenario(SMALL_SCENARIO, {"sensor": {"intra_scan_motion": True}})
+    return simulate(scenario, seed=SMALL_SEED, n_frames=12)

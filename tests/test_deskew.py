@@ -119,3 +119,73 @@ def test_odometry_deskew_is_a_no_op_on_images_without_intra_scan_motion(small_se
     moving = [replace(f, settings=replace(f.settings, intra_scan_motion=True)) for f in frames]
     moved = [odo.register_frame(f) for f in moving]
     assert not np.allclose(moved[-1].points, steps[False][-1].points)
+
+
+def test_frames_without_intra_scan_motion_settle_at_once_with_the_points_registered(small_sequence):
+    cfg = load_config()
+    odo = RadarOdometry(cfg.odometry, cfg.points)
+    for i in range(4):
+        step = odo.register_frame(small_sequence[i])
+        settled = odo.settled()
+        assert [f.index for f in settled] == [i]
+        assert np.array_equal(settled[0].points, step.points) and np.array_equal(settled[0].pose, step.pose)
+        assert settled[0].motion_per_turn is None
+    assert odo.flush() == []
+
+
+@pytest.fixture(scope="module")
+def distorted(distorted_sequence):
+    """The distorted turns and the true motion over each turn, centred on its stamp."""
+    seq = distorted_sequence
+    half = seq.period_s / 2.0
+    true = []
+    for i in range(len(seq)):
+        t = (seq.stamps_ns[i] - seq.stamps_ns[0]) * 1e-9
+        a, b = (se2(*p) for p in seq.motion.pose_at(np.array([max(t - half, 0.0), t + half])))
+        true.append(np.linalg.inv(a) @ b)
+    return seq, true
+
+
+def motion_error(m: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    d = se2_params(np.linalg.inv(truth) @ m)
+    return float(np.hypot(d[0], d[1])), float(abs(np.rad2deg(d[2])))
+
+
+@pytest.mark.parametrize("lag", [1, 2])
+def test_deskewed_frames_settle_lag_frames_later_in_order(distorted, lag):
+    seq, _ = distorted
+    cfg = load_config(None, {"odometry": {"deskew_lag_frames": lag}})
+    odo = RadarOdometry(cfg.odometry, cfg.points)
+    seen = []
+    for i in range(len(seq)):
+        odo.register_frame(seq[i])
+        got = [f.index for f in odo.settled()]
+        assert got == ([i - lag] if i >= lag else [])
+        seen += got
+    odo.register_missing(int(seq.stamps_ns[-1]) + 2_500_000_000)  # a dropped turn is held too
+    seen += [f.index for f in odo.settled()]
+    rest = odo.flush()
+    assert [f.index for f in rest][-1] == len(seq) and rest[-1].points is None  # the missing one
+    assert seen + [f.index for f in rest] == list(range(len(seq) + 1))
+
+
+def test_settled_motion_is_centred_on_the_stamp_and_closer_to_the_truth(distorted):
+    """The motion a frame settles with (fitted over the frames on both sides) is nearer the true motion of
+    its turn than the motion since the previous frame, which lags half a turn behind the changing turn."""
+    seq, true = distorted
+    cfg = load_config()
+    assert cfg.odometry.deskew_lag_frames == 2
+    odo = RadarOdometry(cfg.odometry, cfg.points)
+    causal, settled = {}, {}
+    for i in range(len(seq)):
+        step = odo.register_frame(seq[i])
+        causal[i] = step.motion_per_turn
+        settled.update({f.index: f for f in odo.settled()})
+    settled.update({f.index: f for f in odo.flush()})
+    inner = range(2, len(seq) - 2)
+    yaw_causal = np.mean([motion_error(causal[i], true[i])[1] for i in inner])
+    yaw_settled = np.mean([motion_error(settled[i].motion_per_turn, true[i])[1] for i in inner])
+    shift_causal = np.mean([motion_error(causal[i], true[i])[0] for i in inner])
+    shift_settled = np.mean([motion_error(settled[i].motion_per_turn, true[i])[0] for i in inner])
+    assert yaw_settled < 0.6 * yaw_causal
+    assert shift_settled < shift_causal

@@ -51,6 +51,20 @@ def test_resumed_run_equals_the_uninterrupted_one(full_and_resumed):
         [(c.query_frame, c.match_frame) for c in resumed.candidates]
 
 
+def test_resume_while_deskewed_frames_are_held_equals_the_uninterrupted_run(distorted_sequence):
+    """Deskewed turns wait two frames for their final points; a checkpoint taken while they wait holds them."""
+    cfg = XpressSlamConfig()
+    assert distorted_sequence.settings.intra_scan_motion and cfg.odometry.deskew_lag_frames == 2
+    full = SlamPipeline(cfg).run(distorted_sequence)
+    part = SlamPipeline(cfg).run(distorted_sequence, stop=lambda i: i == 6)
+    resumed = SlamPipeline(cfg).run(distorted_sequence, resume=part.checkpoint)
+    assert part.n_frames == 7 and resumed.n_frames == full.n_frames == 12
+    for a, b in ((full.odometry, resumed.odometry), (full.optimized, resumed.optimized)):
+        np.testing.assert_allclose(np.c_[a.x, a.y], np.c_[b.x, b.y], atol=1e-6)
+        np.testing.assert_allclose(a.yaw, b.yaw, atol=1e-9)
+    assert full.keyframes == resumed.keyframes
+
+
 def test_checkpoint_of_another_sequence_is_refused(small_sequence, full_and_resumed):
     from xpress_slam.errors import XpressSlamError
     from tests.test_gaps import FrameSubset

@@ -27,7 +27,7 @@ from .evaluation.trajectory import TrajectoryMetrics, default_origin, evaluate_t
 from .geometry import relative_pose
 from .odometry import RadarOdometry
 from .odometry.deskew import deskew_image
-from .types import Sequence, Trajectory
+from .types import RadarFrame, Sequence, Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -209,7 +209,7 @@ class SlamPipeline:
         loops: list[LoopConstraint] = []
         t_read = t_odo = t_graph = 0.0
         n_skipped = n_degenerate = 0
-        distance = 0.0
+        distances = np.zeros(n)
         t_start = time.perf_counter()
         # -- interrupt and resume (state at a frame boundary) --
         start, elapsed_before, interrupted, checkpoint = 0, 0.0, False, None
@@ -219,7 +219,8 @@ class SlamPipeline:
             odometry, closure, graph, loops = state.odometry, state.closure, state.graph, state.loops
             poses[:start] = state.poses
             t_read, t_odo, t_graph = state.t_read, state.t_odo, state.t_graph
-            n_skipped, n_degenerate, distance = state.n_skipped, state.n_degenerate, state.distance
+            n_skipped, n_degenerate = state.n_skipped, state.n_degenerate
+            distances[:start] = state.distances
             log.info("%s: resuming at frame %d of %d", sequence.name, start, n)
         n_done = start
 
@@ -231,12 +232,40 @@ class SlamPipeline:
                 return None
 
         def add_loops(new_loops: list[LoopConstraint]) -> None:
+            nonlocal t_graph
+            t = time.perf_counter()
             for loop in new_loops:
                 graph.add_loop(loop.i, loop.j, loop.relative)
                 loops.append(loop)
             if new_loops:
                 graph.update()  # iSAM2: fold the loop in now (no-op for batch LM)
             self.n_loops_so_far = len(loops)
+            t_graph += time.perf_counter() - t
+
+        held: dict[int, RadarFrame | None] = {}
+        closure_closed = False
+        """Frames registered but not settled yet (``odometry.settled``): the loop closure takes each frame
+        with its final points once the odometry settles it."""
+
+        def close_settled(settled: list) -> None:
+            for f in settled:
+                poses[f.index] = f.pose
+                if f.index:
+                    distances[f.index] = distances[f.index - 1] + float(np.hypot(*(poses[f.index][:2, 2] -
+                                                                                 poses[f.index - 1][:2, 2])))
+                graph.add_pose(poses[f.index])
+                if f.index:
+                    graph.add_odometry(f.index - 1, f.index, relative_pose(poses[f.index - 1], poses[f.index]))
+                if f.index not in held and f.index < n and f.points is not None:  # resumed: read it again
+                    held[f.index] = read(f.index)
+                frame = held.pop(f.index, None)
+                if closure is None or closure_closed:
+                    continue
+                if frame is not None and f.motion_per_turn is not None and \
+                        closure.is_keyframe(f.index, distances[f.index]):  # the place recognition sees the deskewed turn
+                    frame = replace(frame, image=deskew_image(frame.image, frame.settings, f.motion_per_turn))
+                points = np.zeros((0, 2)) if f.points is None else f.points
+                add_loops(closure.process(f.index, frame, poses[f.index], points, distances[f.index]))
 
         # reading and decoding the next frame (cv2 releases the GIL) overlaps with this frame's work
         pool = ThreadPoolExecutor(max_workers=1) if bcfg.prefetch_frames else None
@@ -253,35 +282,26 @@ class SlamPipeline:
                 t1 = time.perf_counter()
                 if frame is None:
                     poses[i] = odometry.register_missing(int(stamps[i]))
-                    points = np.zeros((0, 2))
                     n_skipped += 1
                 else:
                     step = odometry.register_frame(frame)
-                    poses[i], points = step.pose, step.points
+                    poses[i] = step.pose
                     n_degenerate += int(step.degenerate)
                 t2 = time.perf_counter()
-                if i:
-                    distance += float(np.hypot(*(poses[i][:2, 2] - poses[i - 1][:2, 2])))
-                if closure is not None and frame is not None and step.motion_per_turn is not None and \
-                        closure.is_keyframe(i, distance):  # the place recognition sees the deskewed turn too
-                    frame = replace(frame, image=deskew_image(frame.image, frame.settings, step.motion_per_turn))
-                new_loops = closure.process(i, frame, poses[i], points, distance) if closure is not None else []
+                held[i] = frame
                 t3 = time.perf_counter()
-                graph.add_pose(poses[i])
-                if i:
-                    graph.add_odometry(i - 1, i, relative_pose(poses[i - 1], poses[i]))
-                add_loops(new_loops)
-                t4 = time.perf_counter()
+                close_settled(odometry.settled())
                 t_read += t1 - t0
                 t_odo += t2 - t1
-                t_graph += t4 - t3
+                t_graph += t3 - t2
                 if progress is not None:
                     progress(1)
                 n_done = i + 1
                 if stop is not None and n_done < n and stop(i):
                     interrupted = True
                     checkpoint = dumps_state(_PipelineState(
-                        cfg, n_done, stamps, poses[:n_done].copy(), odometry, closure, graph, loops, distance,
+                        cfg, n_done, stamps, poses[:n_done].copy(), odometry, closure, graph, loops,
+                        distances[:n_done].copy(),
                         n_skipped, n_degenerate, t_read, t_odo, t_graph,
                         elapsed_before + time.perf_counter() - t_start))
                     break
@@ -289,12 +309,14 @@ class SlamPipeline:
             interrupted = True
             if closure is not None:
                 closure.close()
+                closure_closed = True
         except BaseException:
             if closure is not None:
                 closure.close()
             raise
         if pool is not None:
             pool.shutdown(wait=True)
+        close_settled(odometry.flush())  # the frames still held (after an interrupt: their poses only)
         if closure is not None:
             add_loops(closure.finish())  # the verifications still running in the worker
         t5 = time.perf_counter()
@@ -378,7 +400,8 @@ class _PipelineState:
     closure: LoopClosure | None
     graph: JournaledGraph
     loops: list[LoopConstraint]
-    distance: float
+    distances: np.ndarray
+    """The odometry distance travelled at each frame done."""
     n_skipped: int
     n_degenerate: int
     t_read: float

@@ -58,6 +58,10 @@ class OdometryConfig(Section):
     deskew_iterations: int = Field(1, ge=1, le=5, description="Deskew-and-register rounds: 1 = deskew by the "
                                    "constant-velocity prediction, then register (KISS-ICP); each further round "
                                    "deskews again by the motion just registered and registers again.")
+    deskew_lag_frames: int = Field(2, ge=0, le=5, description="A deskewed frame's final points (the map's and "
+                                   "the loop closure's) wait this many frames, then are deskewed by the motion "
+                                   "fitted over the frames on both sides (centred on its stamp); 0 = at once, by the "
+                                   "motion since the previous frame, which lags half a turn behind a changing turn.")
     deskew_prior: bool = Field(True, description="Deskew the downsampled images of the yaw and translation priors "
                                "too (by the constant-velocity prediction): a turn of the ship during the antenna's "
                                "turn shears the image by up to a degree, which biases their cross-correlation.")

@@ -44,12 +44,16 @@ from ..radar.polar import cartesian_to_polar
 from ..radar.rotation import azimuth_spectrum, rotation_from_spectra
 from ..types import RadarFrame, RadarSettings, Sequence, Trajectory
 from .config import OdometryConfig
-from .deskew import deskew_image, deskew_points, motion_per_turn
+from .deskew import deskew_image, deskew_points, motion_per_turn, se2_exp_many
 
 log = logging.getLogger(__name__)
 
 PRIOR_DESKEW_ROUNDS = 2
 """Yaw/translation priors on the image deskewed by the predicted motion, then by the motion they found."""
+
+DESKEW_YAW_WINDOW_FRAMES = 1
+"""A settling frame's rate of turn comes from its nearest neighbours only: a ship's rate of turn changes
+within seconds (helm, waves), while its speed holds over the wider translation window."""
 
 
 @dataclass
@@ -63,19 +67,54 @@ class OdometryStep:
     delta: np.ndarray
     """3x3 SE(2) motion since the previous frame (inv(previous pose) @ pose)."""
     points: np.ndarray
-    """(N, 2) points of this frame in the vessel frame at its stamp (metres), deskewed when the odometry
-    deskews: what the local map, and the loop closure after it, are built from."""
+    """(N, 2) points of this frame in the vessel frame at its stamp (metres) as registered, deskewed by the
+    constant-velocity motion when the odometry deskews; their final version comes from
+    ``RadarOdometry.settled()``."""
     degenerate: bool
     """True when the frame had too few points and the pose is a constant-velocity prediction."""
     yaw_prior_rad: float
     """The polar cross-correlation yaw since the previous frame, NaN when not available or not trusted."""
     yaw_peak_ratio: float
-    threshold_m: float
-    """Kernel sigma used for the registration (max correspondence distance = 3 sigma)."""
     timings_ms: dict[str, float] = field(default_factory=dict)
     motion_per_turn: np.ndarray | None = None
     """3x3 SE(2) motion over one antenna turn by which the points were deskewed (None: not deskewed); the
     same motion deskews the frame's image (``odometry.deskew.deskew_image``)."""
+
+
+@dataclass
+class SettledFrame:
+    """A frame whose points are final: those of a deskewed frame are moved once more, ``deskew_lag_frames``
+    frames after its own, by the motion fitted over the frames around it (centred on its stamp rather than
+    the motion before it, which lags half a turn behind a changing rate of turn)."""
+
+    index: int
+    """The frame's place in the sequence (0 = the first frame registered, missing frames counted)."""
+    pose: np.ndarray
+    """3x3 SE(2) world pose (as registered)."""
+    points: np.ndarray | None
+    """(N, 2) points in the vessel frame at the stamp: what the map holds and the loop closure gets; None for
+    a missing frame."""
+    motion_per_turn: np.ndarray | None
+    """3x3 SE(2) motion over one turn the points were deskewed by (None: not deskewed)."""
+
+
+@dataclass
+class _Slot:
+    """A registered (or missing) frame held until it settles."""
+
+    index: int
+    stamp_ns: int
+    pose: np.ndarray
+    measured: bool
+    """The pose came from a registration (not a constant-velocity prediction)."""
+    seen: np.ndarray | None
+    time_turns: np.ndarray | None
+    points: np.ndarray | None
+    motion: np.ndarray | None
+    period_s: float
+    in_map: bool
+    startup: bool = False
+    """Went into the map as registered, before the map held ``deskew_lag_frames`` frames."""
 
 
 class _RecordedThreshold:
@@ -124,6 +163,12 @@ class RadarOdometry:
         self.n_missing = 0
         self._last_small: np.ndarray | None = None
         self._last_small_deskewed = False
+        self._history: list[_Slot] = []
+        self._pending: list[_Slot] = []
+        self._settled: list[SettledFrame] = []
+        self._frames_in_map = 0
+        self._n_startup = 0
+        self._startup_settled: list[tuple[np.ndarray, np.ndarray | None]] = []
         self._velocity_known = False
         self._registration = Registration(self.config.max_num_iterations, self.config.convergence_criterion,
                                           self.config.max_threads)
@@ -212,12 +257,20 @@ class RadarOdometry:
         """
         new_pose = self.pose @ self._predicted_delta(self._dt_s(stamp_ns))
         self.n_missing += 1
+        if self._map is not None:
+            self._hold(_Slot(self.n_frames, int(stamp_ns), new_pose.copy(), False, None, None, None, None, 1.0,
+                             in_map=True))
+        else:  # nothing registered yet: nothing to wait for
+            self._settled.append(SettledFrame(self.n_frames, new_pose.copy(), None, None))
         self.n_frames += 1
         log.debug("frame at %d ns missing: constant-velocity prediction", int(stamp_ns))
         return new_pose
 
     def register_frame(self, frame: RadarFrame) -> OdometryStep:
-        """Register one radar frame; returns its world pose and the points it used."""
+        """Register one radar frame; returns its world pose and the points it used.
+
+        When the frame is deskewed its final points come later, from ``settled()`` (see ``SettledFrame``).
+        """
         t0 = time.perf_counter()
         if self._map is None:
             self._setup(frame.settings)
@@ -225,80 +278,178 @@ class RadarOdometry:
         seen, bearing = points_from_polar(polar, geo, self.points_config, return_bearing=True)
         deskew = self._deskews(frame.settings) and len(seen) > 0
         time_turns = frame.settings.spoke_time_turns(bearing) if deskew else None
-        points, per_turn_used = seen, None
         t1 = time.perf_counter()
-
         dt = self._dt_s(frame.stamp_ns)
-        yaw_prior, peak = float("nan"), 0.0
-        translation_guess = None
-        small = small_deskewed = None
-        if self.config.rotation_prior:
-            small = self._prior_image(frame)
-            prev = self._last_small
-            if prev is not None and prev.shape == small.shape:
-                if self._deskews_prior(frame.settings) and self._velocity_known and self._last_small_deskewed:
-                    # each image deskewed by its own motion (the previous one by its registered motion): this
-                    # one by the constant-velocity prediction, then by the motion the priors found (without a
-                    # motion model both stay as they are: a wrong deskew would bias the translation prior)
-                    motion = self._predicted_delta(dt)
-                    for _ in range(PRIOR_DESKEW_ROUNDS):
-                        per_turn = motion_per_turn(motion, dt, frame.settings.rotation_period_s)
-                        small_deskewed = deskew_image(small, frame.settings, per_turn)
-                        yaw_prior, peak, translation_guess = self._priors(prev, small_deskewed, dt, frame.settings)
-                        motion = self._guess_delta(dt, yaw_prior, translation_guess)
-                else:
-                    yaw_prior, peak, translation_guess = self._priors(prev, small, dt, frame.settings)
+        small, small_deskewed, yaw_prior, peak, translation_guess = self._frame_priors(frame, dt)
         t2 = time.perf_counter()
-
         first = self.n_frames == 0 or self._map.empty()
         guess_delta = self._guess_delta(dt, yaw_prior, translation_guess)
-        initial_guess = self.pose @ guess_delta
+        degenerate = len(seen) < self.config.min_points
         sigma = self._sigma()
-        degenerate = len(points) < self.config.min_points
         if degenerate:
             log.warning("frame %d (%d ns): %d points < %d, constant-velocity prediction", frame.index,
-                        frame.stamp_ns, len(points), self.config.min_points)
-            new_pose = initial_guess if not first else self.pose.copy()
+                        frame.stamp_ns, len(seen), self.config.min_points)
+            new_pose = self.pose @ guess_delta if not first else self.pose.copy()
+            points, per_turn_used = seen, None
             self.n_degenerate += 1
         else:
-            period_s = frame.settings.rotation_period_s
-            if first:
-                new_pose = self.pose.copy()
-                if deskew:  # no motion model yet: the velocity is that of the previous frames, if any
-                    per_turn_used = motion_per_turn(guess_delta, dt, period_s)
-                    points = deskew_points(seen, time_turns, per_turn_used)
-            else:
-                guess4 = se2_to_se3(initial_guess)
-                new_pose = initial_guess
-                for _ in range(self.config.deskew_iterations if deskew else 1):
-                    if deskew:  # the motion this turn under constant velocity: predicted, then as registered
-                        per_turn_used = motion_per_turn(se2_inverse(self.pose) @ new_pose, dt, period_s)
-                        points = deskew_points(seen, time_turns, per_turn_used)
-                    source = voxel_down_sample(_to3d(points), self._source_voxel_m)
-                    pose4 = self._registration.align_points_to_map(source, self._map, se2_to_se3(new_pose),
-                                                                   3.0 * sigma, sigma)
-                    new_pose = se3_to_se2(np.asarray(pose4))
-                if self._threshold is not None:
-                    deviation = np.linalg.inv(guess4) @ se2_to_se3(new_pose)
-                    self._threshold._update_model_deviation(model_deviation=deviation)
-            map_points = voxel_down_sample(_to3d(points), self._map_voxel_m)
-            self._map.update(map_points, se2_to_se3(new_pose))
+            new_pose, points, per_turn_used = self._register(seen, time_turns, guess_delta, dt, first, sigma,
+                                                             frame.settings.rotation_period_s)
         t3 = time.perf_counter()
-
         delta = self._accept(new_pose, frame.stamp_ns, dt, registered=not degenerate and not first)
+        self._keep_prior_image(small, small_deskewed, delta, dt, frame.settings)
+        self._hold(_Slot(self.n_frames, int(frame.stamp_ns), new_pose.copy(), not degenerate, seen, time_turns,
+                         points, per_turn_used, frame.settings.rotation_period_s, in_map=degenerate))
         self.n_frames += 1
-        if small is not None:  # kept for the next prior, deskewed (by the last prior round's motion if there was one)
-            self._last_small_deskewed = self._deskews_prior(frame.settings) and dt > 0
-            if small_deskewed is not None:
-                small = small_deskewed
-            elif self._last_small_deskewed:
-                per_turn = motion_per_turn(delta, dt, frame.settings.rotation_period_s)
-                small = deskew_image(small, frame.settings, per_turn)
-            self._last_small = small
-        timings = {"points": (t1 - t0) * 1e3, "rotation": (t2 - t1) * 1e3, "icp": (t3 - t2) * 1e3,
-                   "total": (t3 - t0) * 1e3}
-        return OdometryStep(frame.index, int(frame.stamp_ns), new_pose.copy(), delta, points, degenerate,
-                            yaw_prior, peak, sigma, timings, per_turn_used)
+        t4 = time.perf_counter()
+        timings = {"points": (t1 - t0) * 1e3, "rotation": (t2 - t1) * 1e3, "icp": (t3 - t2 + t4 - t3) * 1e3,
+                   "total": (t4 - t0) * 1e3}
+        return OdometryStep(index=frame.index, stamp_ns=int(frame.stamp_ns), pose=new_pose.copy(), delta=delta,
+                            points=points, degenerate=degenerate, yaw_prior_rad=yaw_prior, yaw_peak_ratio=peak,
+                            timings_ms=timings, motion_per_turn=per_turn_used)
+
+    def _frame_priors(self, frame: RadarFrame, dt: float):
+        """(downsampled image, it deskewed or None, yaw prior, its peak ratio, phase-correlation translation)."""
+        yaw_prior, peak, translation_guess = float("nan"), 0.0, None
+        small = small_deskewed = None
+        if not self.config.rotation_prior:
+            return small, small_deskewed, yaw_prior, peak, translation_guess
+        small = self._prior_image(frame)
+        prev = self._last_small
+        if prev is None or prev.shape != small.shape:
+            return small, small_deskewed, yaw_prior, peak, translation_guess
+        if self._deskews_prior(frame.settings) and self._velocity_known and self._last_small_deskewed:
+            # each image deskewed by its own motion (the previous one by its registered motion): this one by
+            # the constant-velocity prediction, then by the motion the priors found (without a motion model
+            # both stay as they are: a wrong deskew would bias the translation prior)
+            motion = self._predicted_delta(dt)
+            for _ in range(PRIOR_DESKEW_ROUNDS):
+                per_turn = motion_per_turn(motion, dt, frame.settings.rotation_period_s)
+                small_deskewed = deskew_image(small, frame.settings, per_turn)
+                yaw_prior, peak, translation_guess = self._priors(prev, small_deskewed, dt, frame.settings)
+                motion = self._guess_delta(dt, yaw_prior, translation_guess)
+        else:
+            yaw_prior, peak, translation_guess = self._priors(prev, small, dt, frame.settings)
+        return small, small_deskewed, yaw_prior, peak, translation_guess
+
+    def _register(self, seen: np.ndarray, time_turns: np.ndarray | None, guess_delta: np.ndarray, dt: float,
+                  first: bool, sigma: float, period_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """ICP of the frame's points (deskewed by the motion under constant velocity: predicted, then as
+        registered) against the map: (pose, the points registered, the motion per turn they were deskewed by)."""
+        points, per_turn_used = seen, None
+        if first:  # no motion model yet: the velocity is that of the previous frames, if any
+            if time_turns is not None:
+                per_turn_used = motion_per_turn(guess_delta, dt, period_s)
+                points = deskew_points(seen, time_turns, per_turn_used)
+            return self.pose.copy(), points, per_turn_used
+        initial_guess = self.pose @ guess_delta
+        new_pose = initial_guess
+        for _ in range(self.config.deskew_iterations if time_turns is not None else 1):
+            if time_turns is not None:
+                per_turn_used = motion_per_turn(se2_inverse(self.pose) @ new_pose, dt, period_s)
+                points = deskew_points(seen, time_turns, per_turn_used)
+            source = voxel_down_sample(_to3d(points), self._source_voxel_m)
+            pose4 = self._registration.align_points_to_map(source, self._map, se2_to_se3(new_pose),
+                                                           3.0 * sigma, sigma)
+            new_pose = se3_to_se2(np.asarray(pose4))
+        if self._threshold is not None:
+            deviation = np.linalg.inv(se2_to_se3(initial_guess)) @ se2_to_se3(new_pose)
+            self._threshold._update_model_deviation(model_deviation=deviation)
+        return new_pose, points, per_turn_used
+
+    def _keep_prior_image(self, small: np.ndarray | None, small_deskewed: np.ndarray | None, delta: np.ndarray,
+                          dt: float, settings: RadarSettings) -> None:
+        """Keep the downsampled image for the next prior, deskewed (by the last prior round's motion if there
+        was one, else by the motion just registered)."""
+        if small is None:
+            return
+        self._last_small_deskewed = self._deskews_prior(settings) and dt > 0
+        if small_deskewed is not None:
+            small = small_deskewed
+        elif self._last_small_deskewed:
+            small = deskew_image(small, settings, motion_per_turn(delta, dt, settings.rotation_period_s))
+        self._last_small = small
+
+    # ------------------------------------------------------------------ settling: the final deskew
+    def _lag(self) -> int:
+        deskews = self._settings is not None and self._deskews(self._settings)
+        return self.config.deskew_lag_frames if deskews else 0
+
+    def _hold(self, slot: _Slot) -> None:
+        """Keep a frame until ``deskew_lag_frames`` frames after it are registered, then settle it. While the
+        map holds fewer frames than the lag a frame goes into the map at once (the next needs a map)."""
+        self._history.append(slot)
+        del self._history[:-(2 * self.config.deskew_lag_frames + 2)]
+        if not slot.in_map and (self._lag() == 0 or self._frames_in_map < self._lag()):
+            self._insert(slot, slot.points)
+            slot.startup = self._lag() > 0
+            self._n_startup += int(slot.startup)
+        self._pending.append(slot)
+        while self._pending and self._pending[0].index <= slot.index - self._lag():
+            self._settle(self._pending.pop(0))
+
+    def _rebuild_startup(self, slot: _Slot, points: np.ndarray | None) -> None:
+        """The first frames went into the map as registered (the next frame needs a map): once they have all
+        settled the map is built again from their final points."""
+        self._startup_settled.append((slot.pose.copy(), points))
+        if len(self._startup_settled) < self._n_startup:
+            return
+        self._map.clear()
+        for pose, final in self._startup_settled:
+            if final is not None and len(final):
+                self._map.update(voxel_down_sample(_to3d(final), self._map_voxel_m), se2_to_se3(pose))
+        self._startup_settled = []
+
+    def _insert(self, slot: _Slot, points: np.ndarray) -> None:
+        self._map.update(voxel_down_sample(_to3d(points), self._map_voxel_m), se2_to_se3(slot.pose))
+        slot.in_map = True
+        self._frames_in_map += 1
+
+    def _settle(self, slot: _Slot) -> None:
+        points, motion = slot.points, slot.motion
+        if slot.time_turns is not None and self._lag() > 0 and slot.measured:
+            fitted = self._fitted_motion(slot)
+            if fitted is not None:
+                motion = fitted
+                points = deskew_points(slot.seen, slot.time_turns, motion)
+        if not slot.in_map and points is not None:
+            self._insert(slot, points)
+        elif slot.startup:
+            self._rebuild_startup(slot, points)
+        self._settled.append(SettledFrame(slot.index, slot.pose.copy(), points, motion))
+        slot.seen = slot.time_turns = slot.points = None  # only the pose is needed from now on
+
+    def _fitted_motion(self, slot: _Slot) -> np.ndarray | None:
+        """The motion over one turn of a held frame, centred on its stamp: the slope through its pose of the
+        poses of the frames around it (translation: ``deskew_lag_frames`` each side, rate of turn: the nearest
+        one each side), in its vessel frame. None when no registered neighbour is near enough."""
+        inv = se2_inverse(slot.pose)
+        num, den = np.zeros(3), np.zeros(3)
+        for other in self._history:
+            gap = abs(other.index - slot.index)
+            if other is slot or not other.measured or gap > self.config.deskew_lag_frames:
+                continue
+            tau = (other.stamp_ns - slot.stamp_ns) * 1e-9 / slot.period_s
+            use = np.array([1.0, 1.0, float(gap <= DESKEW_YAW_WINDOW_FRAMES)])
+            num += use * tau * se2_params(inv @ other.pose)
+            den += use * tau * tau
+        if np.any(den <= 0):
+            return None
+        xi = num / den
+        c, s, t = se2_exp_many(xi[None, :])
+        return np.array([[c[0], -s[0], t[0, 0]], [s[0], c[0], t[0, 1]], [0.0, 0.0, 1.0]])
+
+    def settled(self) -> list[SettledFrame]:
+        """The frames settled since the last call, in order: their final points and the motion they were
+        deskewed by (``deskew_lag_frames`` frames after their own registration; at once without deskew)."""
+        out, self._settled = self._settled, []
+        return out
+
+    def flush(self) -> list[SettledFrame]:
+        """Settle every held frame (the end of a sequence) with the neighbours there are, and return the rest."""
+        while self._pending:
+            self._settle(self._pending.pop(0))
+        return self.settled()
 
     def _deskews(self, settings: RadarSettings) -> bool:
         """Whether this frame's points (and prior images) are deskewed."""
@@ -391,12 +542,6 @@ class RadarOdometry:
             return None
         return np.array([shift_rows * res, shift_cols * res])
 
-    def local_map_points(self) -> np.ndarray:
-        """(M, 2) points of the local map in the world frame."""
-        if self._map is None:
-            return np.zeros((0, 2))
-        return self._map.point_cloud()[:, :2]
-
 
 @dataclass
 class OdometryResult:
@@ -468,16 +613,22 @@ def run_odometry(sequence: Sequence, config, progress: Callable[[int], None] | N
     timings: dict[str, list[float]] = {"points": [], "rotation": [], "icp": [], "total": []}
     kept: list[np.ndarray] | None = [] if keep_points else None
     n_done = 0
+
+    def keep_settled(settled: list[SettledFrame]) -> None:
+        for f in settled:
+            if kept is not None and f.index < len(kept):
+                kept[f.index] = np.zeros((0, 2)) if f.points is None else f.points
+
     try:
         for i in range(n):
+            if kept is not None:
+                kept.append(np.zeros((0, 2)))
             try:
                 frame = sequence[i]
             except FrameReadError as exc:
                 log.warning("%s; skipped", exc)
                 poses[i] = odo.register_missing(int(stamps[i]))
                 skipped[i] = True
-                if kept is not None:
-                    kept.append(np.zeros((0, 2)))
             else:
                 step = odo.register_frame(frame)
                 poses[i] = step.pose
@@ -486,8 +637,7 @@ def run_odometry(sequence: Sequence, config, progress: Callable[[int], None] | N
                 yaw_prior[i] = step.yaw_prior_rad
                 for k in timings:
                     timings[k].append(step.timings_ms[k])
-                if kept is not None:
-                    kept.append(step.points)
+            keep_settled(odo.settled())
             if progress is not None:
                 progress(1)
             n_done = i + 1
@@ -495,6 +645,7 @@ def run_odometry(sequence: Sequence, config, progress: Callable[[int], None] | N
                 break
     except KeyboardInterrupt:
         pass
+    keep_settled(odo.flush())
     interrupted = n_done < n
     if interrupted:
         n = n_done
