@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from xpress_slam.geometry import (compass_to_yaw, quaternion_to_yaw, relative_pose, se2, se2_inverse, se2_params,
-                                  se2_to_se3, se3_to_se2, transform_points, wrap_angle, yaw_to_compass,
-                                  yaw_to_quaternion)
+from xpress_slam.geometry import (compass_to_yaw, points_to_3d, pose_distance, quaternion_to_yaw, relative_pose, se2,
+                                  se2_inverse, se2_params, se2_to_se3, se3_to_se2, transform_points, wrap_angle,
+                                  yaw_to_compass, yaw_to_quaternion)
 from xpress_slam.radar.polar import cartesian_to_polar, polar_to_cartesian, range_mask
 from xpress_slam.radar.rotation import estimate_rotation
 from xpress_slam.types import RadarSettings, Trajectory, pixel_to_vessel, vessel_to_pixel
@@ -111,3 +111,18 @@ def test_fit_rigid_2d_recovers_a_known_motion_and_a_mirror():
     r_proper, _ = fit_rigid_2d(src, mirrored)
     r_mirror, _ = fit_rigid_2d(src, mirrored, allow_reflection=True)
     assert np.linalg.det(r_proper) == pytest.approx(1.0) and np.linalg.det(r_mirror) == pytest.approx(-1.0)
+
+
+def test_pose_distance_is_translation_plus_yaw_times_the_lever():
+    a = se2(10.0, -5.0, 0.3)
+    b = a @ se2(3.0, 4.0, np.deg2rad(2.0))
+    assert pose_distance(a, b, 500.0) == pytest.approx(5.0 + np.deg2rad(2.0) * 500.0)
+    assert pose_distance(b, a, 1000.0) == pytest.approx(5.0 + np.deg2rad(2.0) * 1000.0)
+    # the yaw is wrapped: a turn of 359 degrees is 1 degree away
+    assert pose_distance(a, a @ se2(0.0, 0.0, np.deg2rad(359.0)), 100.0) == pytest.approx(np.deg2rad(1.0) * 100.0)
+
+
+def test_points_to_3d_adds_a_zero_z():
+    p = points_to_3d(np.array([[1.0, 2.0], [3.0, -4.0]]))
+    np.testing.assert_array_equal(p, [[1.0, 2.0, 0.0], [3.0, -4.0, 0.0]])
+    assert points_to_3d(np.zeros((0, 2))).shape == (0, 3)

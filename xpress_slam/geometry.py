@@ -50,6 +50,13 @@ def relative_pose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return se2_inverse(a) @ np.asarray(b, float)
 
 
+def pose_distance(a: np.ndarray, b: np.ndarray, lever_m: float) -> float:
+    """How far apart two SE(2) poses put things at ``lever_m``: the translation between them plus
+    the yaw between them times the lever (a yaw error moves a point ``lever_m`` away by about that)."""
+    e = se2_params(relative_pose(a, b))
+    return float(np.hypot(e[0], e[1]) + abs(wrap_angle(e[2])) * lever_m)
+
+
 def se2_to_se3(m: np.ndarray) -> np.ndarray:
     """Embed SE(2) matrices in SE(3) with z = 0: (..., 3, 3) -> (..., 4, 4)."""
     m = np.asarray(m, float)
@@ -85,6 +92,12 @@ def transform_points(m: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Apply one SE(2) matrix to (N, 2) points."""
     points = np.asarray(points, float)
     return points @ m[:2, :2].T + m[:2, 2]
+
+
+def points_to_3d(points: np.ndarray) -> np.ndarray:
+    """(N, 2) points as (N, 3) with z = 0 (what KISS-ICP's voxel maps take)."""
+    p = np.asarray(points, float).reshape(-1, 2)
+    return np.column_stack([p, np.zeros(len(p))])
 
 
 def compass_to_yaw(heading_rad: np.ndarray | float) -> np.ndarray | float:

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..geometry import relative_pose, se2_inverse, se2_params, transform_points, wrap_angle
+from ..geometry import pose_distance, relative_pose, se2_inverse, se2_params, transform_points
 from ..place_recognition import make_place_recognizer
 from ..place_recognition.base import PlaceRecognizer
 from ..place_recognition.config import PlaceRecognitionConfig
@@ -34,6 +34,9 @@ from ..types import RadarFrame
 from .config import BackendConfig, VerificationConfig
 from .consistency import ConsistencyResult, consistent_loops
 from .verification import KeyframeData, LoopVerifier, VerificationResult, keyframe_polar
+
+CONSISTENCY_LEVER_M = 500.0
+"""Two consecutive loops are compared by translation plus yaw times this lever (m)."""
 
 log = logging.getLogger(__name__)
 
@@ -419,10 +422,9 @@ class LoopClosure:
         # where prev's loop puts this query, seen from this loop's match, via the odometry
         predicted = (relative_pose(self._poses[loop.i], self._poses[prev.i]) @ prev.relative
                      @ relative_pose(self._poses[prev.j], self._poses[loop.j]))
-        err = se2_params(relative_pose(predicted, loop.relative))
         px_m = self.keyframes[loop.j].resolution_m
         tol_m = c.consistency_tolerance_px * px_m
-        disagreement = float(np.hypot(err[0], err[1]) + abs(wrap_angle(err[2])) * 500.0)
+        disagreement = pose_distance(predicted, loop.relative, CONSISTENCY_LEVER_M)
         if disagreement > tol_m:
             prev_cand = self.candidates[prev.candidate]
             if not prev_cand.accepted:

@@ -31,11 +31,15 @@ from kiss_icp.mapping import VoxelHashMap
 from kiss_icp.registration import Registration
 from scipy.spatial import cKDTree
 
-from ..geometry import relative_pose, se2, se2_params, se2_to_se3, se3_to_se2, transform_points, wrap_angle
+from ..geometry import (points_to_3d, pose_distance, relative_pose, se2, se2_params, se2_to_se3, se3_to_se2,
+                        transform_points, wrap_angle)
 from ..radar.polar import cartesian_to_polar
 from ..radar.rotation import azimuth_spectrum, rotation_from_spectra
 from ..types import RadarFrame
 from .config import VerificationConfig
+
+AMBIGUITY_LEVER_M = 1000.0
+"""Rival fits are compared by translation plus yaw times this lever (m)."""
 
 log = logging.getLogger(__name__)
 
@@ -195,13 +199,13 @@ class LoopVerifier:
         for dist, voxel in ((c.icp_max_correspondence_px * px_m, c.icp_max_correspondence_px * px_m / 2.0),
                             (c.icp_fine_correspondence_px * px_m, c.voxel_size_px * px_m)):
             vmap = VoxelHashMap(voxel_size=voxel, max_distance=1e9, max_points_per_voxel=5)
-            vmap.add_points(_to3d(points))
+            vmap.add_points(points_to_3d(points))
             out.append((vmap, dist))
         return out
 
     def _icp(self, source: np.ndarray, maps: list[tuple[VoxelHashMap, float]], guess: np.ndarray) -> np.ndarray:
         """ICP of ``source`` onto the maps stage by stage from the 3x3 guess -> 3x3."""
-        src = _to3d(source)
+        src = points_to_3d(source)
         pose = se2_to_se3(guess)
         for vmap, dist in maps:
             pose = self._registration.align_points_to_map(src, vmap, pose, dist, dist / 3.0)
@@ -299,7 +303,7 @@ class LoopVerifier:
         res.constraint_ratio = constraint_ratio(candidate.points, tree, transform_points(rel, query.points),
                                                 c.inlier_distance_px * px_m)
         rivals = [s for s in solutions if s[2] >= ratio - c.ambiguity_margin and
-                  _pose_distance(s[1], rel) > c.ambiguity_distance_px * px_m]
+                  pose_distance(s[1], rel, AMBIGUITY_LEVER_M) > c.ambiguity_distance_px * px_m]
 
         if odometry_relative is not None:
             err = se2_params(relative_pose(np.asarray(odometry_relative, float), rel))
@@ -318,7 +322,8 @@ class LoopVerifier:
             res.reason = f"degenerate: constraint ratio {res.constraint_ratio:.2f} < {c.min_constraint_ratio:.2f}"
         elif rivals:
             res.gate = "ambiguous"
-            res.reason = (f"ambiguous: {rivals[0][0]} fits {_pose_distance(rivals[0][1], rel):.0f} m away "
+            away_m = pose_distance(rivals[0][1], rel, AMBIGUITY_LEVER_M)
+            res.reason = (f"ambiguous: {rivals[0][0]} fits {away_m:.0f} m away "
                           f"with overlap {rivals[0][2]:.2f}")
         elif c.max_loop_distance_m is not None and distance > c.max_loop_distance_m:
             res.gate, res.reason = "too far apart", f"too far apart: {distance:.0f} m > {c.max_loop_distance_m:.0f} m"
@@ -357,17 +362,8 @@ def constraint_ratio(target: np.ndarray, tree: cKDTree, moved_source: np.ndarray
     return float(ev[0] / max(ev[1], 1e-12))
 
 
-def _pose_distance(a: np.ndarray, b: np.ndarray, lever_m: float = 1000.0) -> float:
-    """How far apart two relative poses put things: translation plus yaw times a 1 km lever."""
-    e = se2_params(relative_pose(a, b))
-    return float(np.hypot(e[0], e[1]) + abs(wrap_angle(e[2])) * lever_m)
-
-
 def _within(points: np.ndarray, range_m: float) -> np.ndarray:
     p = np.asarray(points, float).reshape(-1, 2)
     return p[np.hypot(p[:, 0], p[:, 1]) <= range_m]
 
 
-def _to3d(points: np.ndarray) -> np.ndarray:
-    p = np.asarray(points, float).reshape(-1, 2)
-    return np.column_stack([p, np.zeros(len(p))])

@@ -37,7 +37,7 @@ from kiss_icp.registration import Registration
 from kiss_icp.voxelization import voxel_down_sample
 
 from ..errors import FrameReadError, XpressSlamError
-from ..geometry import se2, se2_inverse, se2_params, se2_to_se3, se3_to_se2
+from ..geometry import points_to_3d, se2, se2_inverse, se2_params, se2_to_se3, se3_to_se2
 from ..radar.config import PointsConfig
 from ..radar.points import points_from_polar, polar_image
 from ..radar.polar import cartesian_to_polar
@@ -101,12 +101,6 @@ class _RecordedThreshold:
         self.__init__(**state["params"])
         for deviation in state["deviations"]:
             self._update_model_deviation(deviation)
-
-
-def _to3d(points: np.ndarray) -> np.ndarray:
-    out = np.zeros((len(points), 3))
-    out[:, :2] = points
-    return out
 
 
 class RadarOdometry:
@@ -274,14 +268,14 @@ class RadarOdometry:
                     if deskew:  # the motion this turn under constant velocity: predicted, then as registered
                         per_turn_used = motion_per_turn(se2_inverse(self.pose) @ new_pose, dt, period_s)
                         points = deskew_points(seen, time_turns, per_turn_used)
-                    source = voxel_down_sample(_to3d(points), self._source_voxel_m)
+                    source = voxel_down_sample(points_to_3d(points), self._source_voxel_m)
                     pose4 = self._registration.align_points_to_map(source, self._map, se2_to_se3(new_pose),
                                                                    3.0 * sigma, sigma)
                     new_pose = se3_to_se2(np.asarray(pose4))
                 if self._threshold is not None:
                     deviation = np.linalg.inv(guess4) @ se2_to_se3(new_pose)
                     self._threshold._update_model_deviation(model_deviation=deviation)
-            map_points = voxel_down_sample(_to3d(points), self._map_voxel_m)
+            map_points = voxel_down_sample(points_to_3d(points), self._map_voxel_m)
             self._map.update(map_points, se2_to_se3(new_pose))
         t3 = time.perf_counter()
 
