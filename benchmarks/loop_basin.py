@@ -43,9 +43,10 @@ def main() -> None:
     logging.basicConfig(level=logging.WARNING)
 
     from xpress_slam import load_config, open_sequence
-    from xpress_slam.backend.verification import KeyframeData, LoopVerifier, keyframe_polar
+    from xpress_slam.backend.verification import KeyframeData, LoopVerifier
     from xpress_slam.geometry import relative_pose, se2, se2_params
     from xpress_slam.radar.points import extract_points
+    from xpress_slam.radar.polar import frame_polar
 
     print(f"machine: {machine()}")
     cfg = load_config()
@@ -58,7 +59,8 @@ def main() -> None:
 
     def keyframe(k: int) -> KeyframeData:
         frame = seq[k]
-        return KeyframeData(k, extract_points(frame, cfg.points), keyframe_polar(frame, vcfg), frame.resolution_m)
+        polar, _ = frame_polar(frame, vcfg.polar_n_azimuth, vcfg.polar_n_range)
+        return KeyframeData(k, extract_points(frame, cfg.points), polar, frame.resolution_m)
 
     def close(rel: np.ndarray | None, true_rel: np.ndarray) -> bool:
         if rel is None:

@@ -8,7 +8,7 @@ import pytest
 
 from xpress_slam.errors import ConfigError
 from xpress_slam.place_recognition import METHODS, NotFittedError, PlaceRecognitionConfig, make_place_recognizer
-from xpress_slam.place_recognition.polar_input import frame_polar
+from xpress_slam.radar.polar import frame_polar
 from xpress_slam.radar.rotation import estimate_rotation
 from xpress_slam.types import RadarFrame, RadarSettings
 
@@ -57,8 +57,8 @@ def test_scan_context_shift_gives_the_rotation_it_was_given(yaw_deg):
     sector_deg = 360.0 / PlaceRecognitionConfig().scan_context.n_sectors
     assert abs(np.degrees(m.yaw_rad) - yaw_deg) <= sector_deg
     # the same sign convention as the foundation's polar cross-correlation
-    pa, _ = frame_polar(_frame(base), 720)
-    pb, _ = frame_polar(_frame(q), 720)
+    pa, _ = frame_polar(_frame(base), 720, mask_blind_zone=True)
+    pb, _ = frame_polar(_frame(q), 720, mask_blind_zone=True)
     assert abs(np.degrees(estimate_rotation(pa, pb).yaw_rad - m.yaw_rad)) <= sector_deg
 
 

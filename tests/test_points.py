@@ -134,13 +134,6 @@ def test_cfar_finds_a_target_on_clutter_a_fixed_threshold_cannot():
     assert on_target3.sum() >= 20 and on_target3.mean() > 0.7
 
 
-def test_inverted_polarity():
-    image = sector(500.0, 560.0, 120.0, 130.0)
-    pts = extract_points(frame(image), PointsConfig())
-    inv = extract_points(frame(255 - image), PointsConfig(invert_intensity=True))
-    assert np.allclose(np.sort(pts, axis=0), np.sort(inv, axis=0))
-
-
 def test_frame_of_zeros_gives_no_points_and_bad_shapes_raise():
     assert extract_points(frame(np.zeros((512, 512), np.uint8)), PointsConfig()).shape == (0, 2)
     with pytest.raises(ValueError, match="square"):

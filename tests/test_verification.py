@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from xpress_slam.backend.config import VerificationConfig
-from xpress_slam.backend.verification import (KeyframeData, LoopVerifier, keyframe_polar, translation_search,
-                                              yaw_hypotheses)
+from xpress_slam.backend.verification import KeyframeData, LoopVerifier, translation_search, yaw_hypotheses
 from xpress_slam.geometry import relative_pose, se2, se2_inverse, se2_params, transform_points
+from xpress_slam.radar.polar import frame_polar
 from xpress_slam.types import RadarFrame, RadarSettings, vessel_to_pixel
 
 SETTINGS = RadarSettings(resolution_m=6.5, max_range_m=1650.0, min_range_m=40.0, image_size_px=512)
@@ -48,7 +48,8 @@ def scan(world: np.ndarray, pose: np.ndarray, seed: int) -> tuple[RadarFrame, np
 
 
 def keyframe(frame_id: int, frame: RadarFrame, pts: np.ndarray, cfg: VerificationConfig) -> KeyframeData:
-    return KeyframeData(frame_id, pts, keyframe_polar(frame, cfg), SETTINGS.resolution_m)
+    return KeyframeData(frame_id, pts, frame_polar(frame, cfg.polar_n_azimuth, cfg.polar_n_range)[0],
+                        SETTINGS.resolution_m)
 
 
 CFG = VerificationConfig()

@@ -30,10 +30,11 @@ from ..place_recognition import make_place_recognizer
 from ..place_recognition.base import PlaceRecognizer
 from ..place_recognition.config import PlaceRecognitionConfig
 from ..radar.points import voxel_subsample
+from ..radar.polar import frame_polar
 from ..types import RadarFrame
 from .config import BackendConfig, VerificationConfig
 from .consistency import ConsistencyResult, consistent_loops
-from .verification import KeyframeData, LoopVerifier, VerificationResult, keyframe_polar
+from .verification import KeyframeData, LoopVerifier, VerificationResult
 
 CONSISTENCY_LEVER_M = 500.0
 """Two consecutive loops are compared by translation plus yaw times this lever (m)."""
@@ -286,8 +287,8 @@ class LoopClosure:
         matches = self.recognizer.query(descriptor, k=c.candidates.top_k, max_id=max_id) if max_id >= 0 else []
         self.recognizer.add(index, descriptor)
         t2 = time.perf_counter()
-        kf = KeyframeData(index, self._local_map(pose, frame.resolution_m), keyframe_polar(frame, c.verification),
-                          frame.resolution_m)
+        polar, _ = frame_polar(frame, c.verification.polar_n_azimuth, c.verification.polar_n_range)
+        kf = KeyframeData(index, self._local_map(pose, frame.resolution_m), polar, frame.resolution_m)
         self.keyframes[index] = kf
         t3 = time.perf_counter()
         self.timings.descriptor_s += t1 - t0

@@ -33,7 +33,6 @@ from scipy.spatial import cKDTree
 
 from ..geometry import (points_to_3d, pose_distance, relative_pose, se2, se2_params, se2_to_se3, se3_to_se2,
                         transform_points, wrap_angle)
-from ..radar.polar import cartesian_to_polar
 from ..radar.rotation import azimuth_spectrum, rotation_from_spectra
 from ..types import RadarFrame
 from .config import VerificationConfig
@@ -95,12 +94,6 @@ class VerificationResult:
     @property
     def decision(self) -> str:
         return ACCEPTED if self.accepted else REJECTED
-
-
-def keyframe_polar(frame: RadarFrame, cfg: VerificationConfig) -> np.ndarray:
-    """The coarse polar image used for the yaw guess (range up to the image edge)."""
-    image = frame.image if frame.image.dtype == np.uint8 else np.clip(frame.image, 0, 255).astype(np.uint8)
-    return cartesian_to_polar(image, frame.resolution_m, n_azimuth=cfg.polar_n_azimuth, n_range=cfg.polar_n_range)
 
 
 def yaw_hypotheses(spec_a: np.ndarray, spec_b: np.ndarray, n_azimuth: int, n: int,

@@ -88,15 +88,12 @@ def check_square(image: np.ndarray, where: Path | str) -> None:
                              f"got {image.shape[1]}x{image.shape[0]} px", where)
 
 
-def read_image_u8(path: Path, inverted: bool = False) -> np.ndarray:
+def read_image_u8(path: Path) -> np.ndarray:
     """Read a single-channel radar PNG (8- or 16-bit) as uint8; raise FrameReadError if unreadable."""
     path = Path(path)
     if not path.is_file():
         raise FrameReadError("radar image not found", path)
-    image = decode_image_u8(np.fromfile(path, dtype=np.uint8), path)
-    if inverted:
-        image = 255 - image
-    return image
+    return decode_image_u8(np.fromfile(path, dtype=np.uint8), path)
 
 
 def orient_image(image: np.ndarray, rotate_deg: int = 0, flip_lr: bool = False) -> np.ndarray:
@@ -109,6 +106,14 @@ def orient_image(image: np.ndarray, rotate_deg: int = 0, flip_lr: bool = False) 
     if flip_lr:
         image = image[:, ::-1]
     return np.ascontiguousarray(image)
+
+
+def frame_image(image: np.ndarray, settings: RadarSettings, rotate_deg: int = 0, flip_lr: bool = False) -> np.ndarray:
+    """A reader's native image as every stage takes it: heading-up (``orient_image``) and echoes bright
+    (``255 - image`` when ``settings.inverted``, ``dataset.inverted``). Every reader passes its frames
+    through here, so polarity is set once, where frames enter, and no stage inverts on its own."""
+    image = orient_image(image, rotate_deg, flip_lr)
+    return 255 - image if settings.inverted else image
 
 
 def image_size_of(path: Path) -> int:
@@ -446,7 +451,7 @@ class ImageFolderSequence:
     def __init__(self, name: str, image_paths: list[Path], stamps_ns: np.ndarray, settings: RadarSettings,
                  gps: GpsTrack | None = None, ground_truth: Trajectory | None = None,
                  geodetic_origin: tuple[float, float] | None = None, metadata: dict[str, Any] | None = None,
-                 loader: Callable[[Path, bool], np.ndarray] = read_image_u8, rotate_deg: int = 0,
+                 loader: Callable[[Path], np.ndarray] = read_image_u8, rotate_deg: int = 0,
                  flip_lr: bool = False):
         if len(image_paths) != len(stamps_ns):
             raise ValueError("one stamp per image")
@@ -474,7 +479,7 @@ class ImageFolderSequence:
             raise IndexError(index)
         index = index % len(self)
         path = self.image_paths[index]
-        image = orient_image(self._loader(path, self.settings.inverted), self.rotate_deg, self.flip_lr)
+        image = frame_image(self._loader(path), self.settings, self.rotate_deg, self.flip_lr)
         if image.shape[0] != self.settings.image_size_px:
             raise FrameReadError(f"image is {image.shape[0]} px, the sequence's others are "
                                  f"{self.settings.image_size_px} px", path)

@@ -26,8 +26,8 @@ import numpy as np
 
 from ..errors import DataError, FrameReadError
 from ..types import GpsTrack, RadarFrame, RadarSettings
-from .base import (check_gps_overlap, check_ranges, check_sorted, check_square, decode_image_u8, limit_frames,
-                   orient_image, sorted_gps, to_u8)
+from .base import (check_gps_overlap, check_ranges, check_sorted, check_square, decode_image_u8, frame_image,
+                   limit_frames, sorted_gps, to_u8)
 from .config import DatasetConfig
 from .folder import SIDE_FILE, settings_from_side_file
 
@@ -286,12 +286,10 @@ class RosbagSequence:
             msg = reader.deserialize(raw, conn.msgtype)
         except Exception as exc:
             raise FrameReadError(f"cannot deserialize the message: {exc}", where) from None
-        image = orient_image(image_msg_to_u8(msg, where), self.rotate_deg, self.flip_lr)
+        image = frame_image(image_msg_to_u8(msg, where), self.settings, self.rotate_deg, self.flip_lr)
         if image.shape[0] != self.settings.image_size_px:
             raise FrameReadError(f"image is {image.shape[0]} px, the sequence's others are "
                                  f"{self.settings.image_size_px} px", where)
-        if self.settings.inverted:
-            image = 255 - image
         return RadarFrame(int(self.stamps_ns[index]), image, self.settings, index)
 
     def __repr__(self) -> str:

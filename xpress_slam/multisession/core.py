@@ -25,7 +25,7 @@ import numpy as np
 
 from ..backend.consistency import ConsistencyResult, consistent_loops
 from ..backend.pose_graph import OptimizationResult, PoseGraph
-from ..backend.verification import KeyframeData, LoopVerifier, VerificationResult, keyframe_polar
+from ..backend.verification import KeyframeData, LoopVerifier, VerificationResult
 from ..config import XpressSlamConfig
 from ..errors import FrameReadError, XpressSlamError
 from ..evaluation.loops import is_wrong, loop_pose_errors
@@ -33,6 +33,7 @@ from ..evaluation.trajectory import gps_reference, umeyama_se2
 from ..geometry import relative_pose, se2_inverse, se2_params
 from ..pipeline import SlamResult
 from ..place_recognition import XpressDescriptor, make_place_recognizer
+from ..radar.polar import frame_polar
 from ..types import Sequence, Trajectory
 
 log = logging.getLogger(__name__)
@@ -100,8 +101,9 @@ def session_keyframes(result: SlamResult, sequence: Sequence, config: XpressSlam
         except FrameReadError as exc:
             log.warning("%s; keyframe left out of inter-session matching", exc)
             continue
-        kfs.append(KeyframeData(len(frames), np.asarray(result.keyframe_points[f], float),
-                                keyframe_polar(frame, config.backend.verification), frame.resolution_m))
+        v = config.backend.verification
+        polar, _ = frame_polar(frame, v.polar_n_azimuth, v.polar_n_range)
+        kfs.append(KeyframeData(len(frames), np.asarray(result.keyframe_points[f], float), polar, frame.resolution_m))
         descs.append(recognizer.describe(frame))
         frames.append(f)
         if progress is not None:

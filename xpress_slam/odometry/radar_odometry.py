@@ -335,7 +335,7 @@ class RadarOdometry:
     def _prior_image(self, frame: RadarFrame) -> np.ndarray:
         """The frame at 1/``rotation_downsample`` resolution (area average), kept for the next yaw prior."""
         k = self.config.rotation_downsample
-        image = frame.image if not self.points_config.invert_intensity else 255 - frame.image
+        image = frame.image
         if k <= 1:
             return image
         size = image.shape[0] // k

@@ -18,10 +18,10 @@ from typing import Iterable
 import cv2
 import numpy as np
 
+from ..radar.polar import frame_polar, frame_range_m
 from ..types import RadarFrame
 from .base import Match, NotFittedError, PlaceRecognizer, VectorDatabase, l2_normalize
 from .config import PlaceRecognitionConfig, RadVladConfig
-from .polar_input import frame_polar
 
 
 @dataclass
@@ -76,7 +76,9 @@ class RadVladRecognizer(PlaceRecognizer):
         self._db = VectorDatabase()
 
     def describe(self, frame: RadarFrame) -> RadVladDescriptor:
-        polar, _ = frame_polar(frame, self.config.n_azimuth, True)
+        polar, _ = frame_polar(frame, self.config.n_azimuth, max_range_m=frame_range_m(frame),
+                               mask_blind_zone=True)
+        polar = polar.astype(np.float32)
         return RadVladDescriptor(local_rows(polar, self.config.n_range, self.use_fft))
 
     def fit(self, descriptors: Iterable[RadVladDescriptor]) -> None:

@@ -17,10 +17,10 @@ import cv2
 import numpy as np
 
 from ..geometry import wrap_angle
+from ..radar.polar import frame_polar, frame_range_m
 from ..types import RadarFrame
 from .base import Match, PlaceRecognizer, VectorDatabase, l2_normalize
 from .config import PlaceRecognitionConfig, RefereeConfig
-from .polar_input import frame_polar
 
 
 @dataclass
@@ -85,7 +85,9 @@ class RefereeRecognizer(PlaceRecognizer):
 
     def describe(self, frame: RadarFrame) -> RefereeDescriptor:
         c = self.config
-        polar, first = frame_polar(frame, c.n_azimuth, c.mask_blind_zone)
+        polar, first = frame_polar(frame, c.n_azimuth, max_range_m=frame_range_m(frame),
+                                   mask_blind_zone=c.mask_blind_zone)
+        polar = polar.astype(np.float32)
         det = cfar_detections(polar, c.cfar_window_px, c.cfar_factor, c.detection_threshold)
         r, a = referee_vectors(det, first, c.n_range_windows, c.n_sectors)
         return RefereeDescriptor(r, a)

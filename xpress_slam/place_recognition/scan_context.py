@@ -15,10 +15,10 @@ import cv2
 import numpy as np
 
 from ..geometry import wrap_angle
+from ..radar.polar import frame_polar, frame_range_m
 from ..types import RadarFrame
 from .base import Match, PlaceRecognizer, VectorDatabase, l2_normalize
 from .config import PlaceRecognitionConfig, ScanContextConfig
-from .polar_input import frame_polar
 
 
 @dataclass
@@ -70,7 +70,9 @@ class RingKeyRecognizer(PlaceRecognizer):
 
     def describe(self, frame: RadarFrame) -> ScanContextDescriptor:
         c = self.config
-        polar, _ = frame_polar(frame, c.n_sectors * 6, c.mask_blind_zone)
+        polar, _ = frame_polar(frame, c.n_sectors * 6, max_range_m=frame_range_m(frame),
+                               mask_blind_zone=c.mask_blind_zone)
+        polar = polar.astype(np.float32)
         context = scan_context(polar, c.n_sectors, c.n_rings)
         return ScanContextDescriptor(context, context.mean(axis=0))
 

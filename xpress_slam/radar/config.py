@@ -54,8 +54,6 @@ class PointsConfig(Section):
                               "mean of its training cells (and the threshold floor).")
     voxel_size_m: float | None = Field(None, gt=0, description="Optional voxel subsampling of the output "
                                        "(one point per voxel); None = off (the odometry subsamples itself).")
-    invert_intensity: bool = Field(False, description="Use 255 - image (echoes dark on bright, e.g. Pohang "
-                                   "Canal data read without the dataset's inverted flag).")
 
 
 class ClutterFilterConfig(Section):

@@ -1,6 +1,6 @@
 """Radar frame -> 2-D points in metres in the vessel frame (x bow, y port). Pure functions, no I/O.
 
-The Cartesian frame is resampled to polar (``radar.polar.cartesian_to_polar``: row i = bearing
+The Cartesian frame is resampled to polar (``radar.polar.frame_polar``: row i = bearing
 ``360 i / n_azimuth`` clockwise from the bow), each azimuth is searched along range, and each detection
 (bearing b, range r) becomes the point ``x = r cos b, y = -r sin b``. Detectors:
 
@@ -27,7 +27,7 @@ import numpy as np
 from ..types import RadarFrame
 from .clutter import range_clutter_level
 from .config import PointsConfig
-from .polar import cartesian_to_polar
+from .polar import frame_polar
 
 
 @dataclass(frozen=True)
@@ -66,17 +66,9 @@ def polar_geometry(frame: RadarFrame, cfg: PointsConfig) -> PolarGeometry:
 
 
 def polar_image(frame: RadarFrame, cfg: PointsConfig) -> tuple[np.ndarray, PolarGeometry]:
-    """The frame as a (n_azimuth, n_range) uint8 polar image (polarity per ``cfg``) and its geometry."""
-    image = frame.image
-    if image.ndim != 2 or image.shape[0] != image.shape[1]:
-        raise ValueError(f"radar frame {frame.index} must be a square single-channel image, got {image.shape}")
-    if image.dtype != np.uint8:
-        image = np.clip(image, 0, 255).astype(np.uint8)
-    if cfg.invert_intensity:
-        image = 255 - image
+    """The frame as the point extraction's (n_azimuth, n_range) uint8 polar image and its geometry."""
     geo = polar_geometry(frame, cfg)
-    polar = cartesian_to_polar(image, frame.settings.resolution_m, n_azimuth=geo.n_azimuth, n_range=geo.n_range,
-                               max_range_m=geo.n_range * geo.range_bin_m)
+    polar, _ = frame_polar(frame, geo.n_azimuth, geo.n_range, geo.n_range * geo.range_bin_m)
     return polar, geo
 
 

@@ -9,9 +9,13 @@ a sequence costs one ``cv2.remap`` per frame.
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
+
+if TYPE_CHECKING:
+    from ..types import RadarFrame
 
 
 @lru_cache(maxsize=16)
@@ -56,6 +60,37 @@ def cartesian_to_polar(image: np.ndarray, resolution_m: float, n_azimuth: int = 
     map_x, map_y = _cart_to_polar_maps(size, float(resolution_m), int(n_azimuth), int(n_range),
                                        float(max_range_m))
     return cv2.remap(image, map_x, map_y, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def frame_polar(frame: RadarFrame, n_azimuth: int, n_range: int | None = None, max_range_m: float | None = None,
+                mask_blind_zone: bool = False) -> tuple[np.ndarray, int]:
+    """A radar frame as a uint8 polar image (n_azimuth, n_range) over [0, max_range_m] (default: up to
+    the image edge, one range bin per pixel) and the index of its first unmasked range bin: with
+    ``mask_blind_zone`` the bins inside the blind zone (``min_range_m``) are zeroed, else it is 0.
+
+    The one step from a frame to polar of every stage (points, loop verification, the baselines); the
+    frame's polarity is the reader's (``dataset.inverted``), so every stage sees echoes bright.
+    """
+    image = np.asarray(frame.image)
+    if image.ndim != 2 or image.shape[0] != image.shape[1]:
+        raise ValueError(f"radar frame {frame.index} must be a square single-channel image, got {image.shape}")
+    if image.dtype != np.uint8:
+        image = np.clip(image, 0, 255).astype(np.uint8)
+    res = float(frame.settings.resolution_m)
+    if max_range_m is None:
+        max_range_m = image.shape[0] / 2.0 * res
+    polar = cartesian_to_polar(image, res, n_azimuth=n_azimuth, n_range=n_range, max_range_m=max_range_m)
+    first = 0
+    if mask_blind_zone:
+        bin_m = max_range_m / polar.shape[1]
+        first = min(polar.shape[1], int(np.ceil(frame.settings.min_range_m / bin_m - 0.5)))
+        polar[:, :first] = 0
+    return polar, first
+
+
+def frame_range_m(frame: RadarFrame) -> float:
+    """How far a frame sees: the image's inscribed circle or the radar's maximum range, the nearer."""
+    return min(frame.image.shape[0] / 2.0 * float(frame.settings.resolution_m), float(frame.settings.max_range_m))
 
 
 def polar_to_cartesian(polar: np.ndarray, resolution_m: float, size_px: int, max_range_m: float,
