@@ -21,8 +21,9 @@ import yaml
 
 from xpress_slam.config import load_config
 from xpress_slam.datasets import open_sequence
-from xpress_slam.io.report import fmt, reason_kind, reason_tally, slam_verdict, write_batch_report
+from xpress_slam.io.report import reason_kind, reason_tally, slam_verdict, write_batch_report
 from xpress_slam.io.slam_results import write_slam_run
+from xpress_slam.io.tables import csv_cell, fmt, write_table
 from xpress_slam.pipeline import SlamPipeline
 
 REPO = Path(__file__).resolve().parents[1]
@@ -305,3 +306,26 @@ def test_run_without_gps_writes_report_and_map_in_the_odometry_frame(small_seque
     html = (run / "report.html").read_text()
     assert "<td>no GPS</td>" in html and slam_verdict(result) in html
     assert len({_rows(p) for p in run.glob("*.kitti")}) == 1
+
+
+def test_one_cell_format_for_every_table():
+    assert [fmt(v) for v in (None, float("nan"), float("inf"), 0.0, 1.234, 0.004, -0.004)] == \
+        ["n/a", "n/a", "n/a", "0.00", "1.23", "0.004", "-0.004"]
+    assert fmt(0.0004, 3) == "0.0004" and fmt(12.345, 1) == "12.3"
+    assert [fmt(v) for v in (3, np.int64(7), True, np.bool_(False), np.float32(0.5), "ok")] == \
+        ["3", "7", "yes", "no", "0.50", "ok"]
+    assert fmt({"median": 2.5, "n": 4}) == "median=2.50, n=4" and fmt([1.0, None]) == "1.00, n/a" and fmt([]) == "-"
+    assert [csv_cell(v) for v in (float("nan"), 1 / 3, np.float32(2.0), 5, None, True)] == \
+        ["", "0.333333", "2", 5, None, True]
+
+
+def test_write_table_writes_markdown_csv_and_json(tmp_path):
+    rows = [{"name": "a|b", "ate_m": 1.234567, "ok": True}, {"name": "c", "ate_m": float("nan"), "extra": 2}]
+    paths = write_table(tmp_path / "summary", rows)
+    assert sorted(p.name for p in paths.values()) == ["summary.csv", "summary.json", "summary.md"]
+    assert paths["md"].read_text().splitlines() == ["| name | ate_m | ok | extra |", "|---|---|---|---|",
+                                                   "| a/b | 1.23 | yes |  |", "| c | n/a |  | 2 |"]
+    assert paths["csv"].read_text().splitlines() == ["name,ate_m,ok,extra", "a|b,1.23457,True,", "c,,,2"]
+    assert json.loads(paths["json"].read_text())["rows"][0] == {"name": "a|b", "ate_m": 1.234567, "ok": True}
+    chosen = write_table(tmp_path / "results", rows, [("ate_m", "ATE (m)")], title="runs")["md"].read_text()
+    assert chosen == "# runs\n\n| ATE (m) |\n|---|\n| 1.23 |\n| n/a |\n"

@@ -10,17 +10,8 @@ import typer
 from rich.table import Table
 
 from ..errors import DataError, FrameReadError
+from ..io.tables import fmt
 from .app import app, console, progress_bar
-
-
-def _fmt(value) -> str:
-    if isinstance(value, float):
-        return f"{value:.4g}"
-    if isinstance(value, dict):
-        return ", ".join(f"{k}={_fmt(v)}" for k, v in value.items())
-    if isinstance(value, (list, tuple)):
-        return ", ".join(_fmt(v) for v in value) if value else "-"
-    return "-" if value is None else str(value)
 
 
 @app.command("info")
@@ -71,12 +62,12 @@ def info_command(
         ("GPS fixes", f"{info.n_gps} ({info.extra['gps_rate_hz']:.2f} Hz)"),
         ("GPS coverage", f"{100 * info.gps_coverage:.1f} % of frames"),
         ("GPS max gap", f"{info.gps_max_gap_s:.1f} s ({info.extra['gps_n_gaps']} gaps > "
-                        f"{_fmt(info.extra['gps_gap_threshold_s'])} s)"),
+                        f"{fmt(info.extra['gps_gap_threshold_s'])} s)"),
     ]
     for key, value in info.extra.items():
         if key in ("gps_rate_hz", "gps_n_gaps", "gps_gap_threshold_s"):
             continue
-        rows.append((key.replace("_", " "), _fmt(value)))
+        rows.append((key.replace("_", " "), fmt(value)))
     for key, value in rows:
         table.add_row(key, value)
     console.print(table)

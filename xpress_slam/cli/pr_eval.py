@@ -16,10 +16,11 @@ from ..errors import ConfigError, DataError, XpressSlamError
 from ..executor import Task
 from ..evaluation.place_recognition import gps_positions
 from ..evaluation.trajectory import default_origin
-from ..io.pr_results import SWEEP_COLUMNS, markdown_table, write_curves, write_queries, write_table
+from ..io.pr_results import SWEEP_COLUMNS, TABLE_COLUMNS, write_curves, write_queries
 from ..io.report import fmt, write_pr_report
 from ..io.results import write_json
 from ..io.run_folder import RunFolder
+from ..io.tables import markdown_table, write_table
 from ..place_recognition import DISPLAY_NAMES, METHODS, make_place_recognizer
 from ..place_recognition.base import PlaceRecognizer
 from ..place_recognition.experiment import (SWEEP_GRID, PrExperiment, evaluate, run_inter_session,
@@ -174,7 +175,7 @@ def pr_eval_cmd(
     kind = "intra-session" if exp.kind == "intra" else "inter-session"
     title = f"{kind} place recognition: {exp.query_name}" + (
         f" against {exp.database_name}" if exp.kind == "inter" else "") + f" (revisit radius {ev.revisit_radius_m:g} m)"
-    write_table(run_dir, "results", rows, title=title)
+    write_table(run_dir / "results", rows, TABLE_COLUMNS, title=title)
     for name, run in exp.runs.items():
         write_queries(run_dir, run, exp.query_xy, exp.database_xy)
     write_curves(run_dir, {k: c for k, (_, c) in results.items()})
@@ -187,7 +188,7 @@ def pr_eval_cmd(
     plot_roc_curves(run_dir / "roc_curve.png", curves, metrics, title=f"{exp.query_name}: ROC")
     if sweep:
         srows = sweep_rows(exp, ev)
-        write_table(run_dir, "sweep", srows, SWEEP_COLUMNS, title=f"ablation: {exp.query_name}")
+        write_table(run_dir / "sweep", srows, SWEEP_COLUMNS, title=f"ablation: {exp.query_name}")
     if figure_frame is not None:
         if not 0 <= figure_frame < len(query_seq):
             raise ConfigError(f"--figure-frame {figure_frame} is outside 0..{len(query_seq) - 1}")

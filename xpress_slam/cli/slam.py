@@ -17,7 +17,8 @@ from ..executor import (DEFAULT_TASK_MEMORY_BYTES, TASK_THREADS_ENV, Executor, T
                         worker_threads)
 from ..io.report import fmt, slam_summary_rows, write_batch_report
 from ..io.run_folder import CHECKPOINT_FILE, RunFolder, create_run_dir, write_atomically
-from ..io.slam_results import write_slam_run, write_table
+from ..io.slam_results import write_slam_run
+from ..io.tables import write_table
 from ..odometry import check_usable_frames
 from ..pipeline import SlamPipeline, SlamResult
 from .app import (RunInterrupted, app, console, err_console, frame_overrides, frames_option, graceful_interrupt,

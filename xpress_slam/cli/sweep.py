@@ -13,7 +13,7 @@ from ..config import _deep_merge, load_config
 from ..errors import XpressSlamError
 from ..executor import Task
 from ..io.run_folder import create_run_dir
-from ..io.slam_results import write_table
+from ..io.tables import write_table
 from ..sweep import load_grid, setting_table
 from ..io.report import fmt
 from .app import (app, console, err_console, frame_overrides, frames_option, jump_option, out_dir_option, run_tasks,

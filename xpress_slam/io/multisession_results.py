@@ -27,7 +27,8 @@ import numpy as np
 
 from .results import write_effective_config, write_json, write_trajectory
 from .run_folder import RunFolder, output_errors
-from .slam_results import _cell, write_g2o, write_loops_csv
+from .slam_results import write_g2o, write_loops_csv
+from .tables import csv_cell
 
 MAP_FILE = "map.npz"
 INTER_LOOP_FIELDS = ["query_session", "match_session", "query_frame", "match_frame", "rank", "descriptor_score",
@@ -40,7 +41,7 @@ def write_rows_csv(path: Path, rows: list[dict[str, Any]], fields: list[str]) ->
         w = csv.DictWriter(fh, fieldnames=fields)
         w.writeheader()
         for row in rows:
-            w.writerow({k: _cell(row.get(k)) for k in fields})
+            w.writerow({k: csv_cell(row.get(k)) for k in fields})
     return path
 
 

@@ -16,7 +16,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
-NOT_AVAILABLE = "n/a"
+from .tables import NOT_AVAILABLE, fmt
 
 FILE_DESCRIPTIONS = {
     "odometry": "odometry-only poses (frame 'odom': first pose = origin)",
@@ -44,23 +44,6 @@ FILE_DESCRIPTIONS = {
     "curves.json": "the curves' points", "summary.csv": "one row per sequence (also .md)",
     "summary.json": "the table's rows and the query counts", "sweep.md": "the ablation table (also .csv, .json)",
 }
-
-
-def fmt(value: Any, digits: int = 2) -> str:
-    """A number for a table cell: ``n/a`` when it is undefined (None, NaN, inf), never 0.00."""
-    if value is None:
-        return NOT_AVAILABLE
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float) or hasattr(value, "__float__"):
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            return str(value)
-        return f"{v:.{digits}f}" if math.isfinite(v) else NOT_AVAILABLE
-    return str(value)
 
 
 _NUMBER = re.compile(r"[-+]?\d")

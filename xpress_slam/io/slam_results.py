@@ -36,6 +36,7 @@ import numpy as np
 from .results import (common_stamps, reference_in_estimate_frame, write_effective_config, write_json,
                       write_trajectory)
 from .run_folder import RunFolder
+from .tables import csv_cell
 
 LOOP_FIELDS = ["query_frame", "match_frame", "query_stamp_ns", "match_stamp_ns", "rank", "source", "descriptor_score",
                "decision", "gate", "reason", "hypothesis", "inlier_ratio", "rmse_m", "yaw_guess_deg", "yaw_peak_ratio",
@@ -43,12 +44,6 @@ LOOP_FIELDS = ["query_frame", "match_frame", "query_stamp_ns", "match_stamp_ns",
                "correction_m", "correction_deg", "allowed_correction_m",
                "travelled_m", "n_query_points", "n_match_points", "verify_ms", "true_distance_m",
                "true_error_m", "true_error_deg", "wrong"]
-
-
-def _cell(v: Any) -> Any:
-    if isinstance(v, float):
-        return "" if not np.isfinite(v) else f"{v:.6g}"
-    return v
 
 
 def write_loops_csv(path: str | Path, candidates: Iterable[Any]) -> Path:
@@ -59,7 +54,7 @@ def write_loops_csv(path: str | Path, candidates: Iterable[Any]) -> Path:
         w.writeheader()
         for c in candidates:
             row = c.to_row()
-            w.writerow({k: _cell(row.get(k)) for k in LOOP_FIELDS})
+            w.writerow({k: csv_cell(row.get(k)) for k in LOOP_FIELDS})
     return path
 
 
@@ -68,33 +63,6 @@ def write_g2o(path: str | Path, graph: Any, poses: np.ndarray | None = None) -> 
     path = Path(path)
     path.write_text(graph.to_g2o(poses))
     return path
-
-
-def write_table(path_stem: str | Path, rows: list[dict[str, Any]]) -> dict[str, Path]:
-    """A list of flat dicts as ``<stem>.csv`` and ``<stem>.md`` (a Markdown table)."""
-    stem = Path(path_stem)
-    fields: list[str] = []
-    for r in rows:
-        fields += [k for k in r if k not in fields]
-    csv_path = stem.with_suffix(".csv")
-    with csv_path.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=fields)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: _cell(r.get(k, "")) for k in fields})
-
-    def md(v: Any) -> str:
-        if v is None:
-            return ""
-        if isinstance(v, float):
-            return "" if not np.isfinite(v) else f"{v:.2f}"
-        return str(v).replace("|", "/")
-
-    lines = ["| " + " | ".join(fields) + " |", "|" + "---|" * len(fields)]
-    lines += ["| " + " | ".join(md(r.get(k)) for k in fields) + " |" for r in rows]
-    md_path = stem.with_suffix(".md")
-    md_path.write_text("\n".join(lines) + "\n")
-    return {"csv": csv_path, "md": md_path}
 
 
 def write_slam_run(out_root: str | Path, result: Any, config: Any, folder: RunFolder | None = None) -> Path:
