@@ -19,7 +19,7 @@ from xpress_slam.datasets import open_sequence
 from xpress_slam.io.map_files import read_ply
 from xpress_slam.io.trajectory_files import read_tum
 from xpress_slam.plotting.palette import MAP_POINT_COLOR, TRACK_COLORS
-from xpress_slam.plotting.trajectory import _save
+from xpress_slam.plotting.figure import save_figure
 
 
 def main() -> None:
@@ -53,7 +53,7 @@ def main() -> None:
     ax1.set_title(f"{seq.name}: loop-closed map and tracks")
     ax1.legend(loc="lower left", fontsize=8, markerscale=15)
     fig.tight_layout()
-    print(_save(fig, args.out, dpi=72))
+    print(save_figure(fig, args.out, dpi=72))
 
 
 if __name__ == "__main__":

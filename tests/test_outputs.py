@@ -329,3 +329,23 @@ def test_write_table_writes_markdown_csv_and_json(tmp_path):
     assert json.loads(paths["json"].read_text())["rows"][0] == {"name": "a|b", "ate_m": 1.234567, "ok": True}
     chosen = write_table(tmp_path / "results", rows, [("ate_m", "ATE (m)")], title="runs")["md"].read_text()
     assert chosen == "# runs\n\n| ATE (m) |\n|---|\n| 1.23 |\n| n/a |\n"
+
+
+def test_one_track_drawing_for_every_trajectory_figure():
+    from matplotlib.figure import Figure
+
+    from xpress_slam.plotting.palette import LOOP_EDGE_COLOR, TRACK_COLORS
+    from xpress_slam.plotting.trajectory import draw_tracks, loop_segments
+    from xpress_slam.types import Trajectory
+
+    t = np.arange(5.0)
+    track = Trajectory(t, t * 10.0, t * 0.0, t * 0.0)
+    segs = loop_segments(track, [(4, 0), (3, 1), (9, 0)])  # the last pair is off the track's end
+    np.testing.assert_array_equal(segs, [[(40.0, 0.0), (0.0, 0.0)], [(30.0, 0.0), (10.0, 0.0)]])
+    ax = Figure().add_subplot(1, 1, 1)
+    draw_tracks(ax, {"odometry": track, "session b": track}, [track, None, track], segs)
+    labels = [line.get_label() for line in ax.get_lines() if not line.get_label().startswith("_")]
+    assert labels == ["GPS", "odometry", "session b", "loop edges (2)"]  # the references labelled once
+    assert ax.get_lines()[0].get_color() == TRACK_COLORS["gps"] and ax.get_lines()[4].get_color() == "tab:orange"
+    assert ax.collections[0].get_segments()[0].tolist() == [[40.0, 0.0], [0.0, 0.0]]
+    assert ax.get_lines()[-1].get_color() == LOOP_EDGE_COLOR and ax.get_aspect() == 1.0

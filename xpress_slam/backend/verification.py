@@ -34,7 +34,6 @@ from scipy.spatial import cKDTree
 from ..geometry import (points_to_3d, pose_distance, relative_pose, se2, se2_params, se2_to_se3, se3_to_se2,
                         transform_points, wrap_angle)
 from ..radar.rotation import azimuth_spectrum, rotation_from_spectra
-from ..types import RadarFrame
 from .config import VerificationConfig
 
 AMBIGUITY_LEVER_M = 1000.0

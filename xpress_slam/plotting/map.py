@@ -5,18 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from ..types import Trajectory
+from .figure import map_axes, new_figure, save_figure
 from .palette import MAP_POINT_COLOR, TRACK_COLORS, color_of
-from .trajectory import _save
 
 
 def plot_map(path: str | Path, points_xy: np.ndarray, tracks: dict[str, Trajectory], title: str = "",
              frame_label: str = "east") -> Path:
     """Map points (N, 2) as small dots, ``tracks`` (same frame) over them; axes in metres."""
-    fig = Figure(figsize=(8.0, 8.0))
-    ax = fig.add_subplot(1, 1, 1)
+    fig, ax = new_figure(8.0, 8.0)
     pts = np.asarray(points_xy, float).reshape(-1, 2)
     if len(pts):
         ax.scatter(pts[:, 0], pts[:, 1], s=1.2, c=MAP_POINT_COLOR, marker=".", linewidths=0,
@@ -25,12 +23,6 @@ def plot_map(path: str | Path, points_xy: np.ndarray, tracks: dict[str, Trajecto
         if len(traj):
             ax.plot(traj.x, traj.y, "-", lw=1.4, label=name, color=color_of(name) or TRACK_COLORS["loop-closed"],
                     zorder=3)
-    ax.set_aspect("equal", adjustable="datalim")
     north = "north" if frame_label == "east" else "y"
-    ax.set_xlabel(f"{frame_label} [m]")
-    ax.set_ylabel(f"{north} [m]")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8, markerscale=20)
-    if title:
-        ax.set_title(title)
-    return _save(fig, path)
+    map_axes(ax, title, f"{frame_label} [m]", f"{north} [m]", markerscale=20)
+    return save_figure(fig, path)

@@ -8,20 +8,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
 
 from ..evaluation.place_recognition import PrCurves, PrMetrics
 from ..io.report import fmt
 from ..place_recognition.xpress import XpressDescriptor
-
-
-def _save(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
-    path = Path(path)
-    FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=dpi, bbox_inches="tight")
-    return path
+from .figure import save_figure
 
 
 def plot_pr_curves(path: str | Path, curves: dict[str, PrCurves], metrics: dict[str, PrMetrics],
@@ -35,7 +28,7 @@ def plot_pr_curves(path: str | Path, curves: dict[str, PrCurves], metrics: dict[
     ax.set(xlabel="recall", ylabel="precision", xlim=(0, 1.02), ylim=(0, 1.02), title=title or "precision-recall")
     ax.grid(alpha=0.3)
     ax.legend(loc="lower left", fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_roc_curves(path: str | Path, curves: dict[str, PrCurves], metrics: dict[str, PrMetrics],
@@ -50,7 +43,7 @@ def plot_roc_curves(path: str | Path, curves: dict[str, PrCurves], metrics: dict
            title=title or "ROC")
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_xpress_frame(path: str | Path, image: np.ndarray, descriptor: XpressDescriptor,
@@ -80,4 +73,4 @@ def plot_xpress_frame(path: str | Path, image: np.ndarray, descriptor: XpressDes
     ax2.grid(alpha=0.3)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)

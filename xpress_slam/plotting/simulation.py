@@ -11,11 +11,11 @@ from pathlib import Path
 from typing import Sequence as Seq
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
 from ..simulation.simulator import SimulatedSequence
+from .figure import save_figure
 from .palette import TRACK_COLORS
 
 
@@ -106,7 +106,4 @@ def plot_simulation_preview(path: str | Path, sim: SimulatedSequence, frames: Se
         fa.set_title(f"{k + 1}: frame {i} (bow up, starboard right)", fontsize=8)
         fa.set_xticks([])
         fa.set_yticks([])
-    path = Path(path)
-    FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=dpi, bbox_inches="tight")
-    return path
+    return save_figure(fig, path, dpi)

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from .trajectory import _save
+from .figure import save_figure
 
 
 def plot_sweep(path: str | Path, settings: list[str], sequences: list[str], rows: list[dict[str, Any]],
@@ -44,4 +44,4 @@ def plot_sweep(path: str | Path, settings: list[str], sequences: list[str], rows
     ax_loops.set_xticklabels(settings, rotation=30, ha="right", fontsize=7)
     if title:
         ax_ate.set_title(title)
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -85,6 +85,49 @@ def footprints(targets: Targets, spacing_m: float) -> Footprints:
     return Footprints(np.concatenate(xs), np.concatenate(ys), np.concatenate(ids))
 
 
+@dataclass
+class _Turn:
+    """One turn's spokes: origins, world directions (bearing -> cos, sin) and the coarse grid's shape."""
+
+    poses: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    cos_phi: np.ndarray
+    sin_phi: np.ndarray
+    coarse_shape: tuple[int, int]
+
+
+@dataclass
+class _TargetCells:
+    """The polar cells the targets cover (flat indices, rows, columns), their heights (dm) and echoes (dB)."""
+
+    cells: np.ndarray
+    height: np.ndarray
+    db: np.ndarray
+    rows: np.ndarray
+    cols: np.ndarray
+
+
+@dataclass
+class _Scene:
+    """What the turn sees of the land: the bearings rendered in full (``rows``: their indices, or a slice
+    of all), the land heights (dm) along them, the coarse texture and the target cells in those rows."""
+
+    rows: slice | np.ndarray
+    h_land: np.ndarray
+    texture: np.ndarray
+    local: np.ndarray
+
+
+@dataclass
+class _Sight:
+    """Shadowing: the land cells and the sea cells seen in the busy rows, and the targets seen."""
+
+    land_seen: np.ndarray
+    sea_seen: np.ndarray
+    targets_seen: np.ndarray
+
+
 def _circular_gaussian_rows(sigma: float) -> np.ndarray:
     half = max(int(np.ceil(3.0 * sigma)), 1)
     x = np.arange(-half, half + 1, dtype=np.float32)
@@ -283,24 +326,42 @@ class RadarSensor:
         cell's world point seen from its own spoke's origin. ``components``, when given, receives the
         mean power (linear over the noise, before speckle) of the compact echoes (``echo``: land and
         targets) and of the clutter (``sea``, ``rain``) per polar cell.
+
+        The steps of the module docstring, in order (each draws from ``rng`` in this order).
         """
-        cfg, clutter = self.cfg, self.clutter
+        turn = self._turn(pose)
+        hits = self._target_cells(targets, pts, turn, rng)
+        scene = self._scene(raster, turn, hits)
+        sight = self._shadowing(scene, hits)
+        echo = self._ghosts(self._echo(rng, turn, scene, hits, sight))
+        if components is not None:
+            components["echo"] = echo.copy()
+        power = self._clutter(echo, rng, turn, scene.rows, sight.sea_seen, rain, weather, components)
+        return self._receiver(self._noise(power, rng))
+
+    def _turn(self, pose: np.ndarray) -> _Turn:
+        """The spokes' origins and directions of one turn, and the coarse grid's shape."""
         poses = self.spoke_poses(pose)
-        x_m, y_m = poses[:, 0], poses[:, 1]
         cos_phi, sin_phi = self._world_angles(poses[:, 2])
-        shape = (self.n_az, self.n_r)
         coarse_shape = (len(range(0, self.n_az, COARSE[0])), len(range(0, self.n_r, COARSE[1])))
+        return _Turn(poses, poses[:, 0], poses[:, 1], cos_phi, sin_phi, coarse_shape)
 
-        # per-scan echo fluctuation of every target (Swerling: few scatterers fluctuate more)
+    def _target_cells(self, targets: Targets, pts: Footprints, turn: _Turn, rng: np.random.Generator) -> _TargetCells:
+        """The targets splatted into polar cells with this turn's echo fluctuation (Swerling: few
+        scatterers fluctuate more)."""
         dof = np.where(targets.length_m > 10.0, 2.0, 1.0) if len(targets) else np.zeros(0)
-        swerling = rng.gamma(dof, 1.0 / np.maximum(dof, 1.0)) if cfg.fluctuation > 0 else np.ones(len(targets))
+        swerling = (rng.gamma(dof, 1.0 / np.maximum(dof, 1.0)) if self.cfg.fluctuation > 0
+                    else np.ones(len(targets)))
         echo_db = targets.reflectivity_db + 10.0 * np.log10(np.maximum(swerling, 1e-6))
-        cells, h_cells, db_cells = self._splat_targets(pts, targets, poses, echo_db)
-        cell_rows, cell_cols = cells // self.n_r, cells % self.n_r
+        cells, height, db = self._splat_targets(pts, targets, turn.poses, echo_db)
+        return _TargetCells(cells, height, db, cells // self.n_r, cells % self.n_r)
 
-        # only bearings that cross land or a target need the shadowing; open water sees everything
+    def _scene(self, raster: WorldRaster | None, turn: _Turn, hits: _TargetCells) -> _Scene:
+        """Land heights along the bearings that cross land or a target (open water needs no
+        shadowing), and the land texture on the coarse grid."""
+        x_m, y_m, cos_phi, sin_phi = turn.x_m, turn.y_m, turn.cos_phi, turn.sin_phi
         land_rows = self._land_rows(raster, x_m, y_m, cos_phi, sin_phi) if raster is not None else np.zeros(0, int)
-        busy = np.union1d(land_rows, cell_rows).astype(np.int64)
+        busy = np.union1d(land_rows, hits.rows).astype(np.int64)
         if len(busy) > 0.6 * self.n_az:  # mostly land: whole arrays beat fancy indexing
             busy = np.arange(self.n_az)
         sel = slice(None) if len(busy) == self.n_az else busy
@@ -309,14 +370,18 @@ class RadarSensor:
             texture = self._sample_texture(raster, x_m, y_m, cos_phi, sin_phi)
         else:
             h_land = np.zeros((len(busy), self.n_r), np.float32)
-            texture = np.zeros(coarse_shape, np.float32)
-        local = np.searchsorted(busy, cell_rows) * self.n_r + cell_cols  # target cells in the busy rows
+            texture = np.zeros(turn.coarse_shape, np.float32)
+        local = np.searchsorted(busy, hits.rows) * self.n_r + hits.cols  # target cells in the busy rows
+        return _Scene(sel, h_land, texture, local)
 
-        # shadowing: a cell is seen when its elevation angle reaches the highest one before it
+    def _shadowing(self, scene: _Scene, hits: _TargetCells) -> _Sight:
+        """A cell is seen when its elevation angle reaches the highest one before it on its bearing;
+        targets are shadowed by the land only (not by themselves or other targets)."""
+        h_land, local = scene.h_land, scene.local
         inv_r = (np.float32(0.1) / self.range_m)[None, :]
         ha_dm = np.float32(10.0 * self.antenna_height_m)
         h_all = h_land.copy()
-        h_all.reshape(-1)[local] = np.maximum(h_all.reshape(-1)[local], h_cells)
+        h_all.reshape(-1)[local] = np.maximum(h_all.reshape(-1)[local], hits.height)
         tan = h_all - ha_dm
         tan *= inv_r
         prev = np.empty_like(tan)
@@ -325,89 +390,114 @@ class RadarSensor:
         tan += np.float32(SHADOW_TOLERANCE_DM) * inv_r  # a few dm of tolerance: no speckled ridge shadows
         seen = tan >= prev
         land = h_land > 0
-        sea_seen_busy = seen & ~land
-        # targets are shadowed by the land only (not by themselves or other targets)
-        tgt_seen = np.zeros(len(cells), bool)
-        if len(cells):
+        sea_seen = seen & ~land
+        tgt_seen = np.zeros(len(hits.cells), bool)
+        if len(hits.cells):
             t_rows = np.unique(local // self.n_r)
             t_land = (h_land[t_rows] - ha_dm) * inv_r
             p_land = np.empty_like(t_land)
             p_land[:, 0] = -np.inf
             np.maximum.accumulate(t_land[:, :-1], axis=1, out=p_land[:, 1:])
             row_of = np.searchsorted(t_rows, local // self.n_r)
-            tgt_seen = (h_cells - ha_dm) * inv_r[0, cell_cols] >= p_land[row_of, cell_cols]
-            sea_seen_busy.reshape(-1)[local] = False
+            tgt_seen = (hits.height - ha_dm) * inv_r[0, hits.cols] >= p_land[row_of, hits.cols]
+            sea_seen.reshape(-1)[local] = False
+        return _Sight(seen & land, sea_seen, tgt_seen)
 
-        # echo power: land texture, faces towards the radar, targets; fluctuating from turn to turn
-        db_coarse = texture + np.float32(cfg.land_reflectivity_db)
-        fluct = self._fluctuation_field(rng, coarse_shape) if cfg.fluctuation > 0 else None
+    def _echo(self, rng: np.random.Generator, turn: _Turn, scene: _Scene, hits: _TargetCells,
+              sight: _Sight) -> np.ndarray:
+        """Echo power of the land (texture, faces towards the radar) and the targets, fluctuating from
+        turn to turn, smeared by the pulse in range and by the beam in azimuth."""
+        cfg = self.cfg
+        db_coarse = scene.texture + np.float32(cfg.land_reflectivity_db)
+        fluct = self._fluctuation_field(rng, turn.coarse_shape) if cfg.fluctuation > 0 else None
         if fluct is not None:
             db_coarse += fluct
         db = cv2.resize(db_coarse, (self.n_r, self.n_az), interpolation=cv2.INTER_LINEAR)
         db += self.range_gain_db[None, :]
-        db_busy = db[sel]
-        # backscatter ~ sin(grazing angle): the local slope plus the look-down angle (flat land is dim)
+        db_busy = db[scene.rows]
+        db_busy *= np.float32(DB_TO_LN)
+        signal_busy = cv2.exp(db_busy)
+        signal_busy *= self._facing(scene.h_land, sight.land_seen)
+        if len(hits.cells):
+            t_db = hits.db + self.range_gain_db[hits.cols]
+            if fluct is not None:  # the same smooth fluctuation field as the land around them
+                t_db += fluct[hits.rows // COARSE[0], hits.cols // COARSE[1]]
+            t_sig = np.where(sight.targets_seen, np.exp(t_db * DB_TO_LN), 0.0).astype(np.float32)
+            flat = signal_busy.reshape(-1)
+            flat[scene.local] = np.maximum(flat[scene.local], t_sig)
+        signal_busy = self._pulse_smear(signal_busy)  # range smear only where there are echoes
+        if isinstance(scene.rows, slice):
+            signal = signal_busy
+        else:
+            signal = np.zeros((self.n_az, self.n_r), np.float32)
+            signal[scene.rows] = signal_busy
+        return self._beam_smear(signal)
+
+    def _facing(self, h_land: np.ndarray, land_seen: np.ndarray) -> np.ndarray:
+        """Backscatter ~ sin(grazing angle): the local slope plus the look-down angle (flat land is
+        dim), zero where the land is not seen."""
         facing = np.empty_like(h_land)
         facing[:, :2] = 0.0
         np.subtract(h_land[:, 2:], h_land[:, :-2], out=facing[:, 2:])  # slope over two bins
         facing *= np.float32(0.1 / (2.0 * self.dr_m))  # heights in dm
         facing += self.look_down[None, :]
         np.clip(facing, 0.02, 1.0, out=facing)
-        facing *= seen & land
-        db_busy *= np.float32(DB_TO_LN)
-        signal_busy = cv2.exp(db_busy)
-        signal_busy *= facing
-        if len(cells):
-            t_db = db_cells + self.range_gain_db[cell_cols]
-            if fluct is not None:  # the same smooth fluctuation field as the land around them
-                t_db += fluct[cell_rows // COARSE[0], cell_cols // COARSE[1]]
-            t_sig = np.where(tgt_seen, np.exp(t_db * DB_TO_LN), 0.0).astype(np.float32)
-            flat = signal_busy.reshape(-1)
-            flat[local] = np.maximum(flat[local], t_sig)
-        signal_busy = self._pulse_smear(signal_busy)  # range smear only where there are echoes
-        if isinstance(sel, slice):
-            signal = signal_busy
-        else:
-            signal = np.zeros(shape, np.float32)
-            signal[sel] = signal_busy
-        echo = self._beam_smear(signal)
+        facing *= land_seen
+        return facing
 
-        if clutter.multipath_db is not None:  # a second trip via the own ship: a ghost at twice the range
+    def _ghosts(self, echo: np.ndarray) -> np.ndarray:
+        """Multipath ghosts (a second trip via the own ship, at twice the range) and sidelobe leaks
+        (strong echoes at every bearing), added to ``echo`` in place."""
+        clutter = self.clutter
+        if clutter.multipath_db is not None:
             ghost = np.repeat(echo[:, : (self.n_r + 1) // 2], 2, axis=1)[:, : self.n_r]
             ghost *= np.float32(10.0 ** (-clutter.multipath_db / 10.0))
             ghost[:, : 2 * self.blind_bins] = 0.0
             echo += ghost
-        if clutter.sidelobe_db is not None:  # strong echoes leak through the sidelobes at every bearing
+        if clutter.sidelobe_db is not None:
             leak = echo.max(axis=0) * np.float32(10.0 ** (-clutter.sidelobe_db / 10.0))
             echo += leak[None, :]
+        return echo
 
+    def _clutter(self, echo: np.ndarray, rng: np.random.Generator, turn: _Turn, rows: slice | np.ndarray,
+                 sea_seen: np.ndarray, rain: RainCells | None, weather: WeatherState | None,
+                 components: dict[str, np.ndarray] | None) -> np.ndarray:
+        """Sea clutter (where the sea is seen) and rain added to the echoes, then the two-way rain
+        attenuation of everything behind the rain; ``echo`` becomes the total power."""
         power = echo
-        if components is not None:
-            components["echo"] = echo.copy()
-        if clutter.sea_state > 0 or (weather is not None and weather.sea_state is not None):
-            sea = self._sea_clutter(rng, cos_phi, sin_phi, coarse_shape, x_m, y_m, weather)
-            sea[sel] *= sea_seen_busy
+        if self.clutter.sea_state > 0 or (weather is not None and weather.sea_state is not None):
+            sea = self._sea_clutter(rng, turn.cos_phi, turn.sin_phi, turn.coarse_shape, turn.x_m, turn.y_m, weather)
+            sea[rows] *= sea_seen
             power += sea
             if components is not None:
                 components["sea"] = sea
-        rain_power, transmission = self._rain(rain, *self.coarse_cell_xy(x_m, y_m, cos_phi, sin_phi), coarse_shape,
-                                              weather)
+        rain_power, transmission = self._rain(rain, *self.coarse_cell_xy(turn.x_m, turn.y_m, turn.cos_phi,
+                                                                         turn.sin_phi), turn.coarse_shape, weather)
         if rain_power is not None:
             power += rain_power
             if components is not None:
                 components["rain"] = rain_power
-        if transmission is not None:  # two-way rain attenuation of everything behind the rain
+        if transmission is not None:
             power *= transmission
             if components is not None:
                 for part in components.values():
                     part *= transmission
-        noise = np.float32(10.0 ** (cfg.noise_floor_db / 10.0))
-        if cfg.speckle:
+        return power
+
+    def _noise(self, power: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Speckle (correlated over a resolution cell) and thermal noise, in place."""
+        noise = np.float32(10.0 ** (self.cfg.noise_floor_db / 10.0))
+        if self.cfg.speckle:
             power *= self._speckle_view(rng)
             power += noise * self._speckle_view(rng)
         else:
             power += noise
-        # log receiver: dB over the threshold -> 0..255 over display_range_db (saturating)
+        return power
+
+    def _receiver(self, power: np.ndarray) -> np.ndarray:
+        """Log receiver: dB over the display threshold -> 0..255 over ``display_range_db`` (saturating),
+        the blind zone 0."""
+        cfg = self.cfg
         level = cv2.log(power)
         level -= np.float32(cfg.display_threshold_db * DB_TO_LN)
         cv2.threshold(level, 0.0, 0.0, cv2.THRESH_TOZERO, dst=level)
