@@ -157,6 +157,74 @@ def default_settings(root: Path, image_size_px: int, kind: str | None = None) ->
                          min_range_m=base.min_range_m, image_size_px=image_size_px, **TURN)
 
 
+def _image_files(radar_dir: Path) -> tuple[list[Path], np.ndarray]:
+    """The radar PNGs of ``radar_dir`` and the stamps their names give, in stamp order."""
+    files = sorted(p for p in radar_dir.iterdir() if p.suffix.lower() == ".png")
+    if not files:
+        raise DataError("no .png radar frames", radar_dir)
+    stamps = np.array([_stamp_of(p) for p in files], np.int64)
+    warn_unless_ns(stamps, radar_dir, "file names")
+    order = check_sorted(stamps, radar_dir, None, "frame stamps")
+    return [files[i] for i in order], stamps[order]
+
+
+def _listed_frames(stamp_file: Path, files: list[Path], stamps: np.ndarray, radar_dir: Path,
+                   config: DatasetConfig | None) -> tuple[list[Path], np.ndarray, int] | None:
+    """The frames in the order of ``data_stamp.csv``'s X_band_radar rows, merged with the image files
+    (matched within ``stamp_tolerance_ms``): ``(files, stamps, listed without an image)``, or None when
+    the file lists no radar stamp. A listed stamp without an image keeps its slot; an image not
+    listed is placed by its file name."""
+    listed, lines = _read_data_stamp(stamp_file)
+    if not len(listed):
+        return None
+    keep = check_sorted(listed, stamp_file, lines, "X_band_radar stamps")
+    listed = listed[keep]
+    tol_ms = (config or DatasetConfig()).stamp_tolerance_ms
+    match = match_stamps(listed, stamps, int(round(tol_ms * 1e6)))
+    matched = match >= 0
+    offsets = np.abs(listed[matched] - stamps[match[matched]])
+    if np.any(offsets):
+        log.warning("%s: %d listed X_band_radar stamps differ from their image file names by up to "
+                    "%.3f ms (matched within %g ms); the listed stamps are used", stamp_file,
+                    int(np.count_nonzero(offsets)), float(offsets.max()) * 1e-6, tol_ms)
+    missing = listed[~matched]
+    extra_idx = np.setdiff1d(np.arange(len(stamps)), match[matched])
+    if len(missing):
+        line = lines[int(keep[np.flatnonzero(listed == missing[0])[0]])]
+        log.warning("%s:%d: %d listed X_band_radar stamps have no image (first %d); their frames "
+                    "keep their slots and count as unreadable", stamp_file, line, len(missing), missing[0])
+    if len(extra_idx):
+        log.warning("%s: %d radar images are not listed (first %d.png); they are read by file name",
+                    stamp_file, len(extra_idx), stamps[extra_idx[0]])
+    slots = [(int(s), files[m] if m >= 0 else radar_dir / f"{int(s)}.png") for s, m in zip(listed, match)]
+    slots += [(int(stamps[k]), files[k]) for k in extra_idx]
+    slots.sort(key=lambda slot: slot[0])
+    return [slot[1] for slot in slots], np.array([slot[0] for slot in slots], np.int64), int(len(missing))
+
+
+def _settings(root: Path, meta: dict[str, Any], files: list[Path], kind: str,
+              config: DatasetConfig | None) -> tuple[RadarSettings, dict[str, Any]]:
+    """The radar settings (Island/Port defaults for the image size, then ``radar_meta.yaml``'s
+    ``radar:`` section, then the config) and that section as read."""
+    radar_meta = meta.get("radar", {}) or {}
+    size = int(radar_meta.get("image_size_px") or first_image_size(files, root / RADAR_DIR))
+    settings = default_settings(root, size, kind)
+    known = set(RadarSettings.__dataclass_fields__)
+    unknown = set(radar_meta) - known
+    if unknown:
+        raise DataError(f"unknown radar settings {sorted(unknown)} (known: {sorted(known)})", root / META_FILE)
+    if radar_meta:
+        radar_meta = check_radar_numbers(radar_meta, root / META_FILE)
+        if "simulator" in meta and "intra_scan_motion" not in radar_meta:
+            # written by a simulator version that rendered every turn from one pose
+            radar_meta = {**radar_meta, "intra_scan_motion": False}
+        settings = RadarSettings(**{**settings.__dict__, **radar_meta})
+    settings = apply_overrides(settings, config)
+    check_ranges(settings, root / META_FILE if radar_meta else root, config,
+                 from_file=bool({"min_range_m", "max_range_m"} & set(radar_meta)))
+    return settings, radar_meta
+
+
 class MoanaSequence(ImageFolderSequence):
     format_name = "moana"
 
@@ -165,66 +233,16 @@ class MoanaSequence(ImageFolderSequence):
         radar_dir = root / RADAR_DIR
         if not radar_dir.is_dir():
             raise DataError(f"not a MOANA sequence: no {RADAR_DIR}/ folder", root)
-        files = sorted(p for p in radar_dir.iterdir() if p.suffix.lower() == ".png")
-        if not files:
-            raise DataError("no .png radar frames", radar_dir)
-        stamps = np.array([_stamp_of(p) for p in files], np.int64)
-        warn_unless_ns(stamps, radar_dir, "file names")
-        order = check_sorted(stamps, radar_dir, None, "frame stamps")
-        files, stamps = [files[i] for i in order], stamps[order]
-        order_source = "file names"
-
-        stamp_file = root / STAMP_FILE
-        n_missing = 0
-        if stamp_file.is_file():
-            listed, lines = _read_data_stamp(stamp_file)
-            if len(listed):
-                keep = check_sorted(listed, stamp_file, lines, "X_band_radar stamps")
-                listed = listed[keep]
-                tol_ms = config.stamp_tolerance_ms if config is not None else DatasetConfig().stamp_tolerance_ms
-                match = match_stamps(listed, stamps, int(round(tol_ms * 1e6)))
-                matched = match >= 0
-                offsets = np.abs(listed[matched] - stamps[match[matched]])
-                if np.any(offsets):
-                    log.warning("%s: %d listed X_band_radar stamps differ from their image file names by up to "
-                                "%.3f ms (matched within %g ms); the listed stamps are used", stamp_file,
-                                int(np.count_nonzero(offsets)), float(offsets.max()) * 1e-6, tol_ms)
-                missing = listed[~matched]
-                extra_idx = np.setdiff1d(np.arange(len(stamps)), match[matched])
-                if len(missing):
-                    line = lines[int(keep[np.flatnonzero(listed == missing[0])[0]])]
-                    log.warning("%s:%d: %d listed X_band_radar stamps have no image (first %d); their frames "
-                                "keep their slots and count as unreadable", stamp_file, line, len(missing),
-                                missing[0])
-                if len(extra_idx):
-                    log.warning("%s: %d radar images are not listed (first %d.png); they are read by file name",
-                                stamp_file, len(extra_idx), stamps[extra_idx[0]])
-                slots = [(int(s), files[m] if m >= 0 else radar_dir / f"{int(s)}.png") for s, m in zip(listed, match)]
-                slots += [(int(stamps[k]), files[k]) for k in extra_idx]
-                slots.sort(key=lambda slot: slot[0])
-                stamps = np.array([slot[0] for slot in slots], np.int64)
-                files = [slot[1] for slot in slots]
-                n_missing = int(len(missing))
-                order_source = STAMP_FILE
+        files, stamps = _image_files(radar_dir)
+        order_source, n_missing = "file names", 0
+        listed = (_listed_frames(root / STAMP_FILE, files, stamps, radar_dir, config)
+                  if (root / STAMP_FILE).is_file() else None)
+        if listed is not None:
+            (files, stamps, n_missing), order_source = listed, STAMP_FILE
 
         meta = _read_meta(root / META_FILE) if (root / META_FILE).is_file() else {}
-        radar_meta = meta.get("radar", {}) or {}
-        size = int(radar_meta.get("image_size_px") or first_image_size(files, radar_dir))
         kind = sequence_type(root, config)
-        settings = default_settings(root, size, kind)
-        known = set(RadarSettings.__dataclass_fields__)
-        unknown = set(radar_meta) - known
-        if unknown:
-            raise DataError(f"unknown radar settings {sorted(unknown)} (known: {sorted(known)})", root / META_FILE)
-        if radar_meta:
-            radar_meta = check_radar_numbers(radar_meta, root / META_FILE)
-            if "simulator" in meta and "intra_scan_motion" not in radar_meta:
-                # written by a simulator version that rendered every turn from one pose
-                radar_meta = {**radar_meta, "intra_scan_motion": False}
-            settings = RadarSettings(**{**settings.__dict__, **radar_meta})
-        settings = apply_overrides(settings, config)
-        check_ranges(settings, root / META_FILE if radar_meta else root, config,
-                     from_file=bool({"min_range_m", "max_range_m"} & set(radar_meta)))
+        settings, radar_meta = _settings(root, meta, files, kind, config)
         rotate_deg, flip_lr = orientation_from(config)
 
         gps = read_gt_pose(root / GT_FILE) if (root / GT_FILE).is_file() else None

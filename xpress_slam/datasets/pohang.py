@@ -216,6 +216,48 @@ def yaw_vs_course_deg(traj: Trajectory, min_speed_mps: float = 1.0) -> float | N
     return float(np.degrees(np.median(np.abs(wrap_angle(mid_yaw - course)))))
 
 
+def _image_files(images_dir: Path, seqs: np.ndarray, stamp_file: Path, lines: list[int]) -> tuple[list[Path], int, int]:
+    """The image of each listed sequence number (a missing one keeps its slot, named like the others),
+    how many listed frames have no image and how many images are not listed (both warned about)."""
+    on_disk: dict[int, Path] = {}
+    for p in images_dir.iterdir():
+        if p.suffix.lower() == ".png":
+            try:
+                on_disk[int(p.stem)] = p
+            except ValueError:
+                log.warning("%s: file name is not a sequence number; ignored", p)
+    if not on_disk:
+        raise DataError("no .png radar images", images_dir)
+    width = max(len(p.stem) for p in on_disk.values())
+    files = [on_disk.get(int(s), images_dir / f"{int(s):0{width}d}.png") for s in seqs]
+    missing = [i for i, s in enumerate(seqs) if int(s) not in on_disk]
+    if missing:
+        log.warning("%s:%d: %d listed frames have no image (first %s); they keep their slots and count as "
+                    "unreadable", stamp_file, lines[missing[0]], len(missing), files[missing[0]].name)
+    unlisted = sorted(set(on_disk) - set(int(s) for s in seqs))
+    if unlisted:
+        log.warning("%s: %d images have no timestamp row (first %s) and are not used", images_dir,
+                    len(unlisted), on_disk[unlisted[0]].name)
+    return files, len(missing), len(unlisted)
+
+
+def _baseline_truth(path: Path, gps: GpsTrack | None, origin: tuple[float, float] | None, cfg: PohangConfig,
+                    metadata: dict) -> Trajectory | None:
+    """The baseline trajectory placed in ENU by the GPS as ground truth, or None when it cannot be
+    (then it is kept as metadata only); ``metadata`` gets the baseline and the fit's record."""
+    baseline = read_baseline(path, cfg)
+    metadata["baseline"] = baseline
+    truth = None
+    if gps is not None and origin is not None:
+        truth, record = place_baseline(baseline, gps, LocalFrame(*origin), cfg.baseline_max_rms_m)
+    else:
+        record = {"placed": False, "reason": "no GPS to fit the baseline's frame to"}
+    metadata["baseline_fit"] = record
+    if truth is None:
+        log.warning("%s: kept as metadata only, not ground truth: %s", path, record["reason"])
+    return truth
+
+
 class PohangSequence(ImageFolderSequence):
     format_name = "pohang"
 
@@ -232,25 +274,7 @@ class PohangSequence(ImageFolderSequence):
         keep = check_sorted(stamps, stamp_file, lines, "radar stamps")
         stamps, seqs, lines = stamps[keep], seqs[keep], [lines[i] for i in keep]
 
-        on_disk: dict[int, Path] = {}
-        for p in images_dir.iterdir():
-            if p.suffix.lower() == ".png":
-                try:
-                    on_disk[int(p.stem)] = p
-                except ValueError:
-                    log.warning("%s: file name is not a sequence number; ignored", p)
-        if not on_disk:
-            raise DataError("no .png radar images", images_dir)
-        width = max(len(p.stem) for p in on_disk.values())
-        files = [on_disk.get(int(s), images_dir / f"{int(s):0{width}d}.png") for s in seqs]
-        missing = [i for i, s in enumerate(seqs) if int(s) not in on_disk]
-        if missing:
-            log.warning("%s:%d: %d listed frames have no image (first %s); they keep their slots and count as "
-                        "unreadable", stamp_file, lines[missing[0]], len(missing), files[missing[0]].name)
-        unlisted = sorted(set(on_disk) - set(int(s) for s in seqs))
-        if unlisted:
-            log.warning("%s: %d images have no timestamp row (first %s) and are not used", images_dir,
-                        len(unlisted), on_disk[unlisted[0]].name)
+        files, n_missing, n_unlisted = _image_files(images_dir, seqs, stamp_file, lines)
 
         present = [p for p in files if p.is_file()]
         if not present:
@@ -269,18 +293,9 @@ class PohangSequence(ImageFolderSequence):
         check_gps_overlap(stamps, gps, root / GPS_FILE)
         origin = (float(gps.lat_deg[0]), float(gps.lon_deg[0])) if gps is not None else None
 
-        metadata: dict = {"listed_without_image": len(missing), "images_without_stamp": len(unlisted)}
-        truth = None
-        if (root / BASELINE_FILE).is_file():
-            baseline = read_baseline(root / BASELINE_FILE, cfg)
-            metadata["baseline"] = baseline
-            if gps is not None and origin is not None:
-                truth, record = place_baseline(baseline, gps, LocalFrame(*origin), cfg.baseline_max_rms_m)
-            else:
-                record = {"placed": False, "reason": "no GPS to fit the baseline's frame to"}
-            metadata["baseline_fit"] = record
-            if truth is None:
-                log.warning("%s: kept as metadata only, not ground truth: %s", root / BASELINE_FILE, record["reason"])
+        metadata: dict = {"listed_without_image": n_missing, "images_without_stamp": n_unlisted}
+        truth = (_baseline_truth(root / BASELINE_FILE, gps, origin, cfg, metadata)
+                 if (root / BASELINE_FILE).is_file() else None)
         n = limit_frames(config, len(files))
         super().__init__(root.name, files[:n], stamps[:n], settings, gps=gps, ground_truth=truth,
                          geodetic_origin=origin, metadata=metadata, rotate_deg=rotate_deg, flip_lr=flip_lr)

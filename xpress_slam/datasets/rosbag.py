@@ -138,9 +138,6 @@ class RosbagSequence:
     format_name = "rosbag"
 
     def __init__(self, path: str | Path, config: DatasetConfig | None = None):
-        from rosbags.highlevel import AnyReader
-        from rosbags.typesys import Stores, get_typestore
-
         bag = bag_path_of(Path(path))
         if bag is None:
             raise DataError("not a ROS bag (a .bag file, or a ROS2 bag folder with metadata.yaml)", path)
@@ -151,40 +148,9 @@ class RosbagSequence:
         gps_topic = (config.gps_topic if config is not None else None) or side_opts.get("gps_topic")
         stamp_source = config.stamp_source if config is not None else "header"
 
-        self._typestore = get_typestore(Stores.ROS2_HUMBLE)
-        self._reader_cls = AnyReader
-        self._reader = None
+        reader, gps_conns = self._connect(radar_topic, gps_topic, bag)
         try:
-            reader = self._open()
-        except Exception as exc:  # rosbags raises its own error types for broken bags
-            raise DataError(f"cannot open the bag: {exc}", bag) from None
-        conns = list(reader.connections)
-        self._image_conns = _pick_topic(conns, radar_topic, IMAGE_TYPES, "radar", bag, required=True)
-        gps_conns = _pick_topic(conns, gps_topic, (GPS_TYPE,), "gps", bag, required=False)
-        self.radar_topic = self._image_conns[0].topic
-
-        bag_t, rank, stamps = [], [], []
-        first_image = None
-        zero_header = 0
-        last_t, same = None, 0
-        try:
-            for conn, t, raw in reader.messages(connections=self._image_conns):
-                same = same + 1 if t == last_t else 0
-                last_t = t
-                stamp = t
-                if stamp_source == "header":
-                    msg = reader.deserialize(raw, conn.msgtype)
-                    stamp = _stamp_ns(msg)
-                    if stamp == 0:
-                        zero_header += 1
-                        stamp = t
-                    if first_image is None:
-                        first_image = image_msg_to_u8(msg, f"{bag}:{self.radar_topic}#0")
-                elif first_image is None:
-                    first_image = image_msg_to_u8(reader.deserialize(raw, conn.msgtype), f"{bag}:{self.radar_topic}#0")
-                bag_t.append(t)
-                rank.append(same)
-                stamps.append(stamp)
+            bag_t, rank, stamps, first_image, zero_header = self._scan_images(reader, stamp_source, bag)
             gps = self._read_gps(reader, gps_conns, stamp_source, bag) if gps_conns else None
         except FrameReadError:
             raise
@@ -220,6 +186,52 @@ class RosbagSequence:
                          "settings_file": str(side) if side else None,
                          "orientation": {"rotate_deg": self.rotate_deg, "flip_lr": self.flip_lr}}
         self.close()
+
+    def _connect(self, radar_topic: str | None, gps_topic: str | None, bag: Path) -> tuple[Any, list]:
+        """Open the bag and pick its radar topic (kept) and GPS topic: the reader and the GPS connections."""
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        self._typestore = get_typestore(Stores.ROS2_HUMBLE)
+        self._reader_cls = AnyReader
+        self._reader = None
+        try:
+            reader = self._open()
+        except Exception as exc:  # rosbags raises its own error types for broken bags
+            raise DataError(f"cannot open the bag: {exc}", bag) from None
+        conns = list(reader.connections)
+        self._image_conns = _pick_topic(conns, radar_topic, IMAGE_TYPES, "radar", bag, required=True)
+        gps_conns = _pick_topic(conns, gps_topic, (GPS_TYPE,), "gps", bag, required=False)
+        self.radar_topic = self._image_conns[0].topic
+        return reader, gps_conns
+
+    def _scan_images(self, reader, stamp_source: str, bag: Path) -> tuple[list[int], list[int], list[int],
+                                                                        np.ndarray | None, int]:
+        """One pass over the radar messages: each one's bag time, rank among the messages of the same bag
+        time, and stamp (its header's, or the bag time when the header's is zero or ``stamp_source`` is
+        'bag'); the first image (its size is the sequence's); how many headers were zero."""
+        bag_t, rank, stamps = [], [], []
+        first_image = None
+        zero_header = 0
+        last_t, same = None, 0
+        for conn, t, raw in reader.messages(connections=self._image_conns):
+            same = same + 1 if t == last_t else 0
+            last_t = t
+            stamp = t
+            if stamp_source == "header":
+                msg = reader.deserialize(raw, conn.msgtype)
+                stamp = _stamp_ns(msg)
+                if stamp == 0:
+                    zero_header += 1
+                    stamp = t
+                if first_image is None:
+                    first_image = image_msg_to_u8(msg, f"{bag}:{self.radar_topic}#0")
+            elif first_image is None:
+                first_image = image_msg_to_u8(reader.deserialize(raw, conn.msgtype), f"{bag}:{self.radar_topic}#0")
+            bag_t.append(t)
+            rank.append(same)
+            stamps.append(stamp)
+        return bag_t, rank, stamps, first_image, zero_header
 
     def _open(self):
         """The open reader (connections belong to their reader, so they are looked up again on reopening)."""
