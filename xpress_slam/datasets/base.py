@@ -108,11 +108,16 @@ def orient_image(image: np.ndarray, rotate_deg: int = 0, flip_lr: bool = False) 
     return np.ascontiguousarray(image)
 
 
-def frame_image(image: np.ndarray, settings: RadarSettings, rotate_deg: int = 0, flip_lr: bool = False) -> np.ndarray:
-    """A reader's native image as every stage takes it: heading-up (``orient_image``) and echoes bright
-    (``255 - image`` when ``settings.inverted``, ``dataset.inverted``). Every reader passes its frames
-    through here, so polarity is set once, where frames enter, and no stage inverts on its own."""
+def frame_image(image: np.ndarray, settings: RadarSettings, where: Path | str, rotate_deg: int = 0,
+                flip_lr: bool = False) -> np.ndarray:
+    """A reader's native image as every stage takes it: heading-up (``orient_image``), echoes bright
+    (``255 - image`` when ``settings.inverted``, ``dataset.inverted``), the sequence's size (else
+    FrameReadError at ``where``). Every reader passes its frames through here, so polarity is set
+    once, where frames enter, and no stage inverts on its own."""
     image = orient_image(image, rotate_deg, flip_lr)
+    if image.shape[0] != settings.image_size_px:
+        raise FrameReadError(f"image is {image.shape[0]} px, the sequence's others are "
+                             f"{settings.image_size_px} px", where)
     return 255 - image if settings.inverted else image
 
 
@@ -152,7 +157,7 @@ def parse_rows(path: Path, n_cols: int | tuple[int, ...], delimiter: str | None 
             if not line or line.startswith(comment):
                 continue
             fields = [f.strip() for f in (line.split(delimiter) if delimiter else line.split())]
-            if not rows and allow_header and not _is_number(fields[0]):
+            if not rows and allow_header and not is_number(fields[0]):
                 continue
             if len(fields) not in allowed:
                 want = " or ".join(str(a) for a in allowed)
@@ -175,7 +180,7 @@ def read_header_table(path: Path, delimiter: str = ",") -> tuple[list[str], list
                 continue
             fields = [f.strip() for f in line.split(delimiter)]
             if header is None:
-                if _is_number(fields[0]):
+                if is_number(fields[0]):
                     raise DataError("the first line must be a header naming the columns", path, lineno)
                 header = [f.lower() for f in fields]
                 continue
@@ -204,7 +209,8 @@ def to_int(value: str, path: Path, line: int, what: str) -> int:
         raise DataError(f"{what} is not an integer: {value!r}", path, line) from None
 
 
-def _is_number(text: str) -> bool:
+def is_number(text: str) -> bool:
+    """Whether ``text`` parses as a float (a stamp, a CSV field that is not a header)."""
     try:
         float(text)
     except ValueError:
@@ -479,10 +485,7 @@ class ImageFolderSequence:
             raise IndexError(index)
         index = index % len(self)
         path = self.image_paths[index]
-        image = frame_image(self._loader(path), self.settings, self.rotate_deg, self.flip_lr)
-        if image.shape[0] != self.settings.image_size_px:
-            raise FrameReadError(f"image is {image.shape[0]} px, the sequence's others are "
-                                 f"{self.settings.image_size_px} px", path)
+        image = frame_image(self._loader(path), self.settings, path, self.rotate_deg, self.flip_lr)
         self._check_repeat(index, image, path)
         return RadarFrame(int(self.stamps_ns[index]), image, self.settings, index)
 

@@ -32,9 +32,8 @@ from ..errors import DataError
 from ..types import GpsTrack, RadarSettings
 from .base import (RADAR_CHOICES, RADAR_NUMBERS, RADAR_OVERRIDES, STAMP_FACTORS_NS, ImageFolderSequence,
                    check_gps_overlap, check_lat_lon, check_radar_numbers, check_ranges, check_sorted,
-                   first_image_size, limit_frames,
-                   orientation_from, read_header_table, read_yaml_mapping, sorted_gps, stamp_to_ns, stamps_to_ns,
-                   to_float)
+                   first_image_size, is_number, limit_frames, orientation_from, read_header_table, read_yaml_mapping,
+                   sorted_gps, stamp_to_ns, stamps_to_ns, to_float)
 from .config import DatasetConfig
 
 log = logging.getLogger(__name__)
@@ -57,7 +56,7 @@ def is_folder(path: Path) -> bool:
     if (path / SIDE_FILE).is_file() or (path / STAMPS_FILE).is_file():
         return True
     images = path / IMAGES_DIR
-    return images.is_dir() and any(p.suffix.lower() in IMAGE_SUFFIXES and _is_stamp(p.stem) for p in images.iterdir())
+    return images.is_dir() and any(p.suffix.lower() in IMAGE_SUFFIXES and is_number(p.stem) for p in images.iterdir())
 
 
 def settings_from_side_file(path: Path | None, config: DatasetConfig | None,
@@ -165,7 +164,7 @@ class FolderSequence(ImageFolderSequence):
         else:
             if not on_disk:
                 raise DataError(f"no images ({', '.join(IMAGE_SUFFIXES)})", image_dir)
-            bad = [p for p in on_disk if not _is_stamp(p.stem)]
+            bad = [p for p in on_disk if not is_number(p.stem)]
             if bad:
                 raise DataError(f"image file names must be timestamps (or add {STAMPS_FILE}); e.g. {bad[0].name}",
                                 image_dir)
@@ -190,11 +189,3 @@ class FolderSequence(ImageFolderSequence):
                          geodetic_origin=opts.get("geodetic_origin"),
                          metadata={"frame_order": source, "stamp_unit": unit, "listed_without_image": n_missing},
                          rotate_deg=opts["rotate_deg"], flip_lr=opts["flip_lr"])
-
-
-def _is_stamp(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True

@@ -298,10 +298,7 @@ class RosbagSequence:
             msg = reader.deserialize(raw, conn.msgtype)
         except Exception as exc:
             raise FrameReadError(f"cannot deserialize the message: {exc}", where) from None
-        image = frame_image(image_msg_to_u8(msg, where), self.settings, self.rotate_deg, self.flip_lr)
-        if image.shape[0] != self.settings.image_size_px:
-            raise FrameReadError(f"image is {image.shape[0]} px, the sequence's others are "
-                                 f"{self.settings.image_size_px} px", where)
+        image = frame_image(image_msg_to_u8(msg, where), self.settings, where, self.rotate_deg, self.flip_lr)
         return RadarFrame(int(self.stamps_ns[index]), image, self.settings, index)
 
     def __repr__(self) -> str:
