@@ -334,7 +334,7 @@ def summary_table(title: str, rows: list[dict[str, Any]]) -> Table:
 
 
 def write_batch_summary(batch_dir: Path, rows: list[dict[str, Any]], title: str = "batch") -> dict[str, Path]:
-    """The batch folder's files from the final summary rows: summary.csv, summary.md and report.html."""
+    """The batch folder's files from the final summary rows: summary.csv/.md/.json and report.html."""
     paths = write_table(batch_dir / "summary", rows)
     write_batch_report(batch_dir, rows, title=title)
     return paths

@@ -41,8 +41,8 @@ FILE_DESCRIPTIONS = {
     "loop_candidates.png": "loop candidates on the map, coloured by decision",
     "results.md": "the place-recognition table (also .csv, .json)",
     "pr_curve.png": "precision-recall curves", "roc_curve.png": "ROC curves",
-    "curves.json": "the curves' points", "summary.csv": "one row per sequence (also .md)",
-    "summary.json": "the table's rows and the query counts", "sweep.md": "the ablation table (also .csv, .json)",
+    "curves.json": "the curves' points", "summary.csv": "one row per sequence (also .md, .json)",
+    "summary.json": "the summary's rows (place recognition: and the query counts)", "sweep.md": "the ablation table (also .csv, .json)",
 }
 
 
