@@ -126,3 +126,12 @@ def test_points_to_3d_adds_a_zero_z():
     p = points_to_3d(np.array([[1.0, 2.0], [3.0, -4.0]]))
     np.testing.assert_array_equal(p, [[1.0, 2.0, 0.0], [3.0, -4.0, 0.0]])
     assert points_to_3d(np.zeros((0, 2))).shape == (0, 3)
+
+
+def test_frame_index_counts_negative_indices_from_the_end():
+    from xpress_slam.types import frame_index
+
+    assert [frame_index(i, 5) for i in (0, 4, -1, -5)] == [0, 4, 4, 0]
+    for bad in (5, -6):
+        with pytest.raises(IndexError):
+            frame_index(bad, 5)

@@ -241,6 +241,13 @@ class Sequence(Protocol):
     def __getitem__(self, index: int) -> RadarFrame: ...
 
 
+def frame_index(index: int, n_frames: int) -> int:
+    """A ``Sequence`` index in [0, n_frames): negative ones count from the end; IndexError outside."""
+    if not -n_frames <= index < n_frames:
+        raise IndexError(index)
+    return index % n_frames
+
+
 def iter_frames(sequence: Sequence) -> Iterator[RadarFrame]:
     """Iterate over a sequence's frames in order (unreadable frames raise, see ``Sequence``)."""
     for i in range(len(sequence)):

@@ -19,7 +19,8 @@ import numpy as np
 import yaml
 
 from ..errors import DataError, FrameReadError
-from ..types import ROTATION_DIRECTIONS, STAMP_MOMENTS, GpsTrack, RadarFrame, RadarSettings, Trajectory
+from ..types import (ROTATION_DIRECTIONS, STAMP_MOMENTS, GpsTrack, RadarFrame, RadarSettings, Trajectory,
+                     frame_index)
 from .config import DatasetConfig
 
 log = logging.getLogger(__name__)
@@ -481,9 +482,7 @@ class ImageFolderSequence:
         return len(self.image_paths)
 
     def __getitem__(self, index: int) -> RadarFrame:
-        if not -len(self) <= index < len(self):
-            raise IndexError(index)
-        index = index % len(self)
+        index = frame_index(index, len(self))
         path = self.image_paths[index]
         image = frame_image(self._loader(path), self.settings, path, self.rotate_deg, self.flip_lr)
         self._check_repeat(index, image, path)

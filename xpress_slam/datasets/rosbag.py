@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 
 from ..errors import DataError, FrameReadError
-from ..types import GpsTrack, RadarFrame, RadarSettings
+from ..types import GpsTrack, RadarFrame, RadarSettings, frame_index
 from .base import (check_gps_overlap, check_ranges, check_sorted, check_square, decode_image_u8, frame_image,
                    limit_frames, sorted_gps, to_u8)
 from .config import DatasetConfig
@@ -281,9 +281,7 @@ class RosbagSequence:
         return len(self.stamps_ns)
 
     def __getitem__(self, index: int) -> RadarFrame:
-        if not -len(self) <= index < len(self):
-            raise IndexError(index)
-        index = index % len(self)
+        index = frame_index(index, len(self))
         where = f"{self.bag_path}:{self.radar_topic}#{index}"
         t, rank = int(self._bag_t[index]), int(self._rank[index])
         reader = self._open()

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataError
-from ..types import RadarFrame, Sequence
+from ..types import RadarFrame, Sequence, frame_index
 
 
 class FrameWindow:
@@ -37,9 +37,7 @@ class FrameWindow:
         return self.stop - self.start
 
     def __getitem__(self, index: int) -> RadarFrame:
-        if not -len(self) <= index < len(self):
-            raise IndexError(index)
-        return self.sequence[self.start + (index % len(self))]
+        return self.sequence[self.start + frame_index(index, len(self))]
 
     def __getattr__(self, name: str) -> Any:  # root, reader specifics
         if name == "sequence":

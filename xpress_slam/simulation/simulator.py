@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..geodesy import LocalFrame
 from ..geometry import wrap_angle
-from ..types import GpsTrack, RadarFrame, RadarSettings, Trajectory
+from ..types import GpsTrack, RadarFrame, RadarSettings, Trajectory, frame_index
 from .config import SimulationConfig
 from .gps import simulate_gps
 from .route import RouteStats, ShipMotion, default_frame_count, route_stats, simulate_motion
@@ -166,9 +166,7 @@ class SimulatedSequence:
         return image
 
     def __getitem__(self, index: int) -> RadarFrame:
-        if not -len(self) <= index < len(self):
-            raise IndexError(index)
-        index = index % len(self)
+        index = frame_index(index, len(self))
         # a copy: callers may edit their frame without touching the cache
         return RadarFrame(int(self.stamps_ns[index]), self.render(index).copy(), self.settings, index)
 
