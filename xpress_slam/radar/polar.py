@@ -3,7 +3,8 @@
 Polar images are (n_azimuth, n_range): row i is the bearing ``360 * i / n_azimuth`` degrees clockwise
 from the bow, column j the range ``(j + 0.5) * max_range_m / n_range``. Cartesian images follow the
 heading-up convention of ``xpress_slam.types``. Sampling maps are cached per geometry, so converting
-a sequence costs one ``cv2.remap`` per frame.
+a sequence costs one ``cv2.remap`` per frame. ``frame_polar`` is the step from a ``RadarFrame`` that
+every stage takes (each with its own bins and range).
 """
 
 from __future__ import annotations
