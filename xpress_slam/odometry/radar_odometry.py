@@ -37,7 +37,7 @@ from kiss_icp.registration import Registration
 from kiss_icp.voxelization import voxel_down_sample
 
 from ..errors import FrameReadError, XpressSlamError
-from ..geometry import se2, se2_inverse, se2_params, se2_to_se3, se3_to_se2
+from ..geometry import points_to_3d, se2, se2_inverse, se2_params, se2_to_se3, se3_to_se2
 from ..radar.config import PointsConfig
 from ..radar.points import points_from_polar, polar_image
 from ..radar.polar import cartesian_to_polar
@@ -140,12 +140,6 @@ class _RecordedThreshold:
         self.__init__(**state["params"])
         for deviation in state["deviations"]:
             self._update_model_deviation(deviation)
-
-
-def _to3d(points: np.ndarray) -> np.ndarray:
-    out = np.zeros((len(points), 3))
-    out[:, :2] = points
-    return out
 
 
 class RadarOdometry:
@@ -348,7 +342,7 @@ class RadarOdometry:
             if time_turns is not None:
                 per_turn_used = motion_per_turn(se2_inverse(self.pose) @ new_pose, dt, period_s)
                 points = deskew_points(seen, time_turns, per_turn_used)
-            source = voxel_down_sample(_to3d(points), self._source_voxel_m)
+            source = voxel_down_sample(points_to_3d(points), self._source_voxel_m)
             pose4 = self._registration.align_points_to_map(source, self._map, se2_to_se3(new_pose),
                                                            3.0 * sigma, sigma)
             new_pose = se3_to_se2(np.asarray(pose4))
@@ -397,11 +391,11 @@ class RadarOdometry:
         self._map.clear()
         for pose, final in self._startup_settled:
             if final is not None and len(final):
-                self._map.update(voxel_down_sample(_to3d(final), self._map_voxel_m), se2_to_se3(pose))
+                self._map.update(voxel_down_sample(points_to_3d(final), self._map_voxel_m), se2_to_se3(pose))
         self._startup_settled = []
 
     def _insert(self, slot: _Slot, points: np.ndarray) -> None:
-        self._map.update(voxel_down_sample(_to3d(points), self._map_voxel_m), se2_to_se3(slot.pose))
+        self._map.update(voxel_down_sample(points_to_3d(points), self._map_voxel_m), se2_to_se3(slot.pose))
         slot.in_map = True
         self._frames_in_map += 1
 
@@ -492,7 +486,7 @@ class RadarOdometry:
     def _prior_image(self, frame: RadarFrame) -> np.ndarray:
         """The frame at 1/``rotation_downsample`` resolution (area average), kept for the next yaw prior."""
         k = self.config.rotation_downsample
-        image = frame.image if not self.points_config.invert_intensity else 255 - frame.image
+        image = frame.image
         if k <= 1:
             return image
         size = image.shape[0] // k
