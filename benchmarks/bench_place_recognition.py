@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from xpress_slam.place_recognition import PlaceRecognitionConfig, make_place_recognizer
-from xpress_slam.place_recognition.database import ClusterCountIndex
+from xpress_slam.place_recognition.database import BRUTE_FORCE_MAX, ClusterCountIndex
 from xpress_slam.place_recognition.xpress import binarize, cluster_ellipses, polar_curve_histogram, xpress_descriptor
 from xpress_slam.types import RadarFrame, RadarSettings
 
@@ -72,7 +72,7 @@ def retrieval(sizes: list[int], p: int = 10, n_queries: int = 500) -> None:
         qs /= np.linalg.norm(qs, axis=1, keepdims=True)
         qc = rng.integers(0, 301, n_queries)
         times = {}
-        for label, bfm in (("auto", PlaceRecognitionConfig().xpress.brute_force_max), ("brute", 10 ** 9), ("kd", 0)):
+        for label, bfm in (("auto", BRUTE_FORCE_MAX), ("brute", 10 ** 9), ("kd", 0)):
             idx = ClusterCountIndex(p, brute_force_max=bfm)
             for i in range(n):
                 idx.add(i, int(counts[i]), vecs[i])

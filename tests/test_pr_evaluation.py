@@ -9,7 +9,7 @@ import pytest
 from xpress_slam.evaluation.place_recognition import (match_is_correct, pr_curves, pr_metrics,
                                                       revisit_ground_truth)
 from xpress_slam.place_recognition import PlaceRecognitionConfig, make_place_recognizer
-from xpress_slam.place_recognition.config import PrEvaluationConfig
+from xpress_slam.evaluation.config import PrEvaluationConfig
 from xpress_slam.place_recognition.experiment import evaluate, run_inter_session, run_intra_session
 from xpress_slam.types import RadarFrame, RadarSettings
 
@@ -94,10 +94,10 @@ class _LoopSequence:
 def test_intra_session_experiment_finds_the_second_lap():
     seq = _LoopSequence()
     cfg = PlaceRecognitionConfig()
-    cfg.evaluation.exclude_recent_frames = 10
+    protocol = PrEvaluationConfig(exclude_recent_frames=10)
     cfg.xpress.min_cluster_size_px = 4  # the drawn targets are small discs
     recs = {"xpress": make_place_recognizer("xpress", cfg), "scancontext": make_place_recognizer("scancontext", cfg)}
-    exp = run_intra_session(seq, recs, seq.xy, cfg.evaluation)
+    exp = run_intra_session(seq, recs, seq.xy, protocol)
     run = exp.runs["xpress"]
     np.testing.assert_array_equal(run.query_index, np.arange(10, 80, 5))
     assert np.all(run.match_index <= run.query_index - 10)
@@ -200,13 +200,12 @@ def test_recent_window_uses_the_stricter_of_frames_and_seconds():
 
 
 def test_sweep_grid_builds_one_xpress_per_extra_value_with_that_setting():
+    from xpress_slam.place_recognition.config import PrSweepConfig
     from xpress_slam.place_recognition.experiment import sweep_recognizers
 
     cfg = PlaceRecognitionConfig()
-    cfg.evaluation.sweep_clutter_k = [0.0]
-    cfg.evaluation.sweep_polar_histograms = ["image"]
-    cfg.evaluation.sweep_binary_thresholds = [192]
-    recs = sweep_recognizers(cfg, ["xpress"])
+    sweep = PrSweepConfig(clutter_k=[0.0], polar_histograms=["image"], binary_thresholds=[192])
+    recs = sweep_recognizers(cfg, sweep, ["xpress"])
     assert recs["xpress[k=0.0]"].config.clutter_k == 0.0
     assert recs["xpress[hist=image]"].config.polar_histogram == "image"
     assert recs["xpress[thr=192]"].config.binary_threshold == 192

@@ -1,51 +1,102 @@
 """The whole configuration: one pydantic model with a section per stage.
 
 A YAML file overrides only the fields it names; everything else keeps the defaults below, which
-suit the MOANA X-band radar. ``xpress-slam dump-config`` prints the defaults; every run writes its
-effective config into its run folder.
+suit the MOANA X-band radar. ``xpress-slam dump-config`` prints the defaults, each field with its
+one-line description as a comment; every run writes its effective config into its run folder.
+docs/configuration.md describes the sections.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import yaml
-from pydantic import Field, ValidationError
+from pydantic import BaseModel, Field, ValidationError
 
 from .backend.config import BackendConfig
-from .config_base import Section
+from .config_base import Section, YamlMapping, deep_merge, read_yaml_mapping
 from .datasets.config import DatasetConfig
 from .errors import ConfigError
 from .evaluation.config import EvaluationConfig
 from .multisession.config import MultiSessionConfig
 from .odometry.config import OdometryConfig
-from .place_recognition.config import PlaceRecognitionConfig
+from .place_recognition.config import PlaceRecognitionConfig, PrSweepConfig
 from .radar.config import ClutterFilterConfig, PointsConfig
+
+
+class ExperimentConfig(Section):
+    """Knobs of the experiment commands, not of a SLAM run."""
+
+    pr_sweep: PrSweepConfig = Field(default_factory=PrSweepConfig,
+                                    description="pr-eval --sweep: the XPRESS ablation grid (paper Table III).")
 
 
 class XpressSlamConfig(Section):
     """Every stage's config section."""
 
-    dataset: DatasetConfig = Field(default_factory=DatasetConfig)
-    clutter_filter: ClutterFilterConfig = Field(default_factory=ClutterFilterConfig)
-    """The shared clutter front-end: every frame passes it before any stage uses it (docs/weather.md)."""
-    points: PointsConfig = Field(default_factory=PointsConfig)
-    odometry: OdometryConfig = Field(default_factory=OdometryConfig)
-    place_recognition: PlaceRecognitionConfig = Field(default_factory=PlaceRecognitionConfig)
-    backend: BackendConfig = Field(default_factory=BackendConfig)
-    evaluation: EvaluationConfig = Field(default_factory=EvaluationConfig)
-    multi_session: MultiSessionConfig = Field(default_factory=MultiSessionConfig)
+    dataset: DatasetConfig = Field(default_factory=DatasetConfig,
+                                   description="Reading a dataset: format, radar settings, per-format options.")
+    clutter_filter: ClutterFilterConfig = Field(default_factory=ClutterFilterConfig,
+                                                description="Shared clutter front-end applied to every frame "
+                                                "(docs/weather.md).")
+    points: PointsConfig = Field(default_factory=PointsConfig,
+                                 description="Radar image -> 2-D points for the odometry.")
+    odometry: OdometryConfig = Field(default_factory=OdometryConfig,
+                                     description="Scan-to-map odometry (KISS-ICP on radar points).")
+    place_recognition: PlaceRecognitionConfig = Field(default_factory=PlaceRecognitionConfig,
+                                                      description="Place recognition: the loop-candidate method "
+                                                      "and its settings.")
+    backend: BackendConfig = Field(default_factory=BackendConfig,
+                                   description="Keyframes, loop closure and the pose graph.")
+    evaluation: EvaluationConfig = Field(default_factory=EvaluationConfig,
+                                         description="Metrics against GPS and ground truth.")
+    multi_session: MultiSessionConfig = Field(default_factory=MultiSessionConfig,
+                                              description="Joining sessions and relocalising in a map.")
+    experiment: ExperimentConfig = Field(default_factory=ExperimentConfig,
+                                         description="Experiment knobs (pr-eval --sweep), not used by SLAM.")
 
 
-def _deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, value in override.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _deep_merge(out[key], value)
+MOVED_KEYS = {
+    "place_recognition.evaluation": "evaluation.place_recognition",
+    **{f"place_recognition.evaluation.sweep_{name}": f"experiment.pr_sweep.{name}" for name in PrSweepConfig.model_fields},
+}
+"""Keys that have moved (by dotted path, a section moves with its fields): a file naming the old one is an error
+naming the new one."""
+REMOVED_KEYS = {
+    "place_recognition.xpress.brute_force_max": "a benchmark knob, now BRUTE_FORCE_MAX in place_recognition.database",
+    "place_recognition.xpress.rebuild_fraction": "a benchmark knob, now REBUILD_FRACTION in place_recognition.database",
+}
+"""Keys that are no longer config fields, and where the setting went."""
+
+
+def _leaf_paths(data: dict[str, Any], prefix: tuple[str, ...] = ()) -> Iterator[tuple[str, ...]]:
+    for key, value in data.items():
+        path = (*prefix, str(key))
+        if isinstance(value, dict) and value:
+            yield from _leaf_paths(value, path)
         else:
-            out[key] = value
-    return out
+            yield path
+
+
+def moved_key_problem(path: tuple[str, ...]) -> str | None:
+    """What to say when a file names the key ``path`` that has moved or gone; None when it has not."""
+    for n in range(len(path), 0, -1):
+        old = ".".join(path[:n])
+        if old in REMOVED_KEYS:
+            return f"{'.'.join(path)} is no longer a config field ({REMOVED_KEYS[old]})"
+        if old in MOVED_KEYS:
+            new = ".".join([MOVED_KEYS[old], *path[n:]])
+            return f"{'.'.join(path)} has moved: write it as {new} (docs/configuration.md)"
+    return None
+
+
+def check_moved_keys(data: dict[str, Any], source: YamlMapping | None = None) -> None:
+    """ConfigError (naming the file and line of ``source``, if given) when ``data`` names a moved or removed key."""
+    for path in _leaf_paths(data):
+        problem = moved_key_problem(path)
+        if problem is not None:
+            raise ConfigError(problem, source.path if source else None, source.line(path) if source else None)
 
 
 def _format_validation_error(err: ValidationError) -> str:
@@ -58,34 +109,55 @@ def _format_validation_error(err: ValidationError) -> str:
 
 def load_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> XpressSlamConfig:
     """Defaults, then the YAML file at ``path`` (if any), then ``overrides`` (a nested dict)."""
-    data: dict[str, Any] = {}
-    if path is not None:
-        path = Path(path)
-        if not path.is_file():
-            raise ConfigError(f"{path}: config file not found")
-        try:
-            loaded = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            line = f":{mark.line + 1}" if mark is not None else ""
-            raise ConfigError(f"{path}{line}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
-        if loaded is None:
-            loaded = {}
-        if not isinstance(loaded, dict):
-            raise ConfigError(f"{path}: the top level must be a mapping of section names")
-        data = loaded
+    source = read_yaml_mapping(path) if path is not None else None
+    data = source.data if source is not None else {}
+    check_moved_keys(data, source)
     if overrides:
-        data = _deep_merge(data, overrides)
+        check_moved_keys(overrides)
+        data = deep_merge(data, overrides)
     try:
         return XpressSlamConfig.model_validate(data)
     except ValidationError as err:
-        where = f"{path}: " if path is not None else ""
-        raise ConfigError(f"{where}invalid config: {_format_validation_error(err)}") from None
+        line = source.line(err.errors()[0]["loc"]) if source is not None and err.errors() else None
+        raise ConfigError(f"invalid config: {_format_validation_error(err)}", path, line) from None
 
 
-def config_to_yaml(config: Section) -> str:
-    """The config as YAML text, every field written out."""
-    return yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False)
+COMMENT_COLUMN = 40
+"""dump-config aligns the comments of a section's fields at the widest ``key: value`` up to this column."""
+
+
+def _section_lines(model: BaseModel, indent: int, comments: bool) -> list[str]:
+    pad = " " * indent
+    data = model.model_dump(mode="json")
+    out: list[str] = []
+    leaves: list[tuple[str, str]] = []
+
+    def flush() -> None:
+        width = min(max((len(text) for text, _ in leaves), default=0), COMMENT_COLUMN)
+        out.extend(f"{text:<{width}}  # {note}" if comments and note else text for text, note in leaves)
+        leaves.clear()
+
+    for name, info in type(model).model_fields.items():
+        value = getattr(model, name)
+        note = info.description or ""
+        if isinstance(value, BaseModel):
+            flush()
+            if indent == 0 and out:
+                out.append("")
+            if comments and note and indent == 0:
+                out.append(f"# {note}")
+            out.append(f"{pad}{name}:" + (f"  # {note}" if comments and note and indent else ""))
+            out.extend(_section_lines(value, indent + 2, comments))
+        else:
+            text = yaml.safe_dump(data[name], default_flow_style=True, width=10 ** 6).removesuffix("\n...\n")
+            leaves.append((f"{pad}{name}: {text.strip()}", note))
+    flush()
+    return out
+
+
+def config_to_yaml(config: BaseModel, comments: bool = True) -> str:
+    """The config as YAML text, every field written out, each with its description as a comment."""
+    return "\n".join(_section_lines(config, 0, comments)) + "\n"
 
 
 def save_config(config: Section, path: str | Path) -> Path:

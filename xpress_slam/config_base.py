@@ -1,11 +1,84 @@
-"""The base of every config section (pydantic): unknown keys are errors, values are validated."""
+"""The base of every config section (pydantic), and the one reader of YAML files with line numbers.
+
+Every field of a section has a one-line ``description`` (``xpress-slam dump-config`` prints it as a
+comment); a longer explanation, where one helps, stays in the field's docstring.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
 from pydantic import BaseModel, ConfigDict
+
+from .errors import ConfigError, XpressSlamError
 
 
 class Section(BaseModel):
     """A config section. YAML files override only the fields they name; the rest keep defaults."""
 
     model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``override`` laid over it, nested dicts merged key by key (neither is changed)."""
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+@dataclass(frozen=True)
+class YamlMapping:
+    """A YAML file whose top level is a mapping: its data and the line of every key."""
+
+    path: Path
+    data: dict[str, Any]
+    lines: dict[tuple[str, ...], int] = field(default_factory=dict)
+    """Line (1-based) of each key, by its path of keys from the top (``("backend", "enabled")``)."""
+
+    def line(self, keys: tuple[Any, ...]) -> int | None:
+        """The line of the deepest of ``keys`` (a path into the data) that the file names, or None."""
+        keys = tuple(str(k) for k in keys)
+        for n in range(len(keys), 0, -1):
+            if keys[:n] in self.lines:
+                return self.lines[keys[:n]]
+        return None
+
+
+def _key_lines(node: yaml.Node, prefix: tuple[str, ...], out: dict[tuple[str, ...], int]) -> None:
+    if isinstance(node, yaml.MappingNode):
+        for key, value in node.value:
+            path = (*prefix, str(key.value))
+            out.setdefault(path, key.start_mark.line + 1)
+            _key_lines(value, path, out)
+
+
+def read_yaml_mapping(path: str | Path, error: type[XpressSlamError] = ConfigError,
+                      expected: str = "a mapping of section names") -> YamlMapping:
+    """Read a YAML file whose top level is a mapping (an empty file is an empty one); ``error`` naming
+    the file and line when it is missing, not YAML, or not a mapping (``expected`` says of what)."""
+    path = Path(path)
+    if not path.is_file():
+        raise error("file not found", path)
+    text = path.read_text()
+    try:
+        data = yaml.safe_load(text)
+        root = yaml.compose(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        raise error(f"not valid YAML ({getattr(exc, 'problem', None) or exc})", path,
+                    mark.line + 1 if mark is not None else None) from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise error(f"the top level must be {expected}", path)
+    lines: dict[tuple[str, ...], int] = {}
+    if root is not None:
+        _key_lines(root, (), lines)
+    return YamlMapping(path, data, lines)

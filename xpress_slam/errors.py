@@ -10,15 +10,7 @@ from pathlib import Path
 
 
 class XpressSlamError(Exception):
-    """Base class of all errors caused by the user's input."""
-
-
-class ConfigError(XpressSlamError):
-    """A configuration file or value is invalid."""
-
-
-class DataError(XpressSlamError):
-    """Input data is missing or malformed; names the file and, where known, the line."""
+    """Base class of all errors caused by the user's input; names the file and, where known, the line."""
 
     def __init__(self, message: str, path: str | Path | None = None, line: int | None = None):
         self.path = Path(path) if path is not None else None
@@ -28,6 +20,14 @@ class DataError(XpressSlamError):
         if self.path is not None:
             where = f"{self.path}:{line}: " if line is not None else f"{self.path}: "
         super().__init__(f"{where}{message}")
+
+
+class ConfigError(XpressSlamError):
+    """A configuration file or value is invalid."""
+
+
+class DataError(XpressSlamError):
+    """Input data is missing or malformed."""
 
 
 class FrameReadError(DataError):

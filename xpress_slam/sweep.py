@@ -21,10 +21,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import BaseModel
 
-from .config import XpressSlamConfig, load_config
+from .config import XpressSlamConfig, moved_key_problem, load_config
+from .config_base import read_yaml_mapping
 from .errors import ConfigError
 
 HEADLINE_METRICS = ("ate_loop_closed_m", "ate_odometry_m", "ate_reduction_pct", "drift_loop_closed_pct",
@@ -105,56 +105,32 @@ def _field_problem(model: type[BaseModel], path: str) -> str | None:
     return None
 
 
-def _key_lines(text: str) -> dict[str, int]:
-    """Line (1-based) of each key under ``grid:`` in the YAML text."""
-    lines: dict[str, int] = {}
-    try:
-        root = yaml.compose(text)
-    except yaml.YAMLError:
-        return lines
-    if isinstance(root, yaml.MappingNode):
-        for key, value in root.value:
-            if key.value == "grid" and isinstance(value, yaml.MappingNode):
-                for k, _ in value.value:
-                    lines[str(k.value)] = k.start_mark.line + 1
-    return lines
-
-
 def load_grid(path: str | Path) -> SweepGrid:
     """Read and check a grid file: every key a config field, every value list non-empty and valid."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: grid file not found")
-    text = path.read_text()
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{path}{line}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
-    if not isinstance(data, dict) or not isinstance(data.get("grid"), dict) or not data["grid"]:
-        raise ConfigError(f"{path}: a grid file needs a 'grid:' mapping of config fields (dotted paths) to lists "
-                          f"of values")
+    source = read_yaml_mapping(path, expected="a mapping with a 'grid:' section")
+    path, data = source.path, source.data
+    if not isinstance(data.get("grid"), dict) or not data["grid"]:
+        raise ConfigError("a grid file needs a 'grid:' mapping of config fields (dotted paths) to lists of values",
+                          path)
     unknown = set(data) - {"grid", "description"}
     if unknown:
-        raise ConfigError(f"{path}: unknown top-level key(s) {', '.join(sorted(unknown))} (known: grid, description)")
-    lines = _key_lines(text)
+        raise ConfigError(f"unknown top-level key(s) {', '.join(sorted(unknown))} (known: grid, description)", path)
     params: dict[str, list[Any]] = {}
     for key, values in data["grid"].items():
         key = str(key)
-        where = f"{path}:{lines[key]}" if key in lines else str(path)
-        problem = _field_problem(XpressSlamConfig, key)
+        line = source.line(("grid", key))
+        problem = moved_key_problem(tuple(key.split("."))) or _field_problem(XpressSlamConfig, key)
         if problem is not None:
-            raise ConfigError(f"{where}: {problem}")
+            raise ConfigError(problem, path, line)
         values = values if isinstance(values, list) else [values]
         if not values:
-            raise ConfigError(f"{where}: {key!r} has no values")
+            raise ConfigError(f"{key!r} has no values", path, line)
         for v in values:
             single = Setting(0, {key: v}, "")
             try:
                 load_config(None, single.overrides())
             except ConfigError as exc:
-                raise ConfigError(f"{where}: {key}={v!r} is not a valid value ({str(exc).split(': ', 1)[-1]})") \
+                raise ConfigError(f"{key}={v!r} is not a valid value ({str(exc).split(': ', 1)[-1]})", path, line) \
                     from None
         params[key] = values
     return SweepGrid(path, params)

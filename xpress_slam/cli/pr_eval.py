@@ -52,7 +52,7 @@ def run_experiment(dataset: Path, db: Path | None, cfg: XpressSlamConfig, format
                    progress=_no_progress, jump: int = 0) -> PrExperiment:
     """Open the query (and database) sequence from frame ``jump`` and run the recognizers over it, intra- or inter-session."""
     pr_cfg = cfg.place_recognition
-    ev = pr_cfg.evaluation
+    ev = cfg.evaluation.place_recognition
     gap_s = float(getattr(cfg.evaluation, "max_gps_gap_s", 5.0))
     # through the shared clutter front-end when cfg.clutter_filter.enabled (the sweep's tasks too)
     query_seq = with_clutter_filter(open_window(dataset, cfg.dataset, format, jump), cfg.clutter_filter)
@@ -85,15 +85,15 @@ def pr_task(dataset: Path, db: Path | None, cfg: XpressSlamConfig, format: str |
     if parameter is None:
         recs = {m: make_place_recognizer(m, pr_cfg) for m in methods}
     else:
-        recs = dict(sweep_variants(pr_cfg, parameter))
+        recs = dict(sweep_variants(pr_cfg, cfg.experiment.pr_sweep, parameter))
     return run_experiment(dataset, db, cfg, format, recs, max_frames, jump=jump)
 
 
 def _sweep_experiment(dataset: Path, db: Path | None, cfg: XpressSlamConfig, format: str | None,
                       methods: list[str], max_frames: int | None, executor, jump: int = 0) -> PrExperiment:
     """The methods and the ablation variants as tasks on the executor, merged into one experiment."""
-    ev = cfg.place_recognition.evaluation
-    groups: list[str | None] = [None] + [name for name, _, values in SWEEP_GRID if getattr(ev, values)]
+    sweep = cfg.experiment.pr_sweep
+    groups: list[str | None] = [None] + [name for name, _, values in SWEEP_GRID if getattr(sweep, values)]
     where = dataset.name if db is None else f"{dataset.name} vs {db.name}"
     tasks = [Task(group or "methods", pr_task, (dataset.resolve(), db.resolve() if db is not None else None, cfg,
                                                 format, methods, group, max_frames, jump),
@@ -148,10 +148,10 @@ def pr_eval_cmd(
     max_frames = frames
     overrides = frame_overrides(frames, jump)
     if radius is not None:
-        overrides = {**(overrides or {}), "place_recognition": {"evaluation": {"revisit_radius_m": radius}}}
+        overrides = {**(overrides or {}), "evaluation": {"place_recognition": {"revisit_radius_m": radius}}}
     cfg = load_config(config, overrides)
     pr_cfg = cfg.place_recognition
-    ev = pr_cfg.evaluation
+    ev = cfg.evaluation.place_recognition
     query_seq = with_clutter_filter(open_window(dataset, cfg.dataset, format, jump), cfg.clutter_filter)  # --figure-frame
     run_name = query_seq.name if db is None else f"{query_seq.name}__vs__{open_window(db, cfg.dataset, format, jump).name}"
     folder = RunFolder.create(out, run_name, "pr-eval")  # checked for writing before any computation
@@ -186,7 +186,7 @@ def pr_eval_cmd(
     plot_pr_curves(run_dir / "pr_curve.png", curves, metrics, title=f"{exp.query_name}: precision-recall")
     plot_roc_curves(run_dir / "roc_curve.png", curves, metrics, title=f"{exp.query_name}: ROC")
     if sweep:
-        srows = sweep_rows(exp, ev)
+        srows = sweep_rows(exp, cfg.experiment.pr_sweep, ev.revisit_radius_m)
         write_table(run_dir, "sweep", srows, SWEEP_COLUMNS, title=f"ablation: {exp.query_name}")
     if figure_frame is not None:
         if not 0 <= figure_frame < len(query_seq):

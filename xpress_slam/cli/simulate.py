@@ -28,14 +28,15 @@ def simulate_cmd(
 
     Example: xpress-slam simulate single_island --out data/single_island --preview
     """
-    from ..config import _deep_merge
+    from ..config_base import deep_merge, read_yaml_mapping
     from ..datasets.moana import MoanaWriter
     from ..simulation import get_scenario, simulate, write_sequence
 
-    overrides = _read_overrides(config) if config is not None else {}
+    overrides = read_yaml_mapping(config, expected="a mapping of simulation sections (world, route, sensor, ...)"
+                                  ).data if config is not None else {}
     if image_size is not None:
         base = get_scenario(scenario, overrides).sensor
-        overrides = _deep_merge(overrides, {"sensor": {"image_size_px": image_size,
+        overrides = deep_merge(overrides, {"sensor": {"image_size_px": image_size,
                                                        "resolution_m": base.resolution_m * base.image_size_px
                                                        / image_size}})
     cfg = get_scenario(scenario, overrides)
@@ -55,24 +56,6 @@ def simulate_cmd(
         from ..plotting.simulation import plot_simulation_preview
 
         console.print(f"preview: {plot_simulation_preview(Path(out) / 'preview.png', sim)}")
-
-
-def _read_overrides(path: Path) -> dict:
-    import yaml
-
-    from ..errors import ConfigError
-
-    if not path.is_file():
-        raise ConfigError(f"{path}: config file not found")
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{path}{line}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping of simulation sections (world, route, sensor, ...)")
-    return data
 
 
 @app.command("scenarios")

@@ -9,7 +9,8 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from ..config import _deep_merge, load_config
+from ..config import load_config
+from ..config_base import deep_merge
 from ..errors import XpressSlamError
 from ..executor import Task
 from ..io.run_folder import create_run_dir
@@ -54,7 +55,7 @@ def sweep_cmd(
     if not sequences:
         raise XpressSlamError(f"{root}: no sequence folders found")
     settings = grid.settings()
-    configs = [load_config(config, _deep_merge(overrides or {}, s.overrides())) for s in settings]
+    configs = [load_config(config, deep_merge(overrides or {}, s.overrides())) for s in settings]
     with make_executor(workers, scheduler, task_memory) as executor:  # the cluster is up (or reached) first
         sweep_dir = create_run_dir(out, "sweep", kind="sweep")
         shutil.copyfile(grid_file, sweep_dir / "grid.yaml")

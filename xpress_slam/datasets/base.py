@@ -16,8 +16,8 @@ from typing import Any, Callable
 
 import cv2
 import numpy as np
-import yaml
 
+from .. import config_base
 from ..errors import DataError, FrameReadError
 from ..types import ROTATION_DIRECTIONS, STAMP_MOMENTS, GpsTrack, RadarFrame, RadarSettings, Trajectory
 from .config import DatasetConfig
@@ -349,15 +349,7 @@ ORIENTATION_KEYS = {"rotate_deg", "flip_lr"}
 
 def read_yaml_mapping(path: Path) -> dict[str, Any]:
     """A YAML file whose top level is a mapping (DataError naming the file and line otherwise)."""
-    try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise DataError(f"not valid YAML ({getattr(exc, 'problem', exc)})", path,
-                        mark.line + 1 if mark is not None else None) from None
-    if not isinstance(data, dict):
-        raise DataError("expected a mapping of names to values", path)
-    return data
+    return config_base.read_yaml_mapping(path, DataError, "a mapping of names to values").data
 
 
 RADAR_NUMBERS = ("resolution_m", "max_range_m", "min_range_m", "rotation_rpm", "pulse_length_m")

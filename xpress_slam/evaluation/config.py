@@ -1,4 +1,4 @@
-"""Config of: trajectory evaluation against GPS, loop evaluation against ground truth."""
+"""Config of: trajectory evaluation against GPS, loops against ground truth, the place-recognition protocol."""
 
 from __future__ import annotations
 
@@ -13,32 +13,51 @@ class LoopEvaluationConfig(Section):
     """Loop closures against ground truth: a loop is judged by its relative pose, never by how far apart
     the two passes are."""
 
-    wrong_loop_error_m: float = Field(10.0, gt=0, description="A loop whose relative pose is more than this "
-                                      "off the true one in translation is wrong.")
-    wrong_loop_error_deg: float = Field(2.0, gt=0, description="... or more than this off in yaw (checked on "
-                                        "its own, not as a lever-arm sum).")
-    recall_radius_m: float = Field(500.0, gt=0, description="Loop recall: keyframes with an earlier keyframe "
-                                   "truly this close (outside the recent window) should get a correct loop.")
+    wrong_loop_error_m: float = Field(10.0, gt=0, description="A loop whose relative pose is this far off the "
+                                      "truth in translation is wrong ...")
+    wrong_loop_error_deg: float = Field(2.0, gt=0, description="... or more than this off in yaw (checked on its "
+                                        "own).")
+    recall_radius_m: float = Field(500.0, gt=0, description="Loop recall: keyframes with an earlier one truly "
+                                   "this close need a correct loop.")
+    """The earlier keyframe must lie outside the recent window (``backend.candidates.recent_window_frames``)."""
+
+
+class PrEvaluationConfig(Section):
+    """The paper's place-recognition protocol (IV-B/C), used by ``pr-eval``."""
+
+    query_stride: int = Field(5, ge=1, description="Queries are every n-th frame (the paper: 5).")
+    revisit_radius_m: float = Field(100.0, gt=0.0, description="A match is true when the two GPS positions are "
+                                    "this close (ablation: 10/50/200).")
+    exclude_recent_frames: int = Field(50, ge=0, description="Intra-session: database frames newer than query - n "
+                                       "are not considered.")
+    exclude_recent_s: float = Field(0.0, ge=0.0, description="Intra-session: also exclude frames less than this "
+                                    "many seconds old (0 = off).")
+    """The stricter of the two windows applies."""
 
 
 class EvaluationConfig(Section):
     """Trajectory evaluation against GPS: association, alignment, segment lengths of the drift."""
 
     alignment: Literal["umeyama", "first"] = Field(
-        "umeyama", description="Headline ATE alignment: 'umeyama' (SE(2) least squares, no scale, as evo's "
-        "align) or 'first' (first pose). Both are always computed and reported by name.")
-    max_gps_gap_s: float = Field(5.0, gt=0, description="A radar stamp gets a GPS position only when the fixes "
-                                 "either side are at most this far apart; other frames are excluded and counted.")
+        "umeyama", description="Headline ATE alignment: 'umeyama' (SE(2) least squares) or 'first' (first pose).")
+    """'umeyama' is SE(2) least squares without scale, as evo's align. Both alignments are always computed
+    and reported by name; this chooses the headline."""
+    max_gps_gap_s: float = Field(5.0, gt=0, description="A radar stamp gets a GPS position only between fixes at "
+                                 "most this far apart.")
+    """Other frames are excluded from the metrics and counted."""
     segment_lengths_m: list[float] = Field(
-        [200.0, 400.0, 800.0, 1600.0], min_length=1,
-        description="Travelled-distance segments of the KITTI-style relative error (ship routes: 0.2-1.6 km; "
-        "a ship makes ~15 m per antenna turn, and metre-level GPS noise dominates shorter segments).")
+        [200.0, 400.0, 800.0, 1600.0], min_length=1, description="Travelled-distance segments of the KITTI-style "
+        "relative error.")
+    """Ship routes: 0.2-1.6 km; a ship makes ~15 m per antenna turn, and metre-level GPS noise dominates
+    shorter segments."""
     segment_step_frames: int = Field(1, ge=1, description="A segment starts at every n-th frame.")
-    segment_fit_half_window_m: float = Field(200.0, gt=0, description="GPS has no heading: the estimate's "
-                                             "orientation at a segment start is fitted over +- this much travel.")
-    course_window_m: float = Field(50.0, gt=0, description="The GPS reference's yaw (written to TUM files) is "
-                                   "the course over ground over this much travel.")
-    first_align_distance_m: float = Field(50.0, gt=0, description="First-pose alignment: the rotation maps the "
-                                          "estimate's first displacement of this length onto the reference's.")
+    segment_fit_half_window_m: float = Field(200.0, gt=0, description="GPS has no heading: a segment start's "
+                                             "orientation is fitted over +- this.")
+    course_window_m: float = Field(50.0, gt=0, description="The GPS reference's yaw (TUM files) is the course over "
+                                   "ground over this travel.")
+    first_align_distance_m: float = Field(50.0, gt=0, description="'first' alignment: turns the first "
+                                          "displacement of this length onto the GPS.")
     loops: LoopEvaluationConfig = Field(default_factory=LoopEvaluationConfig,
                                         description="Loop closures against ground truth (SLAM runs).")
+    place_recognition: PrEvaluationConfig = Field(default_factory=PrEvaluationConfig,
+                                                  description="The place-recognition protocol (pr-eval).")

@@ -13,24 +13,23 @@ class MultiSessionConfig(Section):
     (``backend.verification``, without an odometry guess: the sessions' frames are unrelated) and the
     set-consistency step (``backend.consistency``) per pair of sessions."""
 
-    top_k: int = Field(3, ge=1)
-    """Matches verified per keyframe query and other session."""
-    min_score: float = -1.0
-    """Descriptor similarity below this is rejected without verification."""
-    min_inlier_ratio: float | None = Field(0.35, ge=0.0, le=1.0)
-    """Overlap gate (and coarse-overlap gate) of inter-session verification; None = the intra-session
-    ``backend.verification.min_inlier_ratio``. Other days see other vessels, clutter and rain, so two
-    sessions' local maps share less than two laps of one session do; 0.35 was chosen on held-out
-    sessions (docs/multi_session.md), the set-consistency step and ``min_loops`` guarding it."""
-    min_loops: int = Field(2, ge=1)
-    """A session is placed relative to another only by at least this many verified inter-session
-    loops that are consistent with each other (a wrong inter-session loop is worse than none)."""
-    consistency_distance_scale: float = Field(0.25, ge=0.0)
+    top_k: int = Field(3, ge=1, description="Matches verified per keyframe query and other session.")
+    min_score: float = Field(-1.0, description="Descriptor similarity below this is rejected without "
+                             "verification.")
+    min_inlier_ratio: float | None = Field(0.35, ge=0.0, le=1.0, description="Overlap gate between sessions; "
+                                           "None = backend.verification's.")
+    """Also the coarse-overlap gate. Other days see other vessels, clutter and rain, so two sessions'
+    local maps share less than two laps of one session do; 0.35 was chosen on held-out sessions
+    (docs/multi_session.md), the set-consistency step and ``min_loops`` guarding it."""
+    min_loops: int = Field(2, ge=1, description="Consistent inter-session loops needed to place one session by "
+                           "another.")
+    """A wrong inter-session loop is worse than none."""
+    consistency_distance_scale: float = Field(0.25, ge=0.0, description="Set consistency: the odometry error "
+                                              "model over this share of the distance.")
     """The set-consistency step closes each pair of inter-session loops through the two sessions'
     loop-closed trajectories, which drift less than the odometry: their error between two loops is
     taken as the odometry's (``backend.consistency``) over this share of the distance between them."""
-    localize_min_loops: int = Field(2, ge=1)
-    """Relocalisation: consistent loops to the map needed for the first fix."""
-    localize_window_keyframes: int = Field(6, ge=1)
-    """Relocalisation: the first fix needs ``localize_min_loops`` consistent loops within this many
-    consecutive keyframes."""
+    localize_min_loops: int = Field(2, ge=1, description="Relocalisation: consistent loops to the map needed for "
+                                    "the first fix.")
+    localize_window_keyframes: int = Field(6, ge=1, description="... found within this many consecutive "
+                                           "keyframes.")

@@ -1,4 +1,4 @@
-"""Config of: Scan-to-scan odometry (KISS-ICP on radar points)."""
+"""Config of: scan-to-map odometry (KISS-ICP on radar points)."""
 
 from __future__ import annotations
 
@@ -10,60 +10,71 @@ from ..config_base import Section
 
 
 class OdometryConfig(Section):
-    """Scan-to-scan odometry (KISS-ICP on radar points).
+    """Scan-to-map odometry (KISS-ICP on radar points): each frame's points are registered to a local
+    voxel map of the earlier frames.
 
     Sizes left at ``None`` are derived from the radar's geometry (see ``RadarOdometry``): KISS-ICP's
     own defaults (voxel = max_range / 100, initial threshold 2 m) are tuned for lidar and leave an
     X-band estimate at zero motion.
     """
 
-    voxel_size_m: float | None = Field(None, gt=0, description="Map voxel; None = 4 x the image resolution "
-                                       "(13 m on MOANA Island): about the azimuth spacing of points at mid range.")
+    voxel_size_m: float | None = Field(None, gt=0, description="Map voxel; None = 4 x the image resolution (13 m "
+                                       "on MOANA Island).")
+    """About the azimuth spacing of points at mid range."""
     source_voxel_m: float | None = Field(None, gt=0, description="Subsampling of the registered points; None = "
-                                         "the image resolution. (KISS-ICP's 1.5 x voxel keeps a few dozen of a "
-                                         "radar frame's few hundred edges and loses the precision.)")
+                                         "the image resolution.")
+    """KISS-ICP's 1.5 x voxel keeps a few dozen of a radar frame's few hundred edges and loses the precision."""
     map_point_spacing_m: float | None = Field(None, gt=0, description="Subsampling of the points added to the "
                                               "map; None = the image resolution.")
     max_points_per_voxel: int = Field(8, ge=1, description="Map points kept per voxel.")
-    map_max_distance_m: float | None = Field(None, gt=0, description="Map points farther than this from the "
-                                             "ship are dropped; None = the radar's max range.")
-    fixed_threshold_m: float | None = Field(None, gt=0, description="Fixed ICP kernel sigma (max correspondence "
-                                            "distance = 3 sigma); None = KISS-ICP's adaptive threshold.")
+    map_max_distance_m: float | None = Field(None, gt=0, description="Map points farther from the ship are "
+                                             "dropped; None = the radar's max range.")
+    fixed_threshold_m: float | None = Field(None, gt=0, description="Fixed ICP kernel sigma (correspondences "
+                                            "within 3 sigma); None = adaptive.")
+    """None = KISS-ICP's adaptive threshold."""
     initial_threshold_m: float | None = Field(None, gt=0, description="Adaptive threshold before enough motion "
-                                              "is seen; None = 3 x the image resolution.")
+                                              "is seen; None = 3 x the resolution.")
     min_motion_m: float = Field(1.0, ge=0, description="Adaptive threshold: deviations below this are ignored.")
-    min_threshold_m: float | None = Field(None, gt=0, description="Floor under the kernel sigma; None = "
-                                          "the image resolution (no registration is finer than a pixel).")
-    max_num_iterations: int = Field(300, ge=1, description="ICP iterations per frame (along a coast ICP "
-                                    "converges slowly).")
+    min_threshold_m: float | None = Field(None, gt=0, description="Floor under the kernel sigma; None = the image "
+                                          "resolution.")
+    """No registration is finer than a pixel."""
+    max_num_iterations: int = Field(300, ge=1, description="ICP iterations per frame (along a coast ICP converges "
+                                    "slowly).")
     convergence_criterion: float = Field(1e-4, gt=0, description="ICP stops when the update is smaller.")
-    rotation_prior: bool = Field(True, description="Seed ICP with the yaw from the circular cross-correlation "
-                                 "of consecutive polar images (radar.rotation) instead of constant velocity.")
-    rotation_min_peak_ratio: float = Field(2.0, ge=1.0, description="Use the yaw prior only when its "
-                                           "correlation peak stands this far above the rest.")
+    rotation_prior: bool = Field(True, description="Seed ICP's yaw by cross-correlating consecutive polar "
+                                 "images.")
+    """Instead of the constant-velocity yaw."""
+    rotation_min_peak_ratio: float = Field(2.0, ge=1.0, description="Use that yaw only when its correlation peak "
+                                           "stands this far above the rest.")
     rotation_downsample: int = Field(4, ge=1, description="The yaw prior works on frames downsampled by this "
-                                     "factor (area average; speed - the azimuth resolution is kept).")
+                                     "factor (area average).")
+    """For speed; the azimuth resolution is kept."""
     rotation_range_weighting: bool = Field(True, description="Weight polar columns by range for the yaw prior.")
     translation_prior: Literal["blend", "phase_correlation", "constant_velocity"] = Field(
-        "blend", description="Initial translation of each registration: 'phase_correlation' of the previous "
-        "frame with the current one turned back by the yaw prior, 'constant_velocity', or 'blend' = their mean "
-        "(their errors are independent). Without a motion model phase correlation is used.")
+        "blend", description="Initial translation: phase_correlation, constant_velocity or blend (their mean).")
+    """'phase_correlation' of the previous frame with the current one turned back by the yaw prior,
+    'constant_velocity', or 'blend' = their mean (their errors are independent). Without a motion
+    model phase correlation is used."""
     prior_iterations: int = Field(1, ge=1, description="Rounds of (translation, yaw) prior refinement per frame.")
-    translation_min_response: float = Field(0.05, ge=0, description="Phase-correlation peak needed to use its "
-                                            "translation as the first step's guess (before a motion model exists).")
-    deskew: bool = Field(True, description="Move each point to the vessel frame at the frame's stamp under the "
-                         "constant-velocity motion (the antenna sweeps each bearing at another moment of its 2.5 s "
-                         "turn, while the ship moves 15-20 m); nothing changes on images whose radar settings say "
-                         "they have no intra-scan motion.")
-    deskew_iterations: int = Field(1, ge=1, le=5, description="Deskew-and-register rounds: 1 = deskew by the "
-                                   "constant-velocity prediction, then register (KISS-ICP); each further round "
-                                   "deskews again by the motion just registered and registers again.")
+    translation_min_response: float = Field(0.05, ge=0, description="Phase-correlation peak needed to use it "
+                                            "before a motion model exists.")
+    """As the first step's translation guess."""
+    deskew: bool = Field(True, description="Move each point to the vessel pose at the frame's stamp "
+                         "(intra-scan motion).")
+    """Under the constant-velocity motion: the antenna sweeps each bearing at another moment of its
+    2.5 s turn, while the ship moves 15-20 m; nothing changes on images whose radar settings say
+    they have no intra-scan motion."""
+    deskew_iterations: int = Field(1, ge=1, le=5, description="Deskew-and-register rounds (1 = deskew by the "
+                                   "prediction, as KISS-ICP).")
+    """1 = deskew by the constant-velocity prediction, then register (KISS-ICP); each further round
+    deskews again by the motion just registered and registers again."""
     deskew_prior: bool = Field(True, description="Deskew the downsampled images of the yaw and translation priors "
-                               "too (by the constant-velocity prediction): a turn of the ship during the antenna's "
-                               "turn shears the image by up to a degree, which biases their cross-correlation.")
-    min_points: int = Field(30, ge=3, description="Fewer points than this: the frame is degenerate and gets "
-                            "a constant-velocity prediction.")
+                               "too.")
+    """By the constant-velocity prediction: a turn of the ship during the antenna's turn shears the
+    image by up to a degree, which biases their cross-correlation."""
+    min_points: int = Field(30, ge=3, description="Fewer points: the frame is degenerate (constant-velocity "
+                            "prediction).")
     max_threads: int = Field(1, ge=0, description="KISS-ICP registration threads (0 = all cores).")
     max_unusable_share: float = Field(
-        0.5, ge=0, le=1, description="A run fails when more than this share of its frames are unreadable or "
-        "degenerate (its trajectory would be mostly constant-velocity guesses); it always fails when none is usable.")
+        0.5, ge=0, le=1, description="A run fails when more of its frames than this are unreadable or degenerate.")
+    """Its trajectory would be mostly constant-velocity guesses; it always fails when none is usable."""

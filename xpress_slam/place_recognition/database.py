@@ -16,10 +16,18 @@ from scipy.spatial import cKDTree
 from .base import dot_rows, top_k
 
 
+BRUTE_FORCE_MAX = 1 << 20
+"""Candidate sets up to this size are scored by one matrix product, larger ones by the per-cluster-count
+KD-trees (the same exact answer; 0 forces the trees)."""
+REBUILD_FRACTION = 0.1
+"""The sorted index is rebuilt when the frames added since exceed this fraction of it."""
+
+
 class ClusterCountIndex:
     """Incremental (frame_id, cluster_count, unit vector) store with prefiltered top-k cosine queries."""
 
-    def __init__(self, tolerance: int = 10, brute_force_max: int = 16384, rebuild_fraction: float = 0.1,
+    def __init__(self, tolerance: int = 10, brute_force_max: int = BRUTE_FORCE_MAX,
+                 rebuild_fraction: float = REBUILD_FRACTION,
                  min_tail: int = 256):
         self.tolerance = int(tolerance)
         self.brute_force_max = int(brute_force_max)

@@ -18,10 +18,11 @@ from typing import Callable, Iterable
 import numpy as np
 
 from ..errors import FrameReadError
+from ..evaluation.config import PrEvaluationConfig
 from ..evaluation.place_recognition import PrCurves, PrMetrics, match_is_correct, pr_metrics, revisit_ground_truth
 from ..types import Sequence
 from .base import PlaceRecognizer
-from .config import PlaceRecognitionConfig, PrEvaluationConfig
+from .config import PlaceRecognitionConfig, PrSweepConfig
 from .xpress import XpressDescriptor, XpressRecognizer
 
 log = logging.getLogger(__name__)
@@ -65,8 +66,7 @@ def _describe_key(rec: PlaceRecognizer) -> object:
     """Recognizers with the same key produce the same descriptor (XPRESS variants that differ only in p)."""
     if isinstance(rec, XpressRecognizer):
         return ("xpress", tuple(sorted(rec.config.model_dump(
-            exclude={"cluster_count_tolerance", "cluster_count_relative", "cluster_count_fallback", "brute_force_max",
-                     "rebuild_fraction"}).items())))
+            exclude={"cluster_count_tolerance", "cluster_count_relative", "cluster_count_fallback"}).items())))
     return id(rec)
 
 
@@ -249,16 +249,17 @@ def evaluate(exp: PrExperiment, radius_m: float) -> dict[str, tuple[PrMetrics, P
     return out
 
 
-SWEEP_GRID = (("descriptor_size", "N", "sweep_descriptor_sizes"),
-              ("cluster_count_tolerance", "p", "sweep_cluster_tolerances"),
-              ("min_cluster_size_px", "min", "sweep_min_cluster_sizes_px"),
-              ("binary_threshold", "thr", "sweep_binary_thresholds"),
-              ("clutter_k", "k", "sweep_clutter_k"),
-              ("polar_histogram", "hist", "sweep_polar_histograms"))
-"""The XPRESS ablation: (XpressConfig field, run label, PrEvaluationConfig list of its values)."""
+SWEEP_GRID = (("descriptor_size", "N", "descriptor_sizes"),
+              ("cluster_count_tolerance", "p", "cluster_tolerances"),
+              ("min_cluster_size_px", "min", "min_cluster_sizes_px"),
+              ("binary_threshold", "thr", "binary_thresholds"),
+              ("clutter_k", "k", "clutter_k"),
+              ("polar_histogram", "hist", "polar_histograms"))
+"""The XPRESS ablation: (XpressConfig field, run label, PrSweepConfig list of its values)."""
 
 
-def sweep_recognizers(config: PlaceRecognitionConfig, methods: Iterable[str]) -> dict[str, PlaceRecognizer]:
+def sweep_recognizers(config: PlaceRecognitionConfig, sweep: PrSweepConfig,
+                      methods: Iterable[str]) -> dict[str, PlaceRecognizer]:
     """The ablation grid (paper Table III): XPRESS descriptor sizes and cluster thresholds (and the
     extra rows of ``SWEEP_GRID``), plus the listed methods at their defaults (the revisit radius is
     swept at evaluation time)."""
@@ -266,15 +267,16 @@ def sweep_recognizers(config: PlaceRecognitionConfig, methods: Iterable[str]) ->
 
     recs: dict[str, PlaceRecognizer] = {m: make_place_recognizer(m, config) for m in methods}
     for name, _, _ in SWEEP_GRID:
-        recs.update(sweep_variants(config, name))
+        recs.update(sweep_variants(config, sweep, name))
     return recs
 
 
-def sweep_variants(config: PlaceRecognitionConfig, parameter: str) -> dict[str, XpressRecognizer]:
+def sweep_variants(config: PlaceRecognitionConfig, sweep: PrSweepConfig,
+                   parameter: str) -> dict[str, XpressRecognizer]:
     """The XPRESS variants of one row of ``SWEEP_GRID`` (an XpressConfig field), by run label."""
     name, label, values = next(row for row in SWEEP_GRID if row[0] == parameter)
     recs: dict[str, XpressRecognizer] = {}
-    for v in getattr(config.evaluation, values):
+    for v in getattr(sweep, values):
         c = config.model_copy(deep=True)
         setattr(c.xpress, name, type(getattr(c.xpress, name))(v))
         recs[f"xpress[{label}={v}]"] = XpressRecognizer(c)
@@ -299,7 +301,7 @@ def summary_rows(exp: PrExperiment, results: dict[str, tuple[PrMetrics, PrCurves
     return rows
 
 
-def sweep_rows(exp: PrExperiment, config: PrEvaluationConfig, radius_methods: Iterable[str] = (
+def sweep_rows(exp: PrExperiment, sweep: PrSweepConfig, radius_m: float, radius_methods: Iterable[str] = (
         "referee", "ringkey", "xpress")) -> list[dict]:
     """The ablation (paper Table III): revisit radius for the listed methods, descriptor size and
     cluster threshold for XPRESS, each evaluated at the default radius unless it is the swept value."""
@@ -310,14 +312,14 @@ def sweep_rows(exp: PrExperiment, config: PrEvaluationConfig, radius_methods: It
         rows.append({"parameter": group, "value": value, "method": key, "revisit_radius_m": radius,
                      "auc": m.pr_auc, "f1": m.max_f1, "roc": m.roc_auc, "recall_at_1": m.recall_at_1})
 
-    for r in config.sweep_revisit_radii_m:
+    for r in sweep.revisit_radii_m:
         for key in radius_methods:
             if key in exp.runs:
                 add("revisit_radius_m", r, key, r)
     for name, label, values in SWEEP_GRID:
-        for v in getattr(config, values):
+        for v in getattr(sweep, values):
             if f"xpress[{label}={v}]" in exp.runs:
-                add(name, v, f"xpress[{label}={v}]", config.revisit_radius_m)
+                add(name, v, f"xpress[{label}={v}]", radius_m)
     return rows
 
 

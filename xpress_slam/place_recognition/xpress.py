@@ -243,8 +243,7 @@ class XpressRecognizer(PlaceRecognizer):
         if isinstance(config, PlaceRecognitionConfig):
             config = config.xpress
         self.config = config or XpressConfig()
-        self.index = ClusterCountIndex(self.config.cluster_count_tolerance, self.config.brute_force_max,
-                                       self.config.rebuild_fraction)
+        self.index = ClusterCountIndex(self.config.cluster_count_tolerance)
 
     def describe(self, frame: RadarFrame) -> XpressDescriptor:
         return xpress_descriptor(frame.image, self.config, blind_radius_px(frame))

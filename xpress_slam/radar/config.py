@@ -19,43 +19,46 @@ class PointsConfig(Section):
     """
 
     detector: Literal["leading_edge", "k_strongest", "cfar"] = Field(
-        "leading_edge", description="leading_edge: near edge of each echo run; k_strongest: the k brightest bins "
-        "per azimuth; cfar: leading edge of cell-averaging CFAR detections.")
+        "leading_edge", description="leading_edge (near edge of each echo), k_strongest or cfar.")
+    """leading_edge: the near edge of each echo run; k_strongest: the k brightest bins per azimuth;
+    cfar: the leading edge of cell-averaging CFAR detections."""
     n_azimuth: int = Field(1024, ge=64, description="Azimuth bins of the polar resampling (1024 = 0.35 deg).")
     range_bin_m: float | None = Field(None, gt=0, description="Range bin size; None = the image resolution.")
     min_range_m: float | None = Field(None, ge=0, description="Blind zone radius; None = the radar's min_range_m.")
     max_range_m: float | None = Field(None, gt=0, description="Farthest range used; None = the radar's max_range_m.")
-    threshold: float = Field(90.0, ge=0, le=255, description="Intensity (0-255) a bin must reach to be an echo "
-                             "(leading_edge, k_strongest) or the floor under the CFAR threshold.")
-    clutter_k: float = Field(3.0, ge=0, description="leading_edge: raise the threshold of each range bin to "
-                             "median + clutter_k x (75th percentile - median) of that bin over azimuth, so that "
-                             "sea clutter round the ship gives no edges; 0 = the fixed threshold only.")
-    k_per_azimuth: int = Field(2, ge=1, description="Points kept per azimuth: the k nearest echo edges "
-                               "(leading_edge, cfar) or the k strongest bins (k_strongest).")
-    min_echo_bins: int = Field(2, ge=1, description="An echo must span at least this many range bins "
-                               "(rejects single-bin speckle).")
-    min_gap_bins: int = Field(4, ge=1, description="An edge must follow at least this many bins without echo "
-                              "(a speckle gap inside an island's echo is not a leading edge).")
-    min_echo_azimuth_deg: float = Field(1.0, ge=0, description="An echo must span at least this much azimuth "
-                                        "(morphological opening): real echoes are smeared over the beam width "
-                                        "(1-2 deg for X-band), sea-clutter spikes and streaks are narrower.")
-    range_offset_m: float | None = Field(None, description="Subtracted from every detection's range (a range "
-                                         "calibration). The pulse smears each echo outward, so a threshold "
-                                         "crossing lies part-way up a ramp that starts at the target's near face: "
-                                         "edges sit up to one pulse length (c tau / 2) too far out, on average "
-                                         "about half of it, which makes the odometry over-estimate motion past "
-                                         "features abeam. None = half the radar's "
-                                         "pulse_length_m (dataset settings; 0 when unknown); 0 = off.")
-    subpixel: bool = Field(True, description="Place each edge where the intensity crosses the threshold "
-                           "(linear interpolation between bins) instead of at the bin centre.")
+    threshold: float = Field(90.0, ge=0, le=255, description="Intensity (0-255) of an echo bin (the floor under "
+                             "the CFAR threshold).")
+    clutter_k: float = Field(3.0, ge=0, description="Per-range threshold median + k x (p75 - median) over azimuth; "
+                             "0 = fixed.")
+    """leading_edge: the threshold of each range bin is raised to median + clutter_k x (75th percentile -
+    median) of that bin over azimuth, so that sea clutter round the ship gives no edges; 0 = the
+    fixed threshold only."""
+    k_per_azimuth: int = Field(2, ge=1, description="Points kept per azimuth: the k nearest edges (or k strongest "
+                               "bins).")
+    min_echo_bins: int = Field(2, ge=1, description="An echo spans at least this many range bins (no single-bin "
+                               "speckle).")
+    min_gap_bins: int = Field(4, ge=1, description="An edge follows at least this many bins without echo.")
+    """A speckle gap inside an island's echo is not a leading edge."""
+    min_echo_azimuth_deg: float = Field(1.0, ge=0, description="An echo spans at least this azimuth (opening: "
+                                        "clutter spikes are narrower).")
+    """A morphological opening: real echoes are smeared over the beam width (1-2 deg for X-band),
+    sea-clutter spikes and streaks are narrower."""
+    range_offset_m: float | None = Field(None, description="Range calibration subtracted from every detection; "
+                                         "None = half the pulse length.")
+    """The pulse smears each echo outward, so a threshold crossing lies part-way up a ramp that starts
+    at the target's near face: edges sit up to one pulse length (c tau / 2) too far out, on average
+    about half of it, which makes the odometry over-estimate motion past features abeam. None = half
+    the radar's pulse_length_m (dataset settings; 0 when unknown); 0 = off."""
+    subpixel: bool = Field(True, description="Place each edge at the interpolated threshold crossing, not the "
+                           "bin centre.")
     cfar_window_bins: int = Field(16, ge=2, description="CA-CFAR training cells on each side along range.")
     cfar_guard_bins: int = Field(4, ge=0, description="CA-CFAR guard cells on each side along range.")
-    cfar_scale: float = Field(2.0, gt=0, description="CA-CFAR: detection when a bin exceeds scale x the "
-                              "mean of its training cells (and the threshold floor).")
-    voxel_size_m: float | None = Field(None, gt=0, description="Optional voxel subsampling of the output "
-                                       "(one point per voxel); None = off (the odometry subsamples itself).")
-    invert_intensity: bool = Field(False, description="Use 255 - image (echoes dark on bright, e.g. Pohang "
-                                   "Canal data read without the dataset's inverted flag).")
+    cfar_scale: float = Field(2.0, gt=0, description="CA-CFAR: a detection exceeds scale x the mean of its "
+                              "training cells.")
+    voxel_size_m: float | None = Field(None, gt=0, description="Voxel subsampling of the output; None = off (the "
+                                       "odometry subsamples).")
+    invert_intensity: bool = Field(False, description="Use 255 - image (echoes dark on bright, read without "
+                                   "dataset.inverted).")
 
 
 class ClutterFilterConfig(Section):
@@ -71,32 +74,35 @@ class ClutterFilterConfig(Section):
     display counts; ``counts_per_db`` converts (a log display of 25 dB over 255 counts: 10.2).
     """
 
-    enabled: bool = Field(False, description="Pass every frame through the front-end before any stage uses it "
-                          "(off by default: in clear weather it costs a little, docs/weather.md; configs/weather.yaml "
+    enabled: bool = Field(False, description="Pass every frame through the front-end (configs/weather.yaml "
                           "turns it on).")
-    n_azimuth: int = Field(720, ge=64, description="Azimuth bins of the polar image it works on (0.5 deg: a "
-                           "third of the X-band beam).")
+    """Off by default: in clear weather it costs a little (docs/weather.md)."""
+    n_azimuth: int = Field(720, ge=64, description="Azimuth bins of its polar image (0.5 deg: a third of the "
+                           "X-band beam).")
     range_bin_px: float = Field(2.0, gt=0, description="Range bin of that polar image in image pixels.")
     margin_db: float = Field(7.0, gt=0, description="Rise over the leading-window mean that starts an echo.")
-    spread_k: float = Field(0.0, ge=0, description="The training level is the window's mean plus this many "
-                            "standard deviations (log domain): spiky clutter raises its own threshold.")
-    quiet_db: float = Field(2.0, ge=0, description="Echoes whose training level is below this (clear water: "
-                            "no clutter to mistake them for) skip the compactness test (a buoy, a small boat).")
-    hold_db: float = Field(3.0, ge=0, description="An echo continues outward while it stays this far above "
-                           "the level in front of its start.")
+    spread_k: float = Field(0.0, ge=0, description="Training level = window mean + this many standard deviations "
+                            "(log).")
+    """Spiky clutter raises its own threshold."""
+    quiet_db: float = Field(2.0, ge=0, description="Echoes over a training level below this skip the compactness "
+                            "test.")
+    """Clear water: no clutter to mistake them for (a buoy, a small boat)."""
+    hold_db: float = Field(3.0, ge=0, description="An echo continues while this far above the level in front of "
+                           "its start.")
     train_m: float = Field(150.0, gt=0, description="Range depth of the leading training window.")
-    guard_m: float = Field(30.0, ge=0, description="Range gap between the cell and its training window (more "
-                           "than the pulse length, so the echo's own ramp is not its background).")
+    guard_m: float = Field(30.0, ge=0, description="Range gap between the cell and its training window.")
+    """More than the pulse length, so the echo's own ramp is not its background."""
     train_azimuth_deg: float = Field(2.0, gt=0, description="Azimuth width of the training window.")
-    gap_m: float = Field(30.0, ge=0, description="Dips in an echo shorter than this (speckle, a ridge's back "
-                         "slope) do not end it.")
-    rise_db: float = Field(7.0, ge=0, description="An echo's mean rise over the level in front of it: "
-                           "below this it is a clutter run, not a compact return.")
-    carry_m: float = Field(300.0, ge=0, description="Behind an echo, for this far, a new echo may start from "
-                           "the level in front of the last one (an island's body after a dark valley).")
-    min_extent_m: float = Field(40.0, ge=0, description="Echoes shorter than this in range are dropped: sea "
-                                "spikes last about a pulse length, a land face and a vessel's hull longer "
-                                "(a lone buoy in clutter is lost with them).")
+    gap_m: float = Field(30.0, ge=0, description="Dips in an echo shorter than this do not end it.")
+    """Speckle, a ridge's back slope."""
+    rise_db: float = Field(7.0, ge=0, description="Mean rise an echo needs over the level in front (else clutter).")
+    carry_m: float = Field(300.0, ge=0, description="Behind an echo, a new one may start from its level for this "
+                           "far.")
+    """An island's body after a dark valley."""
+    min_extent_m: float = Field(40.0, ge=0, description="Echoes shorter than this in range are dropped (sea "
+                                "spikes).")
+    """Sea spikes last about a pulse length, a land face and a vessel's hull longer (a lone buoy in
+    clutter is lost with them)."""
     cell_m: float = Field(10.0, gt=0, description="Range length of the smoothing of the cell under test.")
     cell_azimuth_deg: float = Field(1.0, gt=0, description="Azimuth width of that smoothing (about the beam).")
     counts_per_db: float = Field(10.2, gt=0, description="Display counts per dB of echo power.")

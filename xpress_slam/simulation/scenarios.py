@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import _deep_merge
+from ..config_base import deep_merge
 from ..errors import ConfigError
 from ..types import Trajectory
 from .config import (AnchorageSpec, CanalSpec, ClutterConfig, GpsConfig, IslandSpec, PierSpec, RainCellSpec,
@@ -290,7 +290,7 @@ def get_scenario(name_or_config: str | SimulationConfig, overrides: dict[str, An
     from pydantic import ValidationError
 
     try:
-        return SimulationConfig.model_validate(_deep_merge(cfg.model_dump(), overrides))
+        return SimulationConfig.model_validate(deep_merge(cfg.model_dump(), overrides))
     except ValidationError as err:
         parts = [f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in err.errors()]
         raise ConfigError(f"invalid simulation overrides: {'; '.join(parts)}") from None
