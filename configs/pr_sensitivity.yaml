@@ -3,9 +3,9 @@
 # beside the paper's Table III grid. Example:
 #   xpress-slam pr-eval data/single_island --methods xpress,ringkey,referee --sweep \
 #       --config configs/pr_sensitivity.yaml
-place_recognition:
-  evaluation:
-    sweep_min_cluster_sizes_px: [1, 20, 60, 300]
-    sweep_binary_thresholds: [64, 192]
-    sweep_clutter_k: [0]
-    sweep_polar_histograms: [image]
+experiment:
+  pr_sweep:
+    min_cluster_sizes_px: [1, 20, 60, 300]
+    binary_thresholds: [64, 192]
+    clutter_k: [0]
+    polar_histograms: [image]

@@ -165,8 +165,8 @@ def test_cli_writes_the_tables_curves_and_figure(tmp_path):
 
 def _small_config(tmp_path):
     path = tmp_path / "pr.yaml"
-    path.write_text("place_recognition:\n  evaluation:\n    exclude_recent_frames: 10\n"
-                    "  xpress:\n    min_cluster_size_px: 4\n"
+    path.write_text("evaluation:\n  place_recognition:\n    exclude_recent_frames: 10\n"
+                    "place_recognition:\n  xpress:\n    min_cluster_size_px: 4\n"
                     "  radvlad:\n    n_clusters: 8\n    n_range: 64\n")
     return path
 

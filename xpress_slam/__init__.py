@@ -1,7 +1,7 @@
 """xpress_slam: radar-only SLAM for ships with X-band marine radar.
 
 Stages, each usable alone: ``xpress_slam.radar`` (polar images, point extraction),
-``xpress_slam.odometry`` (KISS-ICP scan-to-scan odometry), ``xpress_slam.place_recognition``
+``xpress_slam.odometry`` (KISS-ICP scan-to-map odometry), ``xpress_slam.place_recognition``
 (XPRESS and baselines), ``xpress_slam.backend`` (loop verification, pose graph),
 ``xpress_slam.evaluation`` (trajectory and place-recognition metrics), ``xpress_slam.datasets``
 (readers), ``xpress_slam.simulation`` (the X-band radar simulator).

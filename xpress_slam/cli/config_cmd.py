@@ -22,7 +22,7 @@ def dump_config(
     """
     text = config_to_yaml(load_config(config))
     if out is None:
-        console.print(text, markup=False, highlight=False, end="")
+        console.print(text, markup=False, highlight=False, end="", soft_wrap=True)
     else:
         if out.exists():
             from ..errors import XpressSlamError
