@@ -59,7 +59,8 @@ class XpressSlamConfig(Section):
 
 MOVED_KEYS = {
     "place_recognition.evaluation": "evaluation.place_recognition",
-    **{f"place_recognition.evaluation.sweep_{name}": f"experiment.pr_sweep.{name}" for name in PrSweepConfig.model_fields},
+    **{f"place_recognition.evaluation.sweep_{name}": f"experiment.pr_sweep.{name}"
+       for name in PrSweepConfig.model_fields},
 }
 """Keys that have moved (by dotted path, a section moves with its fields): a file naming the old one is an error
 naming the new one."""

@@ -1,4 +1,4 @@
-"""``xpress-slam dump-config``: the effective configuration as YAML."""
+"""``xpress-slam dump-config``: the effective configuration as YAML, each field's description as a comment."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ def dump_config(
     config: Optional[Path] = typer.Option(None, "--config", "-c", help="YAML file overriding the defaults."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write to this file instead of the terminal."),
 ) -> None:
-    """Print the full configuration (defaults, overridden by --config).
+    """Print the full configuration (defaults, overridden by --config), each field with its description.
 
     Example: xpress-slam dump-config > my.yaml, then keep only the fields you change.
     """
