@@ -124,7 +124,7 @@ def load_config(path: str | Path | None = None, overrides: dict[str, Any] | None
 
 
 COMMENT_COLUMN = 40
-"""dump-config aligns the comments of a section's fields at the widest ``key: value`` up to this column."""
+"""dump-config aligns the comments of a section's fields after its widest ``key: value`` of at most this width."""
 
 
 def _section_lines(model: BaseModel, indent: int, comments: bool) -> list[str]:
@@ -134,7 +134,7 @@ def _section_lines(model: BaseModel, indent: int, comments: bool) -> list[str]:
     leaves: list[tuple[str, str]] = []
 
     def flush() -> None:
-        width = min(max((len(text) for text, _ in leaves), default=0), COMMENT_COLUMN)
+        width = max((len(text) for text, _ in leaves if len(text) <= COMMENT_COLUMN), default=0)
         out.extend(f"{text:<{width}}  # {note}" if comments and note else text for text, note in leaves)
         leaves.clear()
 
