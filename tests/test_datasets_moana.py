@@ -212,9 +212,12 @@ def test_sequence_of_an_earlier_simulator_is_read_as_one_pose_per_turn(tmp_path)
     assert MoanaSequence(lay.path).settings.intra_scan_motion is True
 
 
-def test_simulated_sequence_carries_its_antenna_turn(small_sequence):
+def test_simulated_sequence_carries_its_antenna_turn(small_sequence, distorted_sequence_dir):
+    from xpress_slam.datasets import open_sequence
     from xpress_slam.simulation.config import SensorConfig
 
-    s = small_sequence.settings
-    assert (s.rotation_rpm, s.rotation_direction, s.stamp_moment, s.intra_scan_motion) == \
-        (24.0, "clockwise", "middle", SensorConfig().intra_scan_motion)
+    assert SensorConfig().intra_scan_motion  # the default render: each spoke from its own pose
+    for seq, distorted in ((small_sequence, False), (open_sequence(distorted_sequence_dir), True)):
+        s = seq.settings
+        assert (s.rotation_rpm, s.rotation_direction, s.stamp_moment, s.intra_scan_motion) == \
+            (24.0, "clockwise", "middle", distorted)

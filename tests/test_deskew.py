@@ -189,3 +189,21 @@ def test_settled_motion_is_centred_on_the_stamp_and_closer_to_the_truth(distorte
     shift_settled = np.mean([motion_error(settled[i].motion_per_turn, true[i])[0] for i in inner])
     assert yaw_settled < 0.6 * yaw_causal
     assert shift_settled < shift_causal
+
+
+def test_deskew_cuts_the_odometry_error_on_the_default_distorted_render(distorted_sequence_dir):
+    """small_loop as the simulator renders it by default (each spoke from its own pose, the ship turning up
+    to 12 deg a turn): without deskew the odometry's ATE is ~38 m, with it ~9 m (docs/intra_scan_motion.md)."""
+    from xpress_slam.datasets import open_sequence
+    from xpress_slam.evaluation.trajectory import evaluate_against_ground_truth
+    from xpress_slam.odometry import run_odometry
+
+    seq = open_sequence(distorted_sequence_dir)
+    assert seq.settings.intra_scan_motion
+    ate = {}
+    for deskew in (True, False):
+        cfg = load_config(None, {"odometry": {"deskew": deskew}})
+        result = run_odometry(seq, cfg, keep_points=True)
+        ate[deskew] = evaluate_against_ground_truth(result.trajectory, seq.ground_truth, cfg.evaluation).ate_rmse_m
+        assert len(result.points) == len(seq) and all(len(p) for p in result.points)  # settled, every frame
+    assert ate[True] < 15.0 and ate[True] < 0.5 * ate[False]

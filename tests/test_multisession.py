@@ -4,7 +4,8 @@
 route offset, sea state; anchored vessels re-drawn): the second session must come out in the first
 one's frame where the truth puts it. ``small_loop_twins`` sails waters 7 km away that the first never
 sees: it must stay unanchored. All 512 px frames at 6.5 m per pixel, so "a few metres" is about two
-pixels here.
+pixels here, each turn rendered from one pose as the shared fixture is (``conftest.STILL``; the sessions
+as rendered by default are measured in docs/multi_session.md).
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ from xpress_slam.evaluation.trajectory import umeyama_se2
 from xpress_slam.geometry import se2_inverse
 from xpress_slam.types import Trajectory
 
+from conftest import STILL
+
 PIXEL_M = 6.5
 PLACED_WITHIN_M = 2.5 * PIXEL_M
 
@@ -27,7 +30,7 @@ PLACED_WITHIN_M = 2.5 * PIXEL_M
 def _simulate(tmp_path_factory, name: str) -> Path:
     from xpress_slam.simulation import simulate_to_folder
 
-    return simulate_to_folder(name, tmp_path_factory.mktemp("sessions") / name, seed=0)
+    return simulate_to_folder(name, tmp_path_factory.mktemp("sessions") / name, seed=0, overrides=STILL)
 
 
 @pytest.fixture(scope="module")

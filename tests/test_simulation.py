@@ -18,7 +18,10 @@ from xpress_slam.simulation import DEFAULT_SCENARIO, SCENARIOS, SimulationConfig
 from xpress_slam.simulation.route import route_stats
 from xpress_slam.types import Sequence
 
-SMALL = SCENARIOS["small_loop"]
+from conftest import STILL
+
+SMALL = get_scenario("small_loop", STILL)
+"""The shared fixture's scenario (``conftest``): each turn from one pose."""
 TINY = {"sensor": {"image_size_px": 256, "resolution_m": 13.0, "n_azimuth": 512}}
 
 

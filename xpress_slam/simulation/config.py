@@ -112,10 +112,8 @@ class SensorConfig(Section):
     stamp_moment: Literal["start", "middle", "end"] = Field(
         "middle", description="Which moment of the turn a frame's stamp (and its true pose) names.")
     intra_scan_motion: bool = Field(
-        False, description="Render each spoke from the ship's pose at the moment it is swept, as a real radar "
-        "sees it (false: the whole turn from the pose at the stamp, an undistorted image). Off by default "
-        "until loop verification holds on distorted images (docs/intra_scan_motion.md); "
-        "configs/simulation_intra_scan_motion.yaml turns it on.")
+        True, description="Render each spoke from the ship's pose at the moment it is swept, as a real radar "
+        "sees it (false: the whole turn from the pose at the stamp, an undistorted image).")
     n_azimuth: int = Field(2048, ge=64, description="Spokes (azimuth cells) per turn of the simulated polar scan.")
     n_range: int | None = Field(None, ge=16, description="Range bins; None: max_range / resolution.")
     beam_width_deg: float = Field(1.5, ge=0, description="Horizontal -3 dB beam width (azimuth smear).")
