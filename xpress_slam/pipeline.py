@@ -23,10 +23,12 @@ from .datasets.filtered import with_clutter_filter
 from .errors import XpressSlamError
 from .evaluation.loops import LoopEvaluation, evaluate_loops, is_wrong
 from .evaluation.trajectory import TrajectoryMetrics, evaluate_run
+from .frames import read_frame
 from .geometry import relative_pose
 from .odometry import OdometryStep
 from .odometry.deskew import deskew_image
 from .odometry.pipeline import FrameLoopState, OdometryPipeline
+from .odometry.radar_odometry import SettledFrame
 from .types import RadarFrame, Sequence, Trajectory
 
 log = logging.getLogger(__name__)
@@ -185,8 +187,8 @@ class _SlamState(FrameLoopState):
     graph: JournaledGraph | None = None
     loops: list[LoopConstraint] = field(default_factory=list)
     """The accepted loops that went into the graph."""
-    distance_m: float = 0.0
-    """Odometry distance travelled so far (the keyframe spacing)."""
+    distances_m: np.ndarray | None = None
+    """Per frame settled so far: the odometry distance travelled (the keyframe spacing)."""
 
 
 class SlamPipeline(OdometryPipeline):
@@ -215,6 +217,8 @@ class SlamPipeline(OdometryPipeline):
         sequence = with_clutter_filter(sequence, self.config.clutter_filter)  # before any stage uses a frame
         if len(sequence) == 0:
             raise XpressSlamError(f"sequence {sequence.name!r} has no frames")
+        self._held: dict[int, RadarFrame | None] = {}  # registered, not settled: the loop closure waits for them
+        self._closure_closed = False
         state, checkpoint = self.run_frames(sequence, progress, stop, resume)
         self._add_loops(state, state.closure.finish() if state.closure is not None else [])  # still in the worker
         optimization = self._optimize(state)
@@ -230,7 +234,8 @@ class SlamPipeline(OdometryPipeline):
     def _new_state(self, stamps: np.ndarray, **extra: Any) -> _SlamState:
         cfg = self.config
         closure = LoopClosure(cfg.backend, cfg.place_recognition) if cfg.backend.enabled else None
-        state = super()._new_state(stamps, closure=closure, graph=JournaledGraph(PoseGraph(cfg.backend.pose_graph)))
+        state = super()._new_state(stamps, closure=closure, graph=JournaledGraph(PoseGraph(cfg.backend.pose_graph)),
+                                   distances_m=np.zeros(len(stamps)))
         state.timings_s["graph"] = 0.0
         return state
 
@@ -240,42 +245,51 @@ class SlamPipeline(OdometryPipeline):
         return state
 
     def _after_frame(self, i: int, frame: RadarFrame | None, step: OdometryStep | None, state: _SlamState) -> None:
-        """Frame ``i`` after its odometry: the loop closure, then its pose, odometry edge and new loops
-        into the graph."""
-        poses = state.poses
-        if i:
-            state.distance_m += float(np.hypot(*(poses[i][:2, 2] - poses[i - 1][:2, 2])))
-        new_loops = self._close_loops(i, frame, step, state)
-        t0 = time.perf_counter()
-        state.graph.add_pose(poses[i])
-        if i:
-            state.graph.add_odometry(i - 1, i, relative_pose(poses[i - 1], poses[i]))
-        self._add_loops(state, new_loops)
-        state.timings_s["graph"] += time.perf_counter() - t0
+        self._held[i] = frame  # until the odometry settles it
 
-    def _close_loops(self, i: int, frame: RadarFrame | None, step: OdometryStep | None,
-                     state: _SlamState) -> list[LoopConstraint]:
+    def _settle(self, settled: list[SettledFrame], state: _SlamState) -> None:
+        """Each settled frame: its pose, odometry edge and the loops confirmed by now into the graph."""
+        for f in settled:
+            i, poses = f.index, state.poses
+            poses[i] = f.pose
+            t0 = time.perf_counter()
+            if i:
+                state.distances_m[i] = state.distances_m[i - 1] + float(np.hypot(*(poses[i][:2, 2] -
+                                                                                 poses[i - 1][:2, 2])))
+            state.graph.add_pose(poses[i])
+            if i:
+                state.graph.add_odometry(i - 1, i, relative_pose(poses[i - 1], poses[i]))
+            state.timings_s["graph"] += time.perf_counter() - t0
+            if i not in self._held and i < state.n_frames and f.points is not None:  # resumed: read it again
+                self._held[i] = read_frame(self._sequence, i)
+            frame = self._held.pop(i, None)
+            if state.closure is not None and not self._closure_closed:
+                self._add_loops(state, self._close_loops(f, frame, state))
+
+    def _close_loops(self, f: SettledFrame, frame: RadarFrame | None, state: _SlamState) -> list[LoopConstraint]:
         """The loop constraints confirmed by now (``LoopClosure.process``); a keyframe's place recognition
         sees its turn deskewed as the odometry deskewed its points."""
-        closure = state.closure
-        if closure is None:
-            return []
-        if step is not None and step.motion_per_turn is not None and closure.is_keyframe(i, state.distance_m):
-            frame = replace(frame, image=deskew_image(frame.image, frame.settings, step.motion_per_turn))
-        points = step.points if step is not None else np.zeros((0, 2))
-        return closure.process(i, frame, state.poses[i], points, state.distance_m)
+        closure, distance = state.closure, state.distances_m[f.index]
+        if frame is not None and f.motion_per_turn is not None and closure.is_keyframe(f.index, distance):
+            frame = replace(frame, image=deskew_image(frame.image, frame.settings, f.motion_per_turn))
+        points = np.zeros((0, 2)) if f.points is None else f.points
+        return closure.process(f.index, frame, state.poses[f.index], points, distance)
 
     def _add_loops(self, state: _SlamState, new_loops: list[LoopConstraint]) -> None:
+        t0 = time.perf_counter()
         for loop in new_loops:
             state.graph.add_loop(loop.i, loop.j, loop.relative)
             state.loops.append(loop)
         if new_loops:
             state.graph.update()  # iSAM2: fold the loop in now (no-op for batch LM)
         self.n_loops_so_far = len(state.loops)
+        state.timings_s["graph"] += time.perf_counter() - t0
 
     def _abort(self, state: _SlamState) -> None:
+        """Stop the verification worker; the frames still held then go into the graph only."""
         if state.closure is not None:
             state.closure.close()
+            self._closure_closed = True
 
     # ------------------------------------------------------------------ after the loop
     def _optimize(self, state: _SlamState) -> OptimizationResult:

@@ -17,7 +17,8 @@ from ..executor import (DEFAULT_TASK_MEMORY_BYTES, TASK_THREADS_ENV, Executor, T
                         worker_threads)
 from ..io.report import fmt, slam_summary_rows, write_batch_report
 from ..io.run_folder import CHECKPOINT_FILE, RunFolder, create_run_dir, write_atomically
-from ..io.slam_results import write_slam_run, write_table
+from ..io.slam_results import write_slam_run
+from ..io.tables import write_table
 from ..odometry import check_usable_frames
 from ..pipeline import SlamPipeline, SlamResult
 from .app import (RunInterrupted, app, console, err_console, frame_overrides, graceful_interrupt, open_window,
@@ -333,7 +334,7 @@ def summary_table(title: str, rows: list[dict[str, Any]]) -> Table:
 
 
 def write_batch_summary(batch_dir: Path, rows: list[dict[str, Any]], title: str = "batch") -> dict[str, Path]:
-    """The batch folder's files from the final summary rows: summary.csv, summary.md and report.html."""
+    """The batch folder's files from the final summary rows: summary.csv/.md/.json and report.html."""
     paths = write_table(batch_dir / "summary", rows)
     write_batch_report(batch_dir, rows, title=title)
     return paths

@@ -16,10 +16,11 @@ from typing import Any, Callable
 
 import cv2
 import numpy as np
-import yaml
 
+from .. import config_base
 from ..errors import DataError, FrameReadError
-from ..types import ROTATION_DIRECTIONS, STAMP_MOMENTS, GpsTrack, RadarFrame, RadarSettings, Trajectory
+from ..types import (ROTATION_DIRECTIONS, STAMP_MOMENTS, GpsTrack, RadarFrame, RadarSettings, Trajectory,
+                     frame_index)
 from .config import DatasetConfig
 
 log = logging.getLogger(__name__)
@@ -88,15 +89,12 @@ def check_square(image: np.ndarray, where: Path | str) -> None:
                              f"got {image.shape[1]}x{image.shape[0]} px", where)
 
 
-def read_image_u8(path: Path, inverted: bool = False) -> np.ndarray:
+def read_image_u8(path: Path) -> np.ndarray:
     """Read a single-channel radar PNG (8- or 16-bit) as uint8; raise FrameReadError if unreadable."""
     path = Path(path)
     if not path.is_file():
         raise FrameReadError("radar image not found", path)
-    image = decode_image_u8(np.fromfile(path, dtype=np.uint8), path)
-    if inverted:
-        image = 255 - image
-    return image
+    return decode_image_u8(np.fromfile(path, dtype=np.uint8), path)
 
 
 def orient_image(image: np.ndarray, rotate_deg: int = 0, flip_lr: bool = False) -> np.ndarray:
@@ -109,6 +107,19 @@ def orient_image(image: np.ndarray, rotate_deg: int = 0, flip_lr: bool = False) 
     if flip_lr:
         image = image[:, ::-1]
     return np.ascontiguousarray(image)
+
+
+def frame_image(image: np.ndarray, settings: RadarSettings, where: Path | str, rotate_deg: int = 0,
+                flip_lr: bool = False) -> np.ndarray:
+    """A reader's native image as every stage takes it: heading-up (``orient_image``), echoes bright
+    (``255 - image`` when ``settings.inverted``, ``dataset.inverted``), the sequence's size (else
+    FrameReadError at ``where``). Every reader passes its frames through here, so polarity is set
+    once, where frames enter, and no stage inverts on its own."""
+    image = orient_image(image, rotate_deg, flip_lr)
+    if image.shape[0] != settings.image_size_px:
+        raise FrameReadError(f"image is {image.shape[0]} px, the sequence's others are "
+                             f"{settings.image_size_px} px", where)
+    return 255 - image if settings.inverted else image
 
 
 def image_size_of(path: Path) -> int:
@@ -147,7 +158,7 @@ def parse_rows(path: Path, n_cols: int | tuple[int, ...], delimiter: str | None 
             if not line or line.startswith(comment):
                 continue
             fields = [f.strip() for f in (line.split(delimiter) if delimiter else line.split())]
-            if not rows and allow_header and not _is_number(fields[0]):
+            if not rows and allow_header and not is_number(fields[0]):
                 continue
             if len(fields) not in allowed:
                 want = " or ".join(str(a) for a in allowed)
@@ -170,7 +181,7 @@ def read_header_table(path: Path, delimiter: str = ",") -> tuple[list[str], list
                 continue
             fields = [f.strip() for f in line.split(delimiter)]
             if header is None:
-                if _is_number(fields[0]):
+                if is_number(fields[0]):
                     raise DataError("the first line must be a header naming the columns", path, lineno)
                 header = [f.lower() for f in fields]
                 continue
@@ -199,7 +210,8 @@ def to_int(value: str, path: Path, line: int, what: str) -> int:
         raise DataError(f"{what} is not an integer: {value!r}", path, line) from None
 
 
-def _is_number(text: str) -> bool:
+def is_number(text: str) -> bool:
+    """Whether ``text`` parses as a float (a stamp, a CSV field that is not a header)."""
     try:
         float(text)
     except ValueError:
@@ -349,15 +361,7 @@ ORIENTATION_KEYS = {"rotate_deg", "flip_lr"}
 
 def read_yaml_mapping(path: Path) -> dict[str, Any]:
     """A YAML file whose top level is a mapping (DataError naming the file and line otherwise)."""
-    try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise DataError(f"not valid YAML ({getattr(exc, 'problem', exc)})", path,
-                        mark.line + 1 if mark is not None else None) from None
-    if not isinstance(data, dict):
-        raise DataError("expected a mapping of names to values", path)
-    return data
+    return config_base.read_yaml_mapping(path, DataError, "a mapping of names to values").data
 
 
 RADAR_NUMBERS = ("resolution_m", "max_range_m", "min_range_m", "rotation_rpm", "pulse_length_m")
@@ -446,7 +450,7 @@ class ImageFolderSequence:
     def __init__(self, name: str, image_paths: list[Path], stamps_ns: np.ndarray, settings: RadarSettings,
                  gps: GpsTrack | None = None, ground_truth: Trajectory | None = None,
                  geodetic_origin: tuple[float, float] | None = None, metadata: dict[str, Any] | None = None,
-                 loader: Callable[[Path, bool], np.ndarray] = read_image_u8, rotate_deg: int = 0,
+                 loader: Callable[[Path], np.ndarray] = read_image_u8, rotate_deg: int = 0,
                  flip_lr: bool = False):
         if len(image_paths) != len(stamps_ns):
             raise ValueError("one stamp per image")
@@ -470,14 +474,9 @@ class ImageFolderSequence:
         return len(self.image_paths)
 
     def __getitem__(self, index: int) -> RadarFrame:
-        if not -len(self) <= index < len(self):
-            raise IndexError(index)
-        index = index % len(self)
+        index = frame_index(index, len(self))
         path = self.image_paths[index]
-        image = orient_image(self._loader(path, self.settings.inverted), self.rotate_deg, self.flip_lr)
-        if image.shape[0] != self.settings.image_size_px:
-            raise FrameReadError(f"image is {image.shape[0]} px, the sequence's others are "
-                                 f"{self.settings.image_size_px} px", path)
+        image = frame_image(self._loader(path), self.settings, path, self.rotate_deg, self.flip_lr)
         self._check_repeat(index, image, path)
         return RadarFrame(int(self.stamps_ns[index]), image, self.settings, index)
 

@@ -2,11 +2,12 @@
 
 ``OdometryPipeline(config).run(sequence)`` reads each frame (``frames.FrameReader``; an unreadable
 frame is logged once, gets the constant-velocity pose of ``RadarOdometry.register_missing`` and is
-counted as skipped), registers it, times both stages and calls ``progress(1)``. ``stop(i)``, asked
+counted as skipped), registers it, takes the frames the odometry settles (their final points), times
+the stages and calls ``progress(1)``. ``stop(i)``, asked
 after frame ``i`` (a Ctrl-C flag), ends the run at that frame boundary with a checkpoint that
 ``run(resume=...)`` continues from, to the result the uninterrupted run gives; a KeyboardInterrupt
 inside a frame ends the run too, without a checkpoint. ``SlamPipeline`` builds on this loop: it adds
-its per-frame work in ``_after_frame`` and its state to ``FrameLoopState``.
+its per-frame work in ``_after_frame`` and ``_settle`` and its state to ``FrameLoopState``.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from ..datasets.filtered import with_clutter_filter
 from ..errors import XpressSlamError
 from ..frames import FrameReader
 from ..types import RadarFrame, Sequence, Trajectory
-from .radar_odometry import OdometryStep, RadarOdometry
+from .radar_odometry import OdometryStep, RadarOdometry, SettledFrame
 
 if TYPE_CHECKING:
     from ..config import XpressSlamConfig
@@ -139,6 +140,7 @@ class OdometryPipeline:
         self.resumed_from_frame = state.next_index if resume is not None else None
         if resume is not None:
             log.info("%s: resuming at frame %d of %d", sequence.name, state.next_index, state.n_frames)
+        self._sequence = sequence
         self._started_s = time.perf_counter() - state.elapsed_s
         checkpoint = None
         with FrameReader(sequence, state.next_index, self.prefetch) as reader:
@@ -149,6 +151,7 @@ class OdometryPipeline:
             except BaseException:
                 self._abort(state)
                 raise
+        self._settle(state.odometry.flush(), state)  # the frames still held (after an interrupt too)
         return state, checkpoint
 
     def elapsed_s(self) -> float:
@@ -166,6 +169,7 @@ class OdometryPipeline:
             state.timings_s["read"] += t1 - t0
             state.timings_s["odometry"] += time.perf_counter() - t1
             self._after_frame(i, frame, step, state)
+            self._settle(state.odometry.settled(), state)
             if progress is not None:
                 progress(1)
             state.next_index = i + 1
@@ -176,20 +180,25 @@ class OdometryPipeline:
 
     def _register(self, i: int, frame: RadarFrame | None, state: FrameLoopState) -> OdometryStep | None:
         """Frame ``i`` through the odometry (None: it could not be read, its pose is predicted)."""
+        if state.points is not None:
+            state.points.append(np.zeros((0, 2)))  # its final points when the odometry settles it
         if frame is None:
             state.poses[i] = state.odometry.register_missing(int(state.stamps_ns[i]))
             state.skipped[i] = True
-            if state.points is not None:
-                state.points.append(np.zeros((0, 2)))
             return None
         step = state.odometry.register_frame(frame)
         state.poses[i], state.degenerate[i] = step.pose, step.degenerate
         state.n_points[i], state.yaw_prior_rad[i] = len(step.points), step.yaw_prior_rad
         for k, times in state.step_timings_ms.items():
             times.append(step.timings_ms[k])
-        if state.points is not None:
-            state.points.append(step.points)
         return step
+
+    def _settle(self, settled: list[SettledFrame], state: FrameLoopState) -> None:
+        """Frames whose points are final (``RadarOdometry.settled``: a deskewed frame some frames after its
+        registration): their points kept when asked for."""
+        for f in settled:
+            if state.points is not None and f.index < len(state.points):
+                state.points[f.index] = np.zeros((0, 2)) if f.points is None else f.points
 
     # ------------------------------------------------------------------ what a subclass adds
     def _new_state(self, stamps: np.ndarray, **extra: Any) -> FrameLoopState:
@@ -202,7 +211,8 @@ class OdometryPipeline:
 
     def _after_frame(self, i: int, frame: RadarFrame | None, step: OdometryStep | None,
                      state: FrameLoopState) -> None:
-        """The work after frame ``i``'s odometry (none here; the SLAM pipeline's loop closure and graph)."""
+        """The work after frame ``i``'s registration, before the frames it settled (none here; the SLAM
+        pipeline holds the frame for its loop closure)."""
 
     def _abort(self, state: FrameLoopState) -> None:
         """Clean-up when the loop ends by an exception (none here; the SLAM pipeline stops its workers)."""
