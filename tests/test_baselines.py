@@ -90,16 +90,19 @@ def test_referee_free_space_is_rotation_invariant_and_a_referee_gives_the_yaw(ya
     assert abs(np.degrees(m.yaw_rad) - yaw_deg) <= sector_deg
 
 
-@pytest.mark.parametrize("method", ["radvlad", "fft-radvlad"])
-def test_radvlad_needs_a_vocabulary_then_retrieves_the_same_place(method):
+def _small_radvlad(method: str, **radvlad) -> tuple:
     cfg = PlaceRecognitionConfig()
-    cfg.radvlad.n_clusters = 8
-    cfg.radvlad.n_range = 64
-    pr = make_place_recognizer(method, cfg)
+    cfg.radvlad = cfg.radvlad.model_copy(update={"n_clusters": 8, "n_range": 64, **radvlad})
+    return make_place_recognizer(method, cfg), cfg
+
+
+@pytest.mark.parametrize("method", ["radvlad", "fft-radvlad"])
+def test_radvlad_with_a_reference_vocabulary_retrieves_the_same_place(method):
+    pr, _ = _small_radvlad(method)
     frames = [_frame(_scene(s)) for s in range(4)]
     descs = [pr.describe(f) for f in frames]
     with pytest.raises(NotFittedError):
-        pr.add(0, descs[0])
+        pr.global_descriptor(descs[0])
     pr.fit(descs)
     for i, d in enumerate(descs):
         pr.add(i, d)
@@ -110,6 +113,32 @@ def test_radvlad_needs_a_vocabulary_then_retrieves_the_same_place(method):
     img[np.random.default_rng(0).random(img.shape) < 0.0005] = 200
     m = pr.query(pr.describe(_frame(img)), k=1)[0]
     assert m.frame_id == 2
+
+
+@pytest.mark.parametrize("method", ["radvlad", "fft-radvlad"])
+def test_radvlad_without_a_reference_fits_its_vocabulary_on_the_growing_database(method):
+    pr, cfg = _small_radvlad(method, fit_min_frames=3, refit_growth=2.0, refit_max_frames=6)
+    descs = [pr.describe(_frame(_scene(s))) for s in range(7)]
+    pr.add(0, descs[0])
+    pr.add(1, descs[1])
+    assert len(pr) == 2 and pr.query(descs[1]) == []  # no vocabulary yet: no match, no error
+    pr.add(2, descs[2])  # 3 frames: fitted on them
+    first = pr.centres.copy()
+    assert pr.query(descs[1], k=1)[0].frame_id == 1
+    for i in (3, 4, 5):  # the 6th frame (growth x 2) refits on all six; the last refit (12 > 6)
+        pr.add(i, descs[i])
+    assert not np.allclose(pr.centres, first)
+    pr.add(6, descs[6])  # the vocabulary stays from now on
+    # the same database as one fitted on those six frames up front, then filled
+    ref = make_place_recognizer(method, cfg)
+    ref.fit(descs[:6])
+    for i, d in enumerate(descs):
+        ref.add(i, d)
+    np.testing.assert_allclose(pr.centres, ref.centres)
+    for q in (1, 4, 6):
+        assert [(m.frame_id, round(m.score, 5)) for m in pr.query(descs[q], k=3)] == \
+            [(m.frame_id, round(m.score, 5)) for m in ref.query(descs[q], k=3)]
+    assert len(pr) == len(ref) == 7
 
 
 def test_fft_radvlad_rows_ignore_a_circular_shift_along_range():

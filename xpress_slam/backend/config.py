@@ -27,8 +27,9 @@ class LoopCandidateConfig(Section):
     recent_window_frames: int = Field(50, ge=0)
     """Frames this close to the query are never candidates (they are odometry's job; 50 as the
     paper's place-recognition evaluation)."""
-    min_score: float = -1.0
-    """Descriptor similarity below this is rejected without verification."""
+    min_score: float | None = None
+    """Descriptor score below this is rejected without verification; None = the method's own default
+    (each method's scores have their own scale: ``PlaceRecognizer.min_score``)."""
     odometry_radius_m: float = Field(500.0, ge=0.0)
     """Also a candidate: the earlier keyframe (outside the recent window) nearest by the odometry, when
     it is within this distance and not already a place-recognition match; verified last, only when

@@ -198,9 +198,8 @@ class LoopClosure:
         self.config = config or BackendConfig()
         self.pr_config = pr_config or PlaceRecognitionConfig()
         self.recognizer = recognizer or make_place_recognizer(self.pr_config.method, self.pr_config)
-        if getattr(self.recognizer, "needs_fit", False):
-            log.warning("place recognizer %s needs a fitted vocabulary; loop closure may fail",
-                        self.recognizer.name)
+        self.min_score = self.recognizer.threshold(self.config.candidates.min_score)
+        """Matches of the place recognizer scoring below this are rejected without verification."""
         self.verifier = LoopVerifier(self.config.verification)
         self.keyframes: dict[int, KeyframeData] = {}
         self.candidates: list[LoopCandidate] = []
@@ -306,7 +305,7 @@ class LoopClosure:
                                source="odometry"))
         job = _Pending(index, int(frame.stamp_ns), kf, todo)
         if todo and self._workers > 0:
-            job.future = self._pool().submit(_verify_matches, c.verification, kf, todo, c.candidates.min_score)
+            job.future = self._pool().submit(_verify_matches, c.verification, kf, todo, self.min_score)
         else:
             job.done = self._verify_here(job)
         self._inflight.append(job)
@@ -338,8 +337,7 @@ class LoopClosure:
         return self._executor
 
     def _verify_here(self, job: _Pending) -> list[tuple[_Match, VerificationResult, float]]:
-        return _verify_matches(self.config.verification, job.query, job.matches, self.config.candidates.min_score,
-                               self.verifier)
+        return _verify_matches(self.config.verification, job.query, job.matches, self.min_score, self.verifier)
 
     def _collect(self, block: bool) -> list[LoopConstraint]:
         """Take the verified keyframes in keyframe order: record their candidates, confirm their loops."""

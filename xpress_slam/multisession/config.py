@@ -15,8 +15,9 @@ class MultiSessionConfig(Section):
 
     top_k: int = Field(3, ge=1)
     """Matches verified per keyframe query and other session."""
-    min_score: float = -1.0
-    """Descriptor similarity below this is rejected without verification."""
+    min_score: float | None = None
+    """Descriptor score below this is rejected without verification; None = the method's own default
+    (``PlaceRecognizer.min_score``)."""
     min_inlier_ratio: float | None = Field(0.35, ge=0.0, le=1.0)
     """Overlap gate (and coarse-overlap gate) of inter-session verification; None = the intra-session
     ``backend.verification.min_inlier_ratio``. Other days see other vessels, clutter and rain, so two

@@ -156,10 +156,11 @@ def match_sessions(query: SessionKeyframes, database: SessionKeyframes, query_in
     for k, d in enumerate(database.descriptors):
         recognizer.add(k, d)
     out = []
+    min_score = recognizer.threshold(ms.min_score)
     for q, desc in enumerate(query.descriptors):
         for rank, m in enumerate(recognizer.query(desc, k=ms.top_k)):
-            if m.score < ms.min_score:
-                res = VerificationResult(False, f"descriptor score {m.score:.3f} < {ms.min_score:.3f}",
+            if m.score < min_score:
+                res = VerificationResult(False, f"descriptor score {m.score:.3f} < {min_score:.3f}",
                                          gate="descriptor")
             else:
                 res = verifier.verify(database.keyframes[m.frame_id], query.keyframes[q])

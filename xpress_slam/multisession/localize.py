@@ -116,7 +116,7 @@ def localize(map_keyframes: SessionKeyframes, session: SessionKeyframes, odometr
     def query(q: int, guess_of: np.ndarray | None) -> InterSessionCandidate | None:
         f = int(session.frames[q])
         for rank, m in enumerate(recognizer.query(session.descriptors[q], k=ms.top_k)):
-            if m.score < ms.min_score:
+            if m.score < recognizer.threshold(ms.min_score):
                 continue
             guess = None if guess_of is None else relative_pose(map_keyframes.poses[m.frame_id], guess_of @ odo[f])
             travelled = 0.0 if fixes == [] else float(dist[f] - dist[fixes[-1]])

@@ -1,12 +1,14 @@
 """The interface every place-recognition method offers: describe a frame, add it, query the database.
 
-Scores are "higher = more similar" for every method, so one threshold sweep evaluates them all.
-Frame ids are integers given by the caller (usually the frame index); ``query(..., max_id=m)``
+Scores are "higher = more similar" for every method, so one threshold sweep evaluates them all;
+their scales differ (a cosine, or minus a distance), so each method carries its own default threshold
+for the loop-closure stage (``min_score``). Frame ids are integers given by the caller (usually the frame index); ``query(..., max_id=m)``
 only considers database frames with id <= m, which is how callers exclude the recent window.
 """
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, Sequence
@@ -30,7 +32,7 @@ class Match:
 
 
 class NotFittedError(XpressSlamError):
-    """A method that needs a vocabulary (RadVLAD) was used before ``fit``."""
+    """A vocabulary method's global descriptor was asked for before it had a vocabulary."""
 
 
 class PlaceRecognizer(ABC):
@@ -38,8 +40,17 @@ class PlaceRecognizer(ABC):
 
     name: str = "base"
     needs_fit: bool = False
-    """True when ``fit(descriptors)`` must run before ``add``/``query`` (RadVLAD)."""
+    """True for a method that learns a vocabulary (RadVLAD): ``fit(descriptors)`` of a reference session
+    fixes it; without, the method fits it on its own database as that grows."""
     gives_yaw: bool = False
+    min_score: float = -math.inf
+    """This method's default threshold of the loop-closure stage (``backend.candidates.min_score``,
+    ``multi_session.min_score``: None = this): a match scoring lower is not verified. The defaults
+    let every match through to the geometric verification, which decides."""
+
+    def threshold(self, min_score: float | None = None) -> float:
+        """The threshold to apply: ``min_score`` when given, else this method's default."""
+        return self.min_score if min_score is None else float(min_score)
 
     @abstractmethod
     def describe(self, frame: RadarFrame) -> Any:

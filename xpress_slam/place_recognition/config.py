@@ -106,6 +106,15 @@ class RadVladConfig(Section):
     seed: int = 0
     vocabulary_stride: int = Field(5, ge=1)
     """The evaluation fits the vocabulary on every n-th frame of the database session."""
+    fit_min_frames: int = Field(10, ge=1)
+    """Without a reference session (SLAM, multi-session) the vocabulary is fitted on the database's own
+    frames once it holds this many (10 keyframes = the 50-frame recent window at the default keyframe
+    spacing; queries before then return no match) ..."""
+    refit_growth: float = Field(2.0, gt=1.0)
+    """... fitted again each time the database has grown by this factor ..."""
+    refit_max_frames: int = Field(160, ge=1)
+    """... until it holds this many frames; then the vocabulary stays. Until then every frame's rows
+    (n_azimuth x n_range floats) are kept to recompute its VLAD with the new vocabulary."""
 
 
 class PrEvaluationConfig(Section):

@@ -6,12 +6,16 @@ the reference session turns a frame's rows into the VLAD: per cluster the sum of
 centre, signed square root, global L2 normalisation; retrieval is Euclidean nearest neighbour
 (score = cosine, the same order on unit vectors).
 
-Not incremental: call ``fit(descriptors)`` with descriptors of the reference session before the
-first ``add`` or ``query`` (``describe`` works without it; it returns the local rows).
+The vocabulary comes from one of two places. ``fit(descriptors)`` of a reference session fixes it
+(the place-recognition evaluation). Without, the database fits it on its own frames as it grows (SLAM,
+multi-session): once it holds ``fit_min_frames`` frames, again after each growth by ``refit_growth``,
+up to ``refit_max_frames``; every stored VLAD is then recomputed from the frame's kept rows, and a
+query before the first fit returns no match.
 """
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import Iterable
 
@@ -22,6 +26,8 @@ from ..types import RadarFrame
 from .base import Match, NotFittedError, PlaceRecognizer, VectorDatabase, l2_normalize
 from .config import PlaceRecognitionConfig, RadVladConfig
 from .polar_input import frame_polar
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -62,9 +68,12 @@ def vlad(rows: np.ndarray, centres: np.ndarray) -> np.ndarray:
 
 
 class RadVladRecognizer(PlaceRecognizer):
-    """RadVLAD (``use_fft=False``) or FFT-RadVLAD (``use_fft=True``); needs ``fit`` first."""
+    """RadVLAD (``use_fft=False``) or FFT-RadVLAD (``use_fft=True``); see the module docstring for its
+    vocabulary."""
 
     needs_fit = True
+    min_score = -1.0
+    """A cosine: the lowest possible, every match is verified."""
 
     def __init__(self, config: PlaceRecognitionConfig | RadVladConfig | None = None, use_fft: bool = False):
         if isinstance(config, PlaceRecognitionConfig):
@@ -74,32 +83,67 @@ class RadVladRecognizer(PlaceRecognizer):
         self.name = "fft-radvlad" if use_fft else "radvlad"
         self.centres: np.ndarray | None = None
         self._db = VectorDatabase()
+        self._kept: list[tuple[int, np.ndarray]] | None = []
+        """(frame id, rows) of every frame added, while the database may still refit its vocabulary."""
+        self._next_fit = self.config.fit_min_frames
 
     def describe(self, frame: RadarFrame) -> RadVladDescriptor:
         polar, _ = frame_polar(frame, self.config.n_azimuth, True)
         return RadVladDescriptor(local_rows(polar, self.config.n_range, self.use_fft))
 
     def fit(self, descriptors: Iterable[RadVladDescriptor]) -> None:
-        """Fit the vocabulary on (a seeded subsample of) the rows of the reference descriptors."""
-        rows = np.concatenate([d.rows for d in descriptors])
+        """Fix the vocabulary: fitted on (a seeded subsample of) the rows of the reference descriptors."""
+        if self._kept is None and len(self._db):
+            raise ValueError(f"{self.name}: fit the vocabulary before adding frames (their rows are gone)")
+        self._fit_rows(np.concatenate([d.rows for d in descriptors]))
+        self._reindex()
+        self._kept = None
+
+    def _fit_rows(self, rows: np.ndarray) -> None:
         rng = np.random.default_rng(self.config.seed)
         if len(rows) > self.config.max_training_rows:
             rows = rows[rng.choice(len(rows), self.config.max_training_rows, replace=False)]
         self.centres = fit_vocabulary(rows, self.config.n_clusters, self.config.kmeans_iterations,
                                       self.config.seed)
 
+    def _reindex(self) -> None:
+        """The database's VLADs recomputed with the current vocabulary from the kept rows."""
+        self._db = VectorDatabase()
+        for frame_id, rows in self._kept or []:
+            self._db.add(frame_id, vlad(rows, self.centres))
+
+    def _grow(self) -> None:
+        """Fit the vocabulary on the database's own frames when it has grown enough (see the module)."""
+        c, n = self.config, len(self._kept)
+        if n < self._next_fit or n * c.n_azimuth < c.n_clusters:
+            return
+        self._fit_rows(np.concatenate([rows for _, rows in self._kept]))
+        self._reindex()
+        log.info("%s: vocabulary fitted on the %d frames of the database", self.name, n)
+        self._next_fit = max(n + 1, int(np.ceil(n * c.refit_growth)))
+        if self._next_fit > c.refit_max_frames:
+            self._kept = None
+
     def global_descriptor(self, descriptor: RadVladDescriptor) -> np.ndarray:
         if self.centres is None:
-            raise NotFittedError(f"{self.name} needs its vocabulary: call fit(descriptors) of the "
-                                 "reference session before add/query")
+            raise NotFittedError(f"{self.name} has no vocabulary yet: fit(descriptors) of a reference session, "
+                                 f"or add {self.config.fit_min_frames} frames")
         return vlad(descriptor.rows, self.centres)
 
     def add(self, frame_id: int, descriptor: RadVladDescriptor) -> None:
-        self._db.add(frame_id, self.global_descriptor(descriptor))
+        if self._kept is None:
+            self._db.add(frame_id, self.global_descriptor(descriptor))
+            return
+        self._kept.append((int(frame_id), descriptor.rows))
+        if self.centres is not None:
+            self._db.add(frame_id, vlad(descriptor.rows, self.centres))
+        self._grow()
 
     def query(self, descriptor: RadVladDescriptor, k: int = 1, max_id: int | None = None) -> list[Match]:
+        if self.centres is None:
+            return []
         ids, scores = self._db.cosine_top_k(self.global_descriptor(descriptor), k, max_id)
         return [Match(int(i), float(s), None) for i, s in zip(ids, scores)]
 
     def __len__(self) -> int:
-        return len(self._db)
+        return len(self._kept) if self._kept is not None else len(self._db)

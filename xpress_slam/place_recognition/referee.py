@@ -75,6 +75,7 @@ class RefereeRecognizer(PlaceRecognizer):
 
     name = "referee"
     gives_yaw = True
+    # min_score: -inf (scores are minus a distance of free-space fractions: every match is verified)
 
     def __init__(self, config: PlaceRecognitionConfig | RefereeConfig | None = None):
         if isinstance(config, PlaceRecognitionConfig):

@@ -49,18 +49,11 @@ def shift_similarity(spec_q: tuple[np.ndarray, np.ndarray], spec_d: tuple[np.nda
     return cross / np.maximum(np.round(effective), 1.0)
 
 
-def scan_context_similarity(q: ScanContextDescriptor, d: ScanContextDescriptor) -> tuple[float, float]:
-    """(1 - Scan Context distance, yaw of q relative to d in radians)."""
-    n = q.context.shape[0]
-    sim = shift_similarity(_sector_spectrum(q.context), _sector_spectrum(d.context), n)
-    s = int(np.argmax(sim))
-    return float(sim[s]), float(wrap_angle(2.0 * np.pi * s / n))
-
-
 class RingKeyRecognizer(PlaceRecognizer):
     """The ring key alone as the descriptor, Euclidean distance (score = -distance)."""
 
     name = "ringkey"
+    # min_score: -inf (scores are minus a distance in intensity units: every match is verified)
 
     def __init__(self, config: PlaceRecognitionConfig | ScanContextConfig | None = None):
         if isinstance(config, PlaceRecognitionConfig):
@@ -90,6 +83,8 @@ class ScanContextRecognizer(RingKeyRecognizer):
 
     name = "scancontext"
     gives_yaw = True
+    min_score = -1.0
+    """A mean cosine: the lowest possible, every match is verified."""
 
     def __init__(self, config: PlaceRecognitionConfig | ScanContextConfig | None = None):
         super().__init__(config)

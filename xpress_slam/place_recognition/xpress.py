@@ -238,6 +238,8 @@ class XpressRecognizer(PlaceRecognizer):
     the whole database when the window is empty (``cluster_count_fallback``)."""
 
     name = "xpress"
+    min_score = -1.0
+    """A cosine: the lowest possible, every match is verified."""
 
     def __init__(self, config: PlaceRecognitionConfig | XpressConfig | None = None):
         if isinstance(config, PlaceRecognitionConfig):
