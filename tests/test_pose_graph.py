@@ -105,6 +105,46 @@ def test_isam2_matches_batch(square):
     assert position_error(a, b).max() < 0.2
 
 
+def test_isam2_reports_the_update_steps_that_made_its_estimate(square):
+    truth, odom = square
+    n = len(truth)
+    graph = PoseGraph(ODOM_NOISE.model_copy(update={"optimizer": "isam2"}))
+    for k, p in enumerate(odom):
+        graph.add_pose(p)
+        if k:
+            graph.add_odometry(k - 1, k, relative_pose(odom[k - 1], p))
+        if k % 10 == 0:  # 5 incremental updates (k = 0, 10, ..., 40)
+            graph.update()
+    graph.add_loop(0, n - 1, relative_pose(truth[0], truth[-1]))
+    graph.update()
+    # 6 during the build, then optimize's own: the last fold-in and 3 relinearisation steps
+    assert graph.optimize().iterations == 6 + 4
+    once = chain_graph(odom, ODOM_NOISE.model_copy(update={"optimizer": "isam2"}))
+    assert once.optimize().iterations == 4
+
+
+def test_gnc_reports_its_outer_iterations(square):
+    from xpress_slam.backend.pose_graph import gnc_iterations
+
+    truth, odom = square
+    n = len(truth)
+    graph = chain_graph(odom, ODOM_NOISE.model_copy(update={"robust_kernel": "gnc"}))
+    graph.add_loop(0, n - 1, relative_pose(truth[0], truth[-1]))
+    graph.add_loop(STEPS_PER_SIDE // 2, 5 * STEPS_PER_SIDE // 2, np.eye(3))  # wrong: GNC must work on it
+    res = graph.optimize()
+    assert 1 <= res.iterations < 100
+    # the count read from gtsam's summary: the index of the last iteration, + 1 when it converged
+    assert gnc_iterations("weightsConverged = true \nfinal iterations: 3\nfinal lambda: 0.8\n", 100) == 4
+    assert gnc_iterations("checkCostConvergence = true (prev. cost = 1, curr. cost = 1)\nfinal iterations: 0\n",
+                          100) == 1
+    assert gnc_iterations("final iterations: 100\n", 100) == 100
+    assert gnc_iterations("GNC Optimizer stopped because maximum residual at initialization is small.\n", 100) == 0
+    # every loop already fits: GNC stops before its first iteration
+    clean = chain_graph(truth, ODOM_NOISE.model_copy(update={"robust_kernel": "gnc"}))
+    clean.add_loop(0, n - 1, relative_pose(truth[0], truth[-1]))
+    assert clean.optimize().iterations == 0
+
+
 def test_odometry_noise_grows_with_motion():
     g = PoseGraph(PoseGraphConfig(odom_sigma_xy_m=0.5, odom_sigma_xy_per_m=0.02))
     short, long = g.odometry_sigmas(se2(1.0, 0, 0)), g.odometry_sigmas(se2(100.0, 0, 0))

@@ -18,7 +18,7 @@ convert to this one on load (see ``DatasetConfig.rotate_deg`` and ``flip_lr``).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Iterator, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -61,12 +61,6 @@ class RadarSettings:
                              f"got {self.rotation_direction!r}")
         if self.stamp_moment not in STAMP_MOMENTS:
             raise ValueError(f"stamp_moment must be one of {tuple(STAMP_MOMENTS)}, got {self.stamp_moment!r}")
-
-    @property
-    def center_px(self) -> tuple[float, float]:
-        """(cx, cy) of the own ship in continuous pixel coordinates."""
-        c = (self.image_size_px - 1) / 2.0
-        return c, c
 
     @property
     def rotation_period_s(self) -> float:
@@ -239,12 +233,6 @@ class Sequence(Protocol):
     def __len__(self) -> int: ...
 
     def __getitem__(self, index: int) -> RadarFrame: ...
-
-
-def iter_frames(sequence: Sequence) -> Iterator[RadarFrame]:
-    """Iterate over a sequence's frames in order (unreadable frames raise, see ``Sequence``)."""
-    for i in range(len(sequence)):
-        yield sequence[i]
 
 
 @dataclass

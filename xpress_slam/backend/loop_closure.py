@@ -111,9 +111,6 @@ class LoopClosureTimings:
     verification_s: float = 0.0
     local_map_s: float = 0.0
 
-    def to_dict(self) -> dict[str, float]:
-        return dict(self.__dict__)
-
 
 @dataclass
 class _Recent:

@@ -13,8 +13,13 @@ cannot pull the whole trajectory.
 from __future__ import annotations
 
 import logging
+import os
+import re
+import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
+from typing import Callable, TypeVar
 
 import gtsam
 import numpy as np
@@ -58,6 +63,8 @@ class OptimizationResult:
     initial_error: float
     final_error: float
     iterations: int
+    """Levenberg-Marquardt: its iterations; GNC: its outer (re-weighting) iterations; iSAM2: the
+    ``ISAM2.update`` steps that made the estimate (the incremental ones during the run included)."""
     time_s: float
     loop_residuals_sigma: np.ndarray
     """Per loop factor: its residual after optimisation in units of its own sigma (max over x, y, yaw)."""
@@ -82,6 +89,7 @@ class PoseGraph:
         self._loop_factor_index: list[int] = []
         self._estimate: gtsam.Values | None = None
         self._isam: gtsam.ISAM2 | None = None
+        self._isam_updates = 0
         self._pending_graph = gtsam.NonlinearFactorGraph()
         self._pending_values = gtsam.Values()
         if self.config.optimizer == "isam2":
@@ -182,6 +190,7 @@ class PoseGraph:
         if self._isam is None:
             return
         self._isam.update(self._pending_graph, self._pending_values)
+        self._isam_updates += 1
         self._pending_graph = gtsam.NonlinearFactorGraph()
         self._pending_values = gtsam.Values()
         self._estimate = None
@@ -199,20 +208,23 @@ class PoseGraph:
             self.update()
             for _ in range(3):  # a few extra relinearisation steps after the last loop
                 self._isam.update()
+                self._isam_updates += 1
             values = self._isam.calculateEstimate()
-            iterations = 4
+            iterations = self._isam_updates
         elif c.robust_kernel == "gnc" and self.n_loops:
             lm = gtsam.LevenbergMarquardtParams()
             lm.setMaxIterations(c.max_iterations)
             lm.setRelativeErrorTol(c.relative_error_tol)
             params = gtsam.GncLMParams(lm)
             params.setLossType(gtsam.GncLossType.TLS)
+            params.setVerbosityGNC(gtsam.GncLMParams.Verbosity.SUMMARY)  # its iteration count (below)
             loops = set(self._loop_factor_index)
             params.setKnownInliers([k for k in range(self._graph.size()) if k not in loops])
             opt = gtsam.GncLMOptimizer(self._graph, self._initial, params)
             # a loop is an inlier while its whitened residual is within kernel_width^2 * dof of chi2
             opt.setInlierCostThresholds(0.5 * 3.0 * self.kernel_width ** 2)  # chi2 of 3 dof
-            values = opt.optimize()
+            values, summary = _with_stdout_captured(opt.optimize)
+            iterations = gnc_iterations(summary, params.maxIterations)
             w = np.asarray(opt.getWeights())
             weights = w[self._loop_factor_index] if len(w) == self._graph.size() else weights
         else:
@@ -231,17 +243,6 @@ class PoseGraph:
         log.debug("pose graph: %d nodes, %d loops, error %.3g -> %.3g in %.3f s", self.n_poses,
                   self.n_loops, result.initial_error, result.final_error, result.time_s)
         return result
-
-    def current_poses(self) -> np.ndarray:
-        """The latest estimate: iSAM2's (after ``update``), the last ``optimize``, or the initial guess."""
-        if self._isam is not None and self._isam.size() > 0:
-            values = self._isam.calculateEstimate()
-            known = [_matrix(values.atPose2(i)) for i in range(int(values.size()))]
-            rest = [_matrix(self._initial.atPose2(i)) for i in range(len(known), self.n_poses)]
-            return np.array(known + rest).reshape(-1, 3, 3)
-        if self._estimate is not None:
-            return np.array([_matrix(self._estimate.atPose2(i)) for i in range(self.n_poses)])
-        return self.initial_poses()
 
     def _whitened_loop_errors(self, poses: np.ndarray) -> np.ndarray:
         out = []
@@ -288,6 +289,39 @@ class PoseGraph:
             lines.append(" ".join(v if isinstance(v, str) else (str(v) if isinstance(v, int) else f"{v:.9g}")
                                   for v in r))
         return "\n".join(lines) + ("\n" if lines else "")
+
+
+_T = TypeVar("_T")
+
+
+def _with_stdout_captured(fn: Callable[[], _T]) -> tuple[_T, str]:
+    """Run ``fn`` with the process's standard output (file descriptor 1, where gtsam's C++ code
+    prints) going to a temporary file; returns its result and what it printed."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:  # no standard output to redirect
+        return fn(), ""
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 1)
+        try:
+            out = fn()
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+        tmp.seek(0)
+        return out, tmp.read().decode(errors="replace")
+
+
+def gnc_iterations(summary: str, max_iterations: int) -> int:
+    """GNC's outer iterations from its SUMMARY print-out (gtsam exposes no count): 0 when it stopped
+    before the first (every residual already small); else the last iteration's index, plus one when
+    it stopped on convergence rather than at ``max_iterations``."""
+    found = re.search(r"final iterations:\s*(\d+)", summary)
+    if found is None:
+        return 0
+    last = int(found.group(1))
+    return min(last + 1, max_iterations) if re.search(r"onverge(d|nce)\s*=\s*true", summary) else last
 
 
 def chain_graph(poses: np.ndarray, config: PoseGraphConfig | None = None) -> PoseGraph:

@@ -343,10 +343,6 @@ def check_lat_lon(lat: float, lon: float, path: Path | str, line: int | None) ->
 
 # ----------------------------------------------------------------------------------------------- settings
 
-SETTINGS_KEYS = set(RadarSettings.__dataclass_fields__)
-ORIENTATION_KEYS = {"rotate_deg", "flip_lr"}
-
-
 def read_yaml_mapping(path: Path) -> dict[str, Any]:
     """A YAML file whose top level is a mapping (DataError naming the file and line otherwise)."""
     try:

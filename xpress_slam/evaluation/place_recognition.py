@@ -21,7 +21,7 @@ PR-AUC is the trapezoid area under precision(recall), ROC-AUC under TPR(FPR), bo
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -105,9 +105,6 @@ class PrMetrics:
     n_queries: int
     n_with_revisit: int
     n_correct_top1: int
-
-    def as_dict(self) -> dict[str, float]:
-        return asdict(self)
 
 
 def pr_curves(scores: np.ndarray, correct: np.ndarray, has_revisit: np.ndarray) -> PrCurves:

@@ -391,12 +391,6 @@ class RadarOdometry:
             return None
         return np.array([shift_rows * res, shift_cols * res])
 
-    def local_map_points(self) -> np.ndarray:
-        """(M, 2) points of the local map in the world frame."""
-        if self._map is None:
-            return np.zeros((0, 2))
-        return self._map.point_cloud()[:, :2]
-
 
 @dataclass
 class OdometryResult:
