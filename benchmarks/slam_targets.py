@@ -3,8 +3,8 @@ pose against ground truth (wrong = more than ``evaluation.loops`` thresholds off
 loop recall, speed.
 
 For each scenario (default: single_island, twins_island, complex_island) the sequence is simulated
-once into ``--cache/<scenario>`` (seed 0, MOANA layout; reused while its marker names this script's
-``SIM_CACHE_VERSION``), or taken as it is from ``--sequences/<scenario>`` (simulated elsewhere). The
+once into ``--cache/<scenario>`` (seed 0, MOANA layout; reused while its marker holds the same
+``simulation_key``: the scenario's config, the seed and the simulator's source), or taken as it is from ``--sequences/<scenario>`` (simulated elsewhere). The
 full pipeline runs with the default config (or ``--config``), a run folder is written under
 ``--out``, and one Markdown table is printed. The odometry's path length over the true one is
 printed too: a scale error of the odometry is what loop closure on repeated laps cannot observe.
@@ -16,6 +16,7 @@ printed too: a scale error of the odometry is what loop closure on repeated laps
 from __future__ import annotations
 
 import argparse
+import hashlib
 import logging
 import shutil
 import time
@@ -23,24 +24,41 @@ from pathlib import Path
 
 from machine import describe_machine as machine
 
-SIM_CACHE_VERSION = 3
-"""Bumped when the simulator's output changes, so a cached sequence of an older simulator is made again
-(3: loop evaluation by pose; the sequences of today's simulator)."""
+SIMULATOR_SOURCES = ("simulation", "radar/polar.py", "geometry.py", "geodesy.py", "types.py", "datasets/moana.py")
+"""The package's files (folders: their .py files) whose code makes a simulated sequence on disk."""
 
 
-def ensure_sequence(cache: Path, scenario: str) -> Path:
+def simulation_key(scenario: str, seed: int = 0) -> str:
+    """What a cached sequence was made from: the scenario's full config, the seed and the source of the
+    simulator and its writer, hashed; a change to any of them makes the sequence again."""
+    import xpress_slam
+    from xpress_slam.simulation.scenarios import get_scenario
+
+    package = Path(xpress_slam.__file__).parent
+    h = hashlib.sha256(get_scenario(scenario).model_dump_json().encode())
+    h.update(f"seed={seed}".encode())
+    for name in SIMULATOR_SOURCES:
+        path = package / name
+        for f in sorted(path.glob("*.py")) if path.is_dir() else [path]:
+            h.update(f.relative_to(package).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def ensure_sequence(cache: Path, scenario: str, seed: int = 0) -> Path:
     from xpress_slam.simulation import simulate_to_folder
 
     folder = cache / scenario
     marker = cache / f".{scenario}.complete"
-    if marker.is_file() and folder.is_dir() and f"cache={SIM_CACHE_VERSION}" in marker.read_text().split():
+    key = f"simulation={simulation_key(scenario, seed)}"
+    if marker.is_file() and folder.is_dir() and key in marker.read_text().split():
         return folder
     if folder.exists():
         shutil.rmtree(folder)
     cache.mkdir(parents=True, exist_ok=True)
     t = time.perf_counter()
-    simulate_to_folder(scenario, folder, seed=0)
-    marker.write_text(f"seed=0 cache={SIM_CACHE_VERSION}\n")
+    simulate_to_folder(scenario, folder, seed=seed)
+    marker.write_text(f"seed={seed} {key}\n")
     print(f"simulated {scenario} into {folder} in {time.perf_counter() - t:.0f} s (not timed below)")
     return folder
 
