@@ -242,52 +242,79 @@ class LoopVerifier:
         plausibility gate and as one more initial guess; travelled_m: distance travelled between them.
         """
         c = self.config
+        odom = None if odometry_relative is None else np.asarray(odometry_relative, float)
         res = VerificationResult(False, "", n_query_points=len(query.points),
                                  n_candidate_points=len(candidate.points))
         if min(len(query.points), len(candidate.points)) < c.min_points:
             res.reason = res.gate = "too few points"
             return res
+        guesses = self._initial_guesses(candidate, query, odom, res)
+        tree = cKDTree(candidate.points)
+        guesses = self._best_guesses(tree, query, guesses, candidate.resolution_m, res)
+        if not guesses:
+            return res
+        rivals = self._refine(candidate, query, tree, guesses, res)
+        self._correction(odom, travelled_m, res)
+        self._gate(res, rivals, odom, travelled_m, float(candidate.resolution_m))
+        return res
+
+    def _initial_guesses(self, candidate: KeyframeData, query: KeyframeData, odom: np.ndarray | None,
+                         res: VerificationResult) -> list[tuple[str, np.ndarray]]:
+        """(name, 3x3 guess) per yaw hypothesis of the polar images (and the odometry's yaw), each with
+        the translation of the coarse search; then the odometry's relative pose itself."""
+        c = self.config
         hyps = yaw_hypotheses(candidate.azimuth_spectrum(), query.azimuth_spectrum(), candidate.polar.shape[0],
                               c.yaw_hypotheses)
         res.yaw_guess_rad, res.yaw_peak_ratio = hyps[0]
-        guesses: list[tuple[str, np.ndarray]] = []
         near_c = _within(candidate.points, c.translation_search_range_m)
         near_q = _within(query.points, c.translation_search_range_m)
         px_m = float(candidate.resolution_m)
         correlator = (OccupancyCorrelator(near_c, c.translation_search_m, c.translation_search_step_px * px_m)
                       if c.translation_search_m > 0 and len(near_c) and len(near_q) else None)
         starts = [(f"yaw{k}", yaw0) for k, (yaw0, _) in enumerate(hyps)]
-        if c.use_odometry_guess and odometry_relative is not None:
+        if c.use_odometry_guess and odom is not None:
             # the odometry's heading is good to a few degrees even when its position is far off
-            starts.append(("odometry yaw", float(se2_params(np.asarray(odometry_relative, float))[2])))
-        for name, yaw0 in starts:
-            if correlator is None:
-                guesses.append((name, se2(0.0, 0.0, yaw0)))
-                continue
-            # parallax biases the polar yaw by a few degrees when the two passes are apart: search
-            # yaw around the hypothesis jointly with the translation
-            best_score, best_guess = -1.0, None
-            for dyaw in np.deg2rad(np.arange(-c.yaw_search_deg, c.yaw_search_deg + 1e-9, c.yaw_search_step_deg)):
-                yaw = yaw0 + dyaw
-                t, score = correlator.search(transform_points(se2(0.0, 0.0, yaw), near_q))
-                if score > best_score:
-                    best_score, best_guess = score, se2(t[0], t[1], yaw)
-            guesses.append((name, best_guess))
-        if c.use_odometry_guess and odometry_relative is not None:
-            guesses.append(("odometry", np.asarray(odometry_relative, float)))
+            starts.append(("odometry yaw", float(se2_params(odom)[2])))
+        guesses = [(name, se2(0.0, 0.0, yaw0) if correlator is None else self._search(correlator, near_q, yaw0))
+                   for name, yaw0 in starts]
+        if c.use_odometry_guess and odom is not None:
+            guesses.append(("odometry", odom))
+        return guesses
 
-        tree = cKDTree(candidate.points)
-        # ICP is the costly step: refine only the best-looking guesses, and none when even the best
-        # overlaps less than the gate at three times the inlier distance (it will not pass after ICP)
-        wide = 3.0 * c.inlier_distance_px * px_m
+    def _search(self, correlator: OccupancyCorrelator, near_q: np.ndarray, yaw0: float) -> np.ndarray:
+        """The best coarse pose about one yaw hypothesis: parallax biases the polar yaw by a few degrees
+        when the two passes are apart, so yaw is searched around it jointly with the translation."""
+        c = self.config
+        best_score, best_guess = -1.0, None
+        for dyaw in np.deg2rad(np.arange(-c.yaw_search_deg, c.yaw_search_deg + 1e-9, c.yaw_search_step_deg)):
+            yaw = yaw0 + dyaw
+            t, score = correlator.search(transform_points(se2(0.0, 0.0, yaw), near_q))
+            if score > best_score:
+                best_score, best_guess = score, se2(t[0], t[1], yaw)
+        return best_guess
+
+    def _best_guesses(self, tree: cKDTree, query: KeyframeData, guesses: list[tuple[str, np.ndarray]],
+                      px_m: float, res: VerificationResult) -> list[tuple[str, np.ndarray]]:
+        """The ``icp_max_guesses`` guesses with the best quick overlap; none (the 'coarse overlap' gate)
+        when even the best overlaps less than the gate at three times the inlier distance (it will not
+        pass after ICP, the costly step)."""
+        c = self.config
+        wide = 3.0 * c.inlier_distance_px * float(px_m)
         pre = np.array([np.isfinite(tree.query(transform_points(g, query.points), distance_upper_bound=wide)[0]).mean()
                         for _, g in guesses])
         if pre.max() < c.min_inlier_ratio:
             res.inlier_ratio = float(pre.max())
             res.reason = f"coarse overlap {pre.max():.2f} < {c.min_inlier_ratio:.2f}"
             res.gate = "coarse overlap"
-            return res
-        guesses = [guesses[k] for k in np.argsort(pre)[::-1][: c.icp_max_guesses]]
+            return []
+        return [guesses[k] for k in np.argsort(pre)[::-1][: c.icp_max_guesses]]
+
+    def _refine(self, candidate: KeyframeData, query: KeyframeData, tree: cKDTree,
+                guesses: list[tuple[str, np.ndarray]], res: VerificationResult) -> list[tuple]:
+        """ICP from each guess; the best overlap's solution goes into ``res``. Returns its rivals: other
+        solutions as good within ``ambiguity_margin`` but more than ``ambiguity_distance_px`` away."""
+        c = self.config
+        px_m = float(candidate.resolution_m)
         maps = self._voxel_maps(candidate.points, px_m)
         solutions = []
         for name, guess in guesses:
@@ -298,16 +325,25 @@ class LoopVerifier:
         res.hypothesis, res.relative, res.inlier_ratio, res.rmse_m = name, rel, ratio, rmse
         res.constraint_ratio = constraint_ratio(candidate.points, tree, transform_points(rel, query.points),
                                                 c.inlier_distance_px * px_m)
-        rivals = [s for s in solutions if s[2] >= ratio - c.ambiguity_margin and
-                  _pose_distance(s[1], rel) > c.ambiguity_distance_px * px_m]
+        return [s for s in solutions if s[2] >= ratio - c.ambiguity_margin and
+                _pose_distance(s[1], rel) > c.ambiguity_distance_px * px_m]
 
-        if odometry_relative is not None:
-            err = se2_params(relative_pose(np.asarray(odometry_relative, float), rel))
-            res.correction_m = float(np.hypot(err[0], err[1]))
-            res.correction_deg = float(np.rad2deg(abs(wrap_angle(err[2]))))
-            res.allowed_correction_m = c.max_correction_m + c.max_correction_per_m * travelled_m
+    def _correction(self, odom: np.ndarray | None, travelled_m: float, res: VerificationResult) -> None:
+        """How far the loop moves the query from where the odometry has it, and how far it may."""
+        if odom is None:
+            return
+        c = self.config
+        err = se2_params(relative_pose(odom, res.relative))
+        res.correction_m = float(np.hypot(err[0], err[1]))
+        res.correction_deg = float(np.rad2deg(abs(wrap_angle(err[2]))))
+        res.allowed_correction_m = c.max_correction_m + c.max_correction_per_m * travelled_m
+
+    def _gate(self, res: VerificationResult, rivals: list[tuple], odom: np.ndarray | None, travelled_m: float,
+              px_m: float) -> None:
+        """The gates in order; the first failed one decides (else 'verified')."""
+        c = self.config
+        ratio, rmse, rel = res.inlier_ratio, res.rmse_m, res.relative
         allowed_deg = c.max_correction_deg + c.max_correction_deg_per_km * travelled_m / 1000.0
-
         distance = float(np.hypot(rel[0, 2], rel[1, 2]))
         if ratio < c.min_inlier_ratio:
             res.gate, res.reason = "overlap", f"overlap {ratio:.2f} < {c.min_inlier_ratio:.2f}"
@@ -322,16 +358,15 @@ class LoopVerifier:
                           f"with overlap {rivals[0][2]:.2f}")
         elif c.max_loop_distance_m is not None and distance > c.max_loop_distance_m:
             res.gate, res.reason = "too far apart", f"too far apart: {distance:.0f} m > {c.max_loop_distance_m:.0f} m"
-        elif odometry_relative is not None and res.correction_m > res.allowed_correction_m:
+        elif odom is not None and res.correction_m > res.allowed_correction_m:
             res.gate = "implausible"
             res.reason = f"implausible: moves {res.correction_m:.0f} m > {res.allowed_correction_m:.0f} m"
-        elif odometry_relative is not None and res.correction_deg > allowed_deg:
+        elif odom is not None and res.correction_deg > allowed_deg:
             res.gate = "implausible"
             res.reason = f"implausible: turns {res.correction_deg:.1f} deg > {allowed_deg:.1f} deg"
         else:
             res.accepted, res.gate = True, "verified"
             res.reason = f"verified {distance:.0f} m apart"
-        return res
 
 
 def constraint_ratio(target: np.ndarray, tree: cKDTree, moved_source: np.ndarray, inlier_m: float,
