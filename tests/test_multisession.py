@@ -186,8 +186,8 @@ def test_a_wrong_inter_session_loop_is_rejected_by_set_consistency():
         rel = relative_pose(a.se2()[fa], b_world.se2()[fb])
         if k == 2:
             rel = rel @ se2(60.0, 0.0, 0.0)
-        loops.append(InterSessionCandidate(1, 0, fb, fa, 0, 0.9, VerificationResult(True, "verified", relative=rel,
-                                                                                     gate="verified")))
+        loops.append(InterSessionCandidate(fb, fa, 0, 0.9, VerificationResult(True, "verified", relative=rel,
+                                                                              gate="verified"), 1, 0))
     consistent_pair(loops, SimpleNamespace(optimized=b), SimpleNamespace(optimized=a), XpressSlamConfig())
     assert [c.accepted for c in loops] == [True, True, False, True, True]
     assert loops[2].result.gate == "inconsistent"

@@ -20,7 +20,7 @@ import time
 from collections import deque
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 from typing import Any
 
 import numpy as np
@@ -39,25 +39,18 @@ log = logging.getLogger(__name__)
 
 
 @dataclass
-class LoopCandidate:
-    """One place-recognition match of a keyframe and what verification made of it."""
+class MatchCandidate:
+    """A match of a query frame to an earlier frame and what verification made of it: the fields every
+    loop candidate has (within a session, ``LoopCandidate``; between sessions,
+    ``multisession.core.InterSessionCandidate``)."""
 
     query_frame: int
     match_frame: int
-    query_stamp_ns: int
-    match_stamp_ns: int
     rank: int
     """0 = the best match of this query."""
     descriptor_score: float
-    travelled_m: float
-    """Odometry distance travelled between the two frames."""
     result: VerificationResult
-    verify_ms: float = 0.0
-    source: str = "place recognition"
-    """Who proposed it: 'place recognition' (a descriptor match) or 'odometry' (the nearest earlier
-    keyframe by the odometry's estimate; its descriptor score is NaN)."""
-    true_distance_m: float = float("nan")
-    """Ground-truth distance of the two frames, when the sequence has ground truth (evaluation only)."""
+    _: KW_ONLY
     true_error_m: float = float("nan")
     """Ground truth: translation error of the verified relative pose against the true one (m)."""
     true_error_deg: float = float("nan")
@@ -70,13 +63,12 @@ class LoopCandidate:
         return self.result.accepted
 
     def to_row(self) -> dict[str, Any]:
-        """A flat record for loops.csv."""
+        """A flat record of the match, its verification and its ground-truth judgement (for a CSV)."""
         r = self.result
         rel = se2_params(r.relative) if r.relative is not None else np.full(3, np.nan)
         return {
             "query_frame": self.query_frame, "match_frame": self.match_frame,
-            "query_stamp_ns": self.query_stamp_ns, "match_stamp_ns": self.match_stamp_ns,
-            "rank": self.rank, "source": self.source, "descriptor_score": self.descriptor_score,
+            "rank": self.rank, "descriptor_score": self.descriptor_score,
             "decision": r.decision,
             "gate": r.gate, "reason": r.reason, "hypothesis": r.hypothesis, "inlier_ratio": r.inlier_ratio,
             "rmse_m": r.rmse_m,
@@ -84,12 +76,33 @@ class LoopCandidate:
             "constraint_ratio": r.constraint_ratio,
             "rel_x_m": float(rel[0]), "rel_y_m": float(rel[1]), "rel_yaw_deg": float(np.rad2deg(rel[2])),
             "correction_m": r.correction_m, "correction_deg": r.correction_deg,
-            "allowed_correction_m": r.allowed_correction_m, "travelled_m": self.travelled_m,
+            "allowed_correction_m": r.allowed_correction_m,
             "n_query_points": r.n_query_points, "n_match_points": r.n_candidate_points,
-            "verify_ms": self.verify_ms, "true_distance_m": self.true_distance_m,
             "true_error_m": self.true_error_m, "true_error_deg": self.true_error_deg,
             "wrong": "" if self.wrong is None else int(self.wrong),
         }
+
+
+@dataclass
+class LoopCandidate(MatchCandidate):
+    """One place-recognition match of a keyframe within a session and what verification made of it."""
+
+    query_stamp_ns: int
+    match_stamp_ns: int
+    travelled_m: float
+    """Odometry distance travelled between the two frames."""
+    verify_ms: float = 0.0
+    source: str = "place recognition"
+    """Who proposed it: 'place recognition' (a descriptor match) or 'odometry' (the nearest earlier
+    keyframe by the odometry's estimate; its descriptor score is NaN)."""
+    true_distance_m: float = float("nan")
+    """Ground-truth distance of the two frames, when the sequence has ground truth (evaluation only)."""
+
+    def to_row(self) -> dict[str, Any]:
+        """A flat record for loops.csv."""
+        return {**super().to_row(), "query_stamp_ns": self.query_stamp_ns, "match_stamp_ns": self.match_stamp_ns,
+                "source": self.source, "travelled_m": self.travelled_m, "verify_ms": self.verify_ms,
+                "true_distance_m": self.true_distance_m}
 
 
 @dataclass(frozen=True)
@@ -357,8 +370,8 @@ class LoopClosure:
             self._inflight.popleft()
             for m, res, dt in job.done:
                 self.timings.verification_s += dt
-                cand = LoopCandidate(job.index, m.frame_id, job.stamp_ns, self._stamps[m.frame_id], m.rank,
-                                     m.score, m.travelled_m, res, dt * 1e3, source=m.source)
+                cand = LoopCandidate(job.index, m.frame_id, m.rank, m.score, res, job.stamp_ns,
+                                     self._stamps[m.frame_id], m.travelled_m, dt * 1e3, source=m.source)
                 self.candidates.append(cand)
                 log.debug("loop candidate %d -> %d (score %.3f): %s, %s", job.index, m.frame_id, m.score,
                           res.decision, res.reason)

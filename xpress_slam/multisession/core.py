@@ -24,13 +24,14 @@ from typing import Any, Callable
 import numpy as np
 
 from ..backend.consistency import ConsistencyResult, consistent_loops
+from ..backend.loop_closure import MatchCandidate
 from ..backend.pose_graph import OptimizationResult, PoseGraph
 from ..backend.verification import KeyframeData, LoopVerifier, VerificationResult, keyframe_polar
 from ..config import XpressSlamConfig
 from ..errors import FrameReadError, XpressSlamError
 from ..evaluation.loops import is_wrong, loop_pose_errors
 from ..evaluation.trajectory import gps_reference, umeyama_se2
-from ..geometry import relative_pose, se2_inverse, se2_params
+from ..geometry import relative_pose, se2_inverse
 from ..pipeline import SlamResult
 from ..place_recognition import XpressDescriptor, make_place_recognizer
 from ..types import Sequence, Trajectory
@@ -112,37 +113,20 @@ def session_keyframes(result: SlamResult, sequence: Sequence, config: XpressSlam
 
 
 @dataclass
-class InterSessionCandidate:
+class InterSessionCandidate(MatchCandidate):
     """One place-recognition match of a keyframe of ``query_session`` in ``match_session`` and its
     verification. Frames are frame indices within each session."""
 
     query_session: int
     match_session: int
-    query_frame: int
-    match_frame: int
-    rank: int
-    descriptor_score: float
-    result: VerificationResult
     match_keyframe: int = -1
     """Position of the match among the other session's keyframes."""
-    true_error_m: float = float("nan")
-    true_error_deg: float = float("nan")
-    wrong: bool | None = None
 
-    @property
-    def accepted(self) -> bool:
-        return self.result.accepted
-
-    def to_row(self, names: list[str]) -> dict[str, Any]:
-        r = self.result
-        rel = se2_params(r.relative) if r.relative is not None else np.full(3, np.nan)
-        return {"query_session": names[self.query_session], "match_session": names[self.match_session],
-                "query_frame": self.query_frame, "match_frame": self.match_frame, "rank": self.rank,
-                "descriptor_score": self.descriptor_score, "decision": r.decision, "gate": r.gate,
-                "reason": r.reason, "inlier_ratio": r.inlier_ratio, "rmse_m": r.rmse_m,
-                "rel_x_m": float(rel[0]), "rel_y_m": float(rel[1]), "rel_yaw_deg": float(np.rad2deg(rel[2])),
-                "true_error_m": self.true_error_m, "true_error_deg": self.true_error_deg,
-                "wrong": "" if self.wrong is None else int(self.wrong)}
+    def to_row(self, names: list[str] | None = None) -> dict[str, Any]:
+        """A flat record for the inter-session loops.csv (sessions by name when ``names`` is given)."""
+        name = (lambda k: names[k]) if names is not None else (lambda k: k)
+        return {"query_session": name(self.query_session), "match_session": name(self.match_session),
+                **super().to_row()}
 
 
 def match_sessions(query: SessionKeyframes, database: SessionKeyframes, query_index: int, match_index: int,
@@ -164,9 +148,8 @@ def match_sessions(query: SessionKeyframes, database: SessionKeyframes, query_in
                                          gate="descriptor")
             else:
                 res = verifier.verify(database.keyframes[m.frame_id], query.keyframes[q])
-            out.append(InterSessionCandidate(query_index, match_index, int(query.frames[q]),
-                                             int(database.frames[m.frame_id]), rank, float(m.score), res,
-                                             m.frame_id))
+            out.append(InterSessionCandidate(int(query.frames[q]), int(database.frames[m.frame_id]), rank,
+                                             float(m.score), res, query_index, match_index, m.frame_id))
             if res.accepted:
                 break
         if progress is not None:

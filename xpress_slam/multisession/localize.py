@@ -121,7 +121,7 @@ def localize(map_keyframes: SessionKeyframes, session: SessionKeyframes, odometr
             guess = None if guess_of is None else relative_pose(map_keyframes.poses[m.frame_id], guess_of @ odo[f])
             travelled = 0.0 if fixes == [] else float(dist[f] - dist[fixes[-1]])
             res = verifier.verify(map_keyframes.keyframes[m.frame_id], session.keyframes[q], guess, travelled)
-            c = InterSessionCandidate(1, 0, f, int(map_keyframes.frames[m.frame_id]), rank, float(m.score), res,
+            c = InterSessionCandidate(f, int(map_keyframes.frames[m.frame_id]), rank, float(m.score), res, 1, 0,
                                       m.frame_id)
             cands.append(c)
             if res.accepted:
