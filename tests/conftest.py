@@ -12,6 +12,11 @@
 ``small_sequence`` (session scope)
     That folder opened with ``xpress_slam.datasets.open_sequence``: ``len() == 80``,
     ``.ground_truth`` (ENU, same stamps as the frames), ``.gps``, ``.settings``, ``.geodetic_origin``.
+
+``small_slam`` (session scope)
+    ``(config, SlamResult)`` of the SLAM pipeline on ``small_sequence`` with the defaults but dense
+    keyframes (every 2nd frame) and a 30-frame recent window, so that its revisits ~55 frames after
+    the first pass are found; verification in a worker process (the default). Shared, read-only.
 """
 
 from __future__ import annotations
@@ -36,3 +41,12 @@ def small_sequence(small_sequence_dir: Path):
     from xpress_slam.datasets import open_sequence
 
     return open_sequence(small_sequence_dir)
+
+
+@pytest.fixture(scope="session")
+def small_slam(small_sequence):
+    from xpress_slam.config import load_config
+    from xpress_slam.pipeline import SlamPipeline
+
+    cfg = load_config(None, {"backend": {"candidates": {"recent_window_frames": 30}, "keyframes": {"every_frames": 2}}})
+    return cfg, SlamPipeline(cfg).run(small_sequence)

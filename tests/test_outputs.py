@@ -30,9 +30,8 @@ SMALL = yaml.safe_load((REPO / "configs" / "slam_small.yaml").read_text())
 
 
 @pytest.fixture(scope="module")
-def slam_run(small_sequence, tmp_path_factory):
-    cfg = load_config(overrides=SMALL)
-    result = SlamPipeline(cfg).run(small_sequence)
+def slam_run(small_slam, tmp_path_factory):
+    cfg, result = small_slam  # the shared run (conftest)
     run_dir = write_slam_run(tmp_path_factory.mktemp("out"), result, cfg)
     return result, run_dir
 
@@ -177,7 +176,7 @@ def test_report_is_one_self_contained_page_with_a_verdict(slam_run):
     assert html.count('src="data:image/png;base64,') >= 3
     assert not re.findall(r'src="(?!data:)', html)  # nothing loaded from elsewhere
     assert "Loop decisions by reason" in html and "Effective configuration" in html
-    assert "max_loop_distance_m: 35.0" in html
+    assert "recent_window_frames: 30" in html
 
 
 def _cand(decision: str, reason: str):

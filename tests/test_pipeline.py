@@ -14,15 +14,12 @@ from xpress_slam.errors import FrameReadError
 from xpress_slam.io.slam_results import write_slam_run
 from xpress_slam.pipeline import SlamPipeline
 
-# the small_loop sequence is 80 frames (~1.35 laps); its revisits are ~55 frames after the first pass.
-# Keyframes are dense to find them.
-SHORT = {"backend": {"candidates": {"recent_window_frames": 30}, "keyframes": {"every_frames": 2}}}
-
 
 @pytest.fixture(scope="module")
-def slam_result(small_sequence):
-    cfg = load_config(None, SHORT)
-    return cfg, SlamPipeline(cfg).run(small_sequence)
+def slam_result(small_slam):
+    """The shared run (conftest): small_loop is 80 frames (~1.35 laps), its revisits ~55 frames after the
+    first pass; keyframes every 2nd frame and a 30-frame recent window to find them."""
+    return small_slam
 
 
 def test_loop_closure_lowers_ate_without_wrong_loops(slam_result):
@@ -47,7 +44,8 @@ def test_loop_closure_lowers_ate_without_wrong_loops(slam_result):
 def test_verification_in_a_worker_process_gives_the_same_loops_as_in_order(slam_result, small_sequence):
     cfg, res = slam_result
     assert cfg.backend.verification_workers == 1  # the fixture ran with the worker
-    inline = load_config(None, {**SHORT, "backend": {**SHORT["backend"], "verification_workers": 0}})
+    inline = cfg.model_copy(deep=True)
+    inline.backend.verification_workers = 0
     ref = SlamPipeline(inline).run(small_sequence)
     assert [(c.query_frame, c.match_frame, c.result.decision, c.result.reason) for c in res.candidates] == \
         [(c.query_frame, c.match_frame, c.result.decision, c.result.reason) for c in ref.candidates]
