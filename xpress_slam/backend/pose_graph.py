@@ -199,50 +199,59 @@ class PoseGraph:
         """Solve the whole graph (batch LM / GNC, or the final iSAM2 estimate)."""
         if self.n_poses == 0:
             return OptimizationResult(np.zeros((0, 3, 3)), 0.0, 0.0, 0, 0.0, np.zeros(0), np.zeros(0))
-        c = self.config
         t0 = time.perf_counter()
         initial_error = float(self._graph.error(self._initial))
-        weights = np.ones(self.n_loops)
-        iterations = 0
+        weights = None
         if self._isam is not None:
-            self.update()
-            for _ in range(3):  # a few extra relinearisation steps after the last loop
-                self._isam.update()
-                self._isam_updates += 1
-            values = self._isam.calculateEstimate()
-            iterations = self._isam_updates
-        elif c.robust_kernel == "gnc" and self.n_loops:
-            lm = gtsam.LevenbergMarquardtParams()
-            lm.setMaxIterations(c.max_iterations)
-            lm.setRelativeErrorTol(c.relative_error_tol)
-            params = gtsam.GncLMParams(lm)
-            params.setLossType(gtsam.GncLossType.TLS)
-            params.setVerbosityGNC(gtsam.GncLMParams.Verbosity.SUMMARY)  # its iteration count (below)
-            loops = set(self._loop_factor_index)
-            params.setKnownInliers([k for k in range(self._graph.size()) if k not in loops])
-            opt = gtsam.GncLMOptimizer(self._graph, self._initial, params)
-            # a loop is an inlier while its whitened residual is within kernel_width^2 * dof of chi2
-            opt.setInlierCostThresholds(0.5 * 3.0 * self.kernel_width ** 2)  # chi2 of 3 dof
-            values, summary = _with_stdout_captured(opt.optimize)
-            iterations = gnc_iterations(summary, params.maxIterations)
-            w = np.asarray(opt.getWeights())
-            weights = w[self._loop_factor_index] if len(w) == self._graph.size() else weights
+            values, iterations = self._solve_isam2()
+        elif self.config.robust_kernel == "gnc" and self.n_loops:
+            values, iterations, weights = self._solve_gnc()
         else:
-            lm = gtsam.LevenbergMarquardtParams()
-            lm.setMaxIterations(c.max_iterations)
-            lm.setRelativeErrorTol(c.relative_error_tol)
-            opt = gtsam.LevenbergMarquardtOptimizer(self._graph, self._initial, lm)
-            values = opt.optimize()
-            iterations = int(opt.iterations())
+            values, iterations = self._solve_lm()
         self._estimate = values
         poses = np.array([_matrix(values.atPose2(i)) for i in range(self.n_poses)])
-        if c.robust_kernel != "gnc":
-            weights = self.loop_kernel_weights(poses)
+        if weights is None:
+            weights = np.ones(self.n_loops) if self.config.robust_kernel == "gnc" else self.loop_kernel_weights(poses)
         result = OptimizationResult(poses, initial_error, float(self._graph.error(values)), iterations,
                                     time.perf_counter() - t0, self.loop_residuals(poses), weights)
         log.debug("pose graph: %d nodes, %d loops, error %.3g -> %.3g in %.3f s", self.n_poses,
                   self.n_loops, result.initial_error, result.final_error, result.time_s)
         return result
+
+    def _lm_params(self) -> gtsam.LevenbergMarquardtParams:
+        lm = gtsam.LevenbergMarquardtParams()
+        lm.setMaxIterations(self.config.max_iterations)
+        lm.setRelativeErrorTol(self.config.relative_error_tol)
+        return lm
+
+    def _solve_isam2(self) -> tuple[gtsam.Values, int]:
+        """The iSAM2 estimate after folding in the rest and a few extra relinearisation steps."""
+        self.update()
+        for _ in range(3):  # a few extra relinearisation steps after the last loop
+            self._isam.update()
+            self._isam_updates += 1
+        return self._isam.calculateEstimate(), self._isam_updates
+
+    def _solve_gnc(self) -> tuple[gtsam.Values, int, np.ndarray]:
+        """Graduated non-convexity (TLS) over the Gaussian loop factors; the odometry and the prior are
+        known inliers. Returns the values, GNC's outer iterations and the loops' inlier weights."""
+        params = gtsam.GncLMParams(self._lm_params())
+        params.setLossType(gtsam.GncLossType.TLS)
+        params.setVerbosityGNC(gtsam.GncLMParams.Verbosity.SUMMARY)  # its iteration count (below)
+        loops = set(self._loop_factor_index)
+        params.setKnownInliers([k for k in range(self._graph.size()) if k not in loops])
+        opt = gtsam.GncLMOptimizer(self._graph, self._initial, params)
+        # a loop is an inlier while its whitened residual is within kernel_width^2 * dof of chi2
+        opt.setInlierCostThresholds(0.5 * 3.0 * self.kernel_width ** 2)  # chi2 of 3 dof
+        values, summary = _with_stdout_captured(opt.optimize)
+        w = np.asarray(opt.getWeights())
+        weights = w[self._loop_factor_index] if len(w) == self._graph.size() else np.ones(self.n_loops)
+        return values, gnc_iterations(summary, params.maxIterations), weights
+
+    def _solve_lm(self) -> tuple[gtsam.Values, int]:
+        opt = gtsam.LevenbergMarquardtOptimizer(self._graph, self._initial, self._lm_params())
+        values = opt.optimize()
+        return values, int(opt.iterations())
 
     def _whitened_loop_errors(self, poses: np.ndarray) -> np.ndarray:
         out = []
