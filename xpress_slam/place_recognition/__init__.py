@@ -3,8 +3,10 @@
     pr = make_place_recognizer("xpress", cfg.place_recognition)
     d = pr.describe(frame); pr.add(frame_id, d); pr.query(d, k=1, max_id=frame_id - 50)
 
-Every ``query`` returns ``Match(frame_id, score, yaw_rad)`` best first, score higher = more similar.
-RadVLAD / FFT-RadVLAD need ``pr.fit(descriptors)`` of the reference session before add/query.
+Every ``query`` returns ``Match(frame_id, score, yaw_rad)`` best first, score higher = more similar
+(on each method's own scale; ``pr.min_score`` is the method's default threshold for SLAM).
+RadVLAD / FFT-RadVLAD take their vocabulary from ``pr.fit(descriptors)`` of a reference session, or
+fit it on their own database as it grows.
 """
 
 from __future__ import annotations
