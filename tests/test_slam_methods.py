@@ -15,7 +15,7 @@ from xpress_slam.place_recognition import METHODS, make_place_recognizer
 # RadVLAD with a smaller vocabulary (the same algorithm, a cheaper k-means).
 OVERRIDES = {"backend": {"keyframes": {"every_frames": 4}, "verification_workers": 0,
                          "candidates": {"recent_window_frames": 30, "odometry_radius_m": 0.0}},
-             "place_recognition": {"radvlad": {"n_clusters": 16, "n_range": 128}}}
+             "place_recognition": {"radvlad": {"n_clusters": 8, "n_range": 64}}}
 
 
 @pytest.mark.parametrize("method", METHODS)
