@@ -22,7 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import chdtri
 
 from ..geometry import se2_inverse, se2_params, wrap_angle
 from .config import ConsistencyConfig
@@ -193,6 +193,6 @@ def consistent_loops(i: np.ndarray, j: np.ndarray, relatives: np.ndarray, poses:
     """PCM over loops (i, j, relative) given the odometry ``poses`` and travelled ``distance_m`` per frame."""
     cfg = cfg or ConsistencyConfig()
     m2 = cycle_errors(i, j, relatives, poses, distance_m, cfg)
-    threshold = float(chi2.ppf(cfg.chi2_quantile, 3))
+    threshold = float(chdtri(3, 1.0 - cfg.chi2_quantile))  # the chi-square quantile of 3 dof
     kept = max_clique(m2 <= threshold) if len(m2) else []
     return ConsistencyResult(kept, m2, threshold)
