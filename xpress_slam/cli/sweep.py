@@ -9,11 +9,12 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from ..config import _deep_merge, load_config
+from ..config import load_config
+from ..config_base import deep_merge
 from ..errors import XpressSlamError
 from ..executor import Task
 from ..io.run_folder import create_run_dir
-from ..io.slam_results import write_table
+from ..io.tables import write_table
 from ..sweep import load_grid, setting_table
 from ..io.report import fmt
 from .app import (app, console, err_console, frame_overrides, frames_option, jump_option, out_dir_option, run_tasks,
@@ -54,7 +55,7 @@ def sweep_cmd(
     if not sequences:
         raise XpressSlamError(f"{root}: no sequence folders found")
     settings = grid.settings()
-    configs = [load_config(config, _deep_merge(overrides or {}, s.overrides())) for s in settings]
+    configs = [load_config(config, deep_merge(overrides or {}, s.overrides())) for s in settings]
     with make_executor(workers, scheduler, task_memory) as executor:  # the cluster is up (or reached) first
         sweep_dir = create_run_dir(out, "sweep", kind="sweep")
         shutil.copyfile(grid_file, sweep_dir / "grid.yaml")
