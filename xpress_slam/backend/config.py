@@ -24,8 +24,8 @@ class LoopCandidateConfig(Section):
     recent_window_frames: int = Field(50, ge=0, description="Frames this close to the query are never "
                                       "candidates (odometry's job).")
     """50 as the paper's place-recognition evaluation."""
-    min_score: float | None = Field(None, description="Descriptor score below this is rejected without "
-                                    "verification; None = the method's own.")
+    min_score: float | None = Field(None, description="Scores below this are not verified; None = the "
+                                    "method's own threshold.")
     """Each method's scores have their own scale (``PlaceRecognizer.min_score``: every default lets all
     matches through to the geometric verification)."""
     odometry_radius_m: float = Field(500.0, ge=0.0, description="Also try the keyframe nearest by odometry "

@@ -14,8 +14,8 @@ class MultiSessionConfig(Section):
     set-consistency step (``backend.consistency``) per pair of sessions."""
 
     top_k: int = Field(3, ge=1, description="Matches verified per keyframe query and other session.")
-    min_score: float | None = Field(None, description="Descriptor score below this is rejected without "
-                                    "verification; None = the method's own.")
+    min_score: float | None = Field(None, description="Scores below this are not verified; None = the "
+                                    "method's own threshold.")
     """Each method's scores have their own scale (``PlaceRecognizer.min_score``)."""
     min_inlier_ratio: float | None = Field(0.35, ge=0.0, le=1.0, description="Overlap gate between sessions; "
                                            "None = backend.verification's.")

@@ -97,14 +97,14 @@ class RadVladConfig(Section):
     seed: int = Field(0, description="Seed of the training-row draw and of k-means.")
     vocabulary_stride: int = Field(5, ge=1, description="The vocabulary is fitted on every n-th frame of the "
                                    "database.")
-    fit_min_frames: int = Field(10, ge=1, description="Without a reference session (SLAM), the vocabulary is "
-                                "fitted on the database once it holds this many frames.")
+    fit_min_frames: int = Field(10, ge=1, description="No reference session (SLAM): fit the vocabulary at "
+                                "this many frames.")
     """Multi-session too. 10 keyframes are the 50-frame recent window at the default keyframe spacing;
     a query before the first fit returns no match."""
-    refit_growth: float = Field(2.0, gt=1.0, description="That vocabulary is fitted again each time the "
-                                "database has grown by this factor.")
-    refit_max_frames: int = Field(160, ge=1, description="No refit once the database holds this many frames "
-                                  "(the vocabulary stays).")
+    refit_growth: float = Field(2.0, gt=1.0, description="... and again each time the database grows by this "
+                                "factor ...")
+    refit_max_frames: int = Field(160, ge=1, description="... up to this many frames; then the vocabulary "
+                                  "stays.")
     """Until then every frame's rows (n_azimuth x n_range floats) are kept to recompute its VLAD with
     the new vocabulary."""
 
