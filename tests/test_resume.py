@@ -20,9 +20,10 @@ STOP_AT = 39
 
 
 @pytest.fixture(scope="module")
-def full_and_resumed(small_sequence):
-    cfg = XpressSlamConfig()
-    full = SlamPipeline(cfg).run(small_sequence)
+def full_and_resumed(small_slam, small_sequence):
+    """The shared uninterrupted run (conftest; keyframes every 2nd frame, loops from frame ~55, the
+    verification in a worker process), the same run stopped after frame STOP_AT, and that one resumed."""
+    cfg, full = small_slam
     part = SlamPipeline(cfg).run(small_sequence, stop=lambda i: i == STOP_AT)
     resumed = SlamPipeline(cfg).run(small_sequence, resume=part.checkpoint)
     return full, part, resumed
@@ -37,7 +38,7 @@ def test_interrupted_run_keeps_what_is_done(full_and_resumed):
 
 
 def test_resumed_run_equals_the_uninterrupted_one(full_and_resumed):
-    """Same poses to 1e-6 m, same candidates, decisions and loops (the sequence has 3 true loops)."""
+    """Same poses to 1e-6 m, same candidates, decisions and loops."""
     full, _, resumed = full_and_resumed
     assert not resumed.interrupted and resumed.resumed_from_frame == STOP_AT + 1
     assert len(full.loops) >= 1  # else the test would not test the loop state
@@ -65,16 +66,17 @@ def test_resume_while_deskewed_frames_are_held_equals_the_uninterrupted_run(dist
     assert full.keyframes == resumed.keyframes
 
 
-def test_checkpoint_of_another_sequence_is_refused(small_sequence, full_and_resumed):
+def test_checkpoint_of_another_sequence_is_refused(small_sequence, small_slam, full_and_resumed):
     from xpress_slam.errors import XpressSlamError
     from tests.test_gaps import FrameSubset
 
+    cfg, _ = small_slam
     _, part, _ = full_and_resumed
     shorter = FrameSubset(small_sequence, range(60))
     with pytest.raises(XpressSlamError, match="checkpoint is of other frames"):
-        SlamPipeline(XpressSlamConfig()).run(shorter, resume=part.checkpoint)
+        SlamPipeline(cfg).run(shorter, resume=part.checkpoint)
     with pytest.raises(XpressSlamError, match="not a readable checkpoint"):
-        SlamPipeline(XpressSlamConfig()).run(small_sequence, resume=b"garbage")
+        SlamPipeline(cfg).run(small_sequence, resume=b"garbage")
     other = XpressSlamConfig.model_validate({"odometry": {"min_points": 40}})
     with pytest.raises(XpressSlamError, match="another config"):
         SlamPipeline(other).run(small_sequence, resume=part.checkpoint)
