@@ -24,8 +24,10 @@ class LoopCandidateConfig(Section):
     recent_window_frames: int = Field(50, ge=0, description="Frames this close to the query are never "
                                       "candidates (odometry's job).")
     """50 as the paper's place-recognition evaluation."""
-    min_score: float = Field(-1.0, description="Descriptor similarity below this is rejected without "
-                             "verification.")
+    min_score: float | None = Field(None, description="Scores below this are not verified; None = the "
+                                    "method's own threshold.")
+    """Each method's scores have their own scale (``PlaceRecognizer.min_score``: every default lets all
+    matches through to the geometric verification)."""
     odometry_radius_m: float = Field(500.0, ge=0.0, description="Also try the keyframe nearest by odometry "
                                      "within this distance (0 = off).")
     """The earlier keyframe (outside the recent window) nearest by the odometry, when it is within

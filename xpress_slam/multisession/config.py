@@ -14,8 +14,9 @@ class MultiSessionConfig(Section):
     set-consistency step (``backend.consistency``) per pair of sessions."""
 
     top_k: int = Field(3, ge=1, description="Matches verified per keyframe query and other session.")
-    min_score: float = Field(-1.0, description="Descriptor similarity below this is rejected without "
-                             "verification.")
+    min_score: float | None = Field(None, description="Scores below this are not verified; None = the "
+                                    "method's own threshold.")
+    """Each method's scores have their own scale (``PlaceRecognizer.min_score``)."""
     min_inlier_ratio: float | None = Field(0.35, ge=0.0, le=1.0, description="Overlap gate between sessions; "
                                            "None = backend.verification's.")
     """Also the coarse-overlap gate. Other days see other vessels, clutter and rain, so two sessions'
