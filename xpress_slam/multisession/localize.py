@@ -138,12 +138,12 @@ class _Localizer:
         as the guess when given); the first accepted one, or None."""
         ms, f = self.cfg.multi_session, int(self.session.frames[q])
         for rank, m in enumerate(self.recognizer.query(self.session.descriptors[q], k=ms.top_k)):
-            if m.score < ms.min_score:
+            if m.score < self.recognizer.threshold(ms.min_score):
                 continue
             guess = None if guess_of is None else relative_pose(self.map.poses[m.frame_id], guess_of @ self.odo[f])
             travelled = 0.0 if self.fixes == [] else float(self.dist[f] - self.dist[self.fixes[-1]])
             res = self.verifier.verify(self.map.keyframes[m.frame_id], self.session.keyframes[q], guess, travelled)
-            c = InterSessionCandidate(1, 0, f, int(self.map.frames[m.frame_id]), rank, float(m.score), res, m.frame_id)
+            c = InterSessionCandidate(f, int(self.map.frames[m.frame_id]), rank, float(m.score), res, 1, 0, m.frame_id)
             self.candidates.append(c)
             if res.accepted:
                 return c
