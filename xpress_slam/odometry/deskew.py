@@ -63,13 +63,17 @@ def deskew_points(points: np.ndarray, time_turns: np.ndarray, motion_per_turn: n
     return np.stack([c * x - s * y + t[:, 0], s * x + c * y + t[:, 1]], axis=-1)
 
 
+def se2_exp(twist: np.ndarray) -> np.ndarray:
+    """The 3x3 SE(2) matrix of one twist (vx, vy, omega)."""
+    c, s, t = se2_exp_many(np.asarray(twist, float)[None, :])
+    return np.array([[c[0], -s[0], t[0, 0]], [s[0], c[0], t[0, 1]], [0.0, 0.0, 1.0]])
+
+
 def motion_per_turn(delta: np.ndarray, dt_s: float, period_s: float) -> np.ndarray:
     """The SE(2) motion over one antenna turn from a motion ``delta`` over ``dt_s`` seconds (constant twist)."""
     if dt_s <= 0:
         return np.eye(3)
-    xi = se2_log(np.asarray(delta, float)) * (period_s / dt_s)
-    c, s, t = se2_exp_many(xi[None, :])
-    return np.array([[c[0], -s[0], t[0, 0]], [s[0], c[0], t[0, 1]], [0.0, 0.0, 1.0]])
+    return se2_exp(se2_log(np.asarray(delta, float)) * (period_s / dt_s))
 
 
 @lru_cache(maxsize=8)

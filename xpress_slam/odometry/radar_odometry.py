@@ -42,7 +42,7 @@ from ..radar.polar import cartesian_to_polar
 from ..radar.rotation import azimuth_spectrum, rotation_from_spectra
 from ..types import RadarFrame, RadarSettings
 from .config import OdometryConfig
-from .deskew import deskew_image, deskew_points, motion_per_turn, se2_exp_many
+from .deskew import deskew_image, deskew_points, motion_per_turn, se2_exp
 
 log = logging.getLogger(__name__)
 
@@ -287,14 +287,13 @@ class RadarOdometry:
         else:
             new_pose, points, per_turn_used = self._register(seen, time_turns, guess_delta, dt, first, sigma,
                                                              frame.settings.rotation_period_s)
-        t3 = time.perf_counter()
         delta = self._accept(new_pose, frame.stamp_ns, dt, registered=not degenerate and not first)
         self._keep_prior_image(small, small_deskewed, delta, dt, frame.settings)
         self._hold(_Slot(self.n_frames, int(frame.stamp_ns), new_pose.copy(), not degenerate, seen, time_turns,
                          points, per_turn_used, frame.settings.rotation_period_s, in_map=degenerate))
         self.n_frames += 1
         t4 = time.perf_counter()
-        timings = {"points": (t1 - t0) * 1e3, "rotation": (t2 - t1) * 1e3, "icp": (t3 - t2 + t4 - t3) * 1e3,
+        timings = {"points": (t1 - t0) * 1e3, "rotation": (t2 - t1) * 1e3, "icp": (t4 - t2) * 1e3,
                    "total": (t4 - t0) * 1e3}
         return OdometryStep(index=frame.index, stamp_ns=int(frame.stamp_ns), pose=new_pose.copy(), delta=delta,
                             points=points, degenerate=degenerate, yaw_prior_rad=yaw_prior, yaw_peak_ratio=peak,
@@ -427,9 +426,7 @@ class RadarOdometry:
             den += use * tau * tau
         if np.any(den <= 0):
             return None
-        xi = num / den
-        c, s, t = se2_exp_many(xi[None, :])
-        return np.array([[c[0], -s[0], t[0, 0]], [s[0], c[0], t[0, 1]], [0.0, 0.0, 1.0]])
+        return se2_exp(num / den)
 
     def settled(self) -> list[SettledFrame]:
         """The frames settled since the last call, in order: their final points and the motion they were
