@@ -11,6 +11,12 @@ excluded by the cluster-count prefilter (|l_Q - l_DB| > p), or outranked by anot
 recall by heading difference (same direction / crossing / opposite) and by distance of the two passes.
 Ground truth from the simulator's true poses. Descriptors are computed for every database frame and
 every 5th query frame (as pr-eval does).
+
+The queries are scored as inter-session queries are (``multi_session.inter_session_place_recognition``:
+with ``multi_session.shifted_queries``, XPRESS's best cosine over the shifted query centres);
+``--no-shifts`` scores them from the own ship only, and ``--shift-grids`` adds the Recall@1 of other
+grids of centres from the same ellipses ("25,50x8;100x16": rings of 25 and 50 m with 8 centres each,
+then one ring of 100 m with 16).
 """
 
 from __future__ import annotations
@@ -26,22 +32,45 @@ from xpress_slam.datasets import open_sequence
 from xpress_slam.geometry import wrap_angle
 from xpress_slam.place_recognition import make_place_recognizer
 from xpress_slam.place_recognition.base import l2_normalize
-from xpress_slam.place_recognition.config import PlaceRecognitionConfig
-from xpress_slam.place_recognition.xpress import polar_curve_histogram
+from xpress_slam.config import XpressSlamConfig
+from xpress_slam.multisession.config import inter_session_place_recognition
+from xpress_slam.place_recognition.config import XpressConfig
+from xpress_slam.place_recognition.xpress import polar_curve_histogram, query_shift_offsets_px, shifted_histograms
 
 
-def describe(seq, indices, recognizer, sizes=()):
-    """(V_ESS, cluster counts, {size: V_ESS with that many range bins}) of the frames."""
-    hist, count, other = [], [], {n: [] for n in sizes}
+def describe(seq, indices, recognizer, sizes=(), grids=()):
+    """(query vectors (frames, S, N) as the recognizer queries with them, cluster counts, {size: V_ESS
+    with that many range bins}, [per grid: (frames, S, N) unit V_ESS from its shifted centres]) of the
+    frames."""
+    hist, count, other, shifted = [], [], {n: [] for n in sizes}, [[] for _ in grids]
     for k in indices:
         frame = seq[int(k)]
         d = recognizer.describe(frame)
-        hist.append(l2_normalize(d.histogram))
+        hist.append(recognizer.query_vectors(d))
         count.append(d.cluster_count)
         for n in sizes:
             other[n].append(l2_normalize(polar_curve_histogram(d.ellipses, frame.image.shape[0], n,
                                                                recognizer.config.n_azimuth)))
-    return np.array(hist), np.array(count), {n: np.array(v) for n, v in other.items()}
+        for g, grid in enumerate(grids):
+            offsets = query_shift_offsets_px(grid, frame.resolution_m)
+            shifted[g].append(l2_normalize(shifted_histograms(d.ellipses, frame.image.shape[0], offsets, grid)))
+    return (np.array(hist), np.array(count), {n: np.array(v) for n, v in other.items()},
+            [np.array(v) for v in shifted])
+
+
+def best_over_shifts(query: np.ndarray, database: np.ndarray) -> np.ndarray:
+    """(Q, D) best cosine over each query's S vectors against the database's own V_ESS."""
+    return np.einsum("qsn,dn->qsd", query, database).max(axis=1)
+
+
+def parse_grids(text: str, base: XpressConfig) -> list[XpressConfig]:
+    """"25,50x8;100x16" -> XPRESS configs with those rings of shifted centres."""
+    out = []
+    for item in filter(None, (t.strip() for t in text.split(";"))):
+        radii, _, n = item.partition("x")
+        out.append(base.model_copy(update={"query_shift_radii_m": [float(r) for r in radii.split(",") if r],
+                                           "query_shift_directions": int(n or base.query_shift_directions)}))
+    return out
 
 
 def main() -> None:
@@ -55,15 +84,22 @@ def main() -> None:
     ap.add_argument("--sweep-sizes", default="", help="Also Recall@1 with these numbers of range bins "
                     "(comma-separated), from the same ellipses.")
     ap.add_argument("--stride", type=int, default=5, help="Every n-th query frame.")
+    ap.add_argument("--no-shifts", action="store_true", help="Query from the own ship only "
+                    "(multi_session.shifted_queries off).")
+    ap.add_argument("--shift-grids", default="", help="Also Recall@1 with these grids of shifted query "
+                    "centres: 'radii x directions', ';'-separated (e.g. '25,50x8;100x16').")
     args = ap.parse_args()
 
-    cfg = PlaceRecognitionConfig()
+    full = XpressSlamConfig()
+    full.multi_session.shifted_queries = not args.no_shifts
+    xc = full.place_recognition.xpress
     if args.tolerance is not None:
-        cfg.xpress.cluster_count_tolerance = args.tolerance
+        xc.cluster_count_tolerance = args.tolerance
     if args.min_cluster is not None:
-        cfg.xpress.min_cluster_size_px = args.min_cluster
+        xc.min_cluster_size_px = args.min_cluster
     if args.descriptor_size is not None:
-        cfg.xpress.descriptor_size = args.descriptor_size
+        xc.descriptor_size = args.descriptor_size
+    cfg = inter_session_place_recognition(full)
     p = cfg.xpress.cluster_count_tolerance
     rec = make_place_recognizer("xpress", cfg)
     q_seq, d_seq = open_sequence(args.query), open_sequence(args.database)
@@ -72,12 +108,15 @@ def main() -> None:
     qt = q_seq.ground_truth.interpolate(q_seq.stamps_ns[q_idx])
     dt = d_seq.ground_truth.interpolate(d_seq.stamps_ns[d_idx])
     sizes = [int(v) for v in args.sweep_sizes.split(",") if v]
-    qh, qc, q_other = describe(q_seq, q_idx, rec, sizes)
-    dh, dc, d_other = describe(d_seq, d_idx, rec, sizes)
+    grids = parse_grids(args.shift_grids, cfg.xpress)
+    qh, qc, q_other, q_grids = describe(q_seq, q_idx, rec, sizes, grids)
+    db_rec = make_place_recognizer("xpress", full.place_recognition)  # the database frames: own ship only
+    dh, dc, d_other, _ = describe(d_seq, d_idx, db_rec, sizes)
+    dh = dh[:, 0]
 
     dist, true_k = cKDTree(dt.xy).query(qt.xy)
     has = dist <= args.radius
-    sim = qh @ dh.T  # cosine similarity of every query against every database frame
+    sim = best_over_shifts(qh, dh)  # cosine similarity of every query against every database frame
     window = np.array([rec.tolerance(int(c)) for c in qc])  # the recognizer's own window per query
     allowed = np.abs(qc[:, None] - dc[None, :]) <= window[:, None]
     top1 = np.where(allowed, sim, -np.inf).argmax(axis=1)
@@ -94,7 +133,9 @@ def main() -> None:
     print(f"{args.query.name} ({len(q_idx)} queries) vs {args.database.name} ({len(d_idx)} frames): "
           f"{n} queries with a true revisit within {args.radius:.0f} m; cluster-count window max(p, r l_Q) with "
           f"p = {p}, r = {cfg.xpress.cluster_count_relative:g}, "
-          f"minimum cluster {cfg.xpress.min_cluster_size_px} px, {cfg.xpress.descriptor_size} range bins")
+          f"minimum cluster {cfg.xpress.min_cluster_size_px} px, {cfg.xpress.descriptor_size} range bins; "
+          + (f"query centres: own ship + rings {cfg.xpress.query_shift_radii_m} m x "
+             f"{cfg.xpress.query_shift_directions}" if cfg.xpress.query_shifts else "query from the own ship only"))
     print(f"Recall@1: {top1_ok[has].mean():.3f}")
     fail = has & ~top1_ok
     print(f"failed queries: {int(fail.sum())}; of them every true place excluded by the count prefilter: "
@@ -118,6 +159,14 @@ def main() -> None:
         ok = np.where(allowed, q_other[n] @ d_other[n].T, -np.inf)
         hit = (np.hypot(*(dt.xy[ok.argmax(axis=1)] - qt.xy).T) <= args.radius) & np.isfinite(ok.max(axis=1))
         print(f"| {n} | {hit[has].mean():.3f} |")
+    if grids:
+        print("| shifted query centres (rings m x directions) | Recall@1 |")
+        print("|---|---|")
+    for grid, qv in zip(grids, q_grids):
+        ok = np.where(allowed, best_over_shifts(qv, dh), -np.inf)
+        hit = (np.hypot(*(dt.xy[ok.argmax(axis=1)] - qt.xy).T) <= args.radius) & np.isfinite(ok.max(axis=1))
+        label = ",".join(f"{r:g}" for r in grid.query_shift_radii_m) or "none"
+        print(f"| {label} x {grid.query_shift_directions} | {hit[has].mean():.3f} |")
     buckets("heading difference", heading, ((0, 30), (30, 150), (150, 181)), "deg", has, top1_ok)
     buckets("distance of the passes", dist, ((0, 25), (25, 50), (50, 100.01)), "m", has, top1_ok)
 

@@ -194,3 +194,107 @@ def test_a_wrong_inter_session_loop_is_rejected_by_set_consistency():
     consistent_pair(loops, SimpleNamespace(optimized=b), SimpleNamespace(optimized=a), XpressSlamConfig())
     assert [c.accepted for c in loops] == [True, True, False, True, True]
     assert loops[2].result.gate == "inconsistent"
+
+
+# -- inter-session retrieval from shifted query centres (xpress.query_shifts) -----------------------
+
+SIZE_PX, RES_M = 512, 6.5
+
+
+def _place(seed: int, n: int = 12) -> np.ndarray:
+    """Ellipses (xc, yc, a, b, theta) of a made-up place, all well inside the image."""
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(40, 200, n)
+    phi = rng.uniform(0, 2 * np.pi, n)
+    c = (SIZE_PX - 1) / 2.0
+    return np.stack([c + r * np.cos(phi), c + r * np.sin(phi), rng.uniform(6, 20, n), rng.uniform(2, 6, n),
+                     rng.uniform(-np.pi, np.pi, n)], axis=1)
+
+
+def _descriptor(ellipses: np.ndarray, cfg):
+    from xpress_slam.place_recognition.xpress import XpressDescriptor, ellipse_histogram
+
+    return XpressDescriptor(ellipse_histogram(ellipses, SIZE_PX, cfg), len(ellipses), ellipses, SIZE_PX, RES_M)
+
+
+def _seen_from(ellipses: np.ndarray, offset_px: np.ndarray) -> np.ndarray:
+    """The same ellipses in the image of a ship moved by offset_px (x, y): centres move the other way."""
+    out = ellipses.copy()
+    out[:, :2] -= offset_px
+    return out
+
+
+def _shift_config(**kw):
+    from xpress_slam.place_recognition.config import XpressConfig
+
+    return XpressConfig(query_shifts=True, query_shift_radii_m=[39.0, 78.0], query_shift_directions=8, **kw)
+
+
+def test_a_query_shifted_by_a_known_offset_matches_its_unshifted_self_best_at_that_shift():
+    """The place seen from 78 m east (12 px, the second ring's first centre) is found with cosine 1
+    at exactly that centre; from the own ship alone it scores clearly lower."""
+    from xpress_slam.place_recognition.base import l2_normalize
+    from xpress_slam.place_recognition.xpress import XpressRecognizer, query_shift_offsets_px
+
+    cfg = _shift_config()
+    place = _place(0)
+    offsets = query_shift_offsets_px(cfg, RES_M)
+    assert offsets.shape == (17, 2) and np.allclose(offsets[0], 0) and np.allclose(offsets[9], [12.0, 0.0])
+    seen = _descriptor(_seen_from(place, offsets[9]), cfg)  # the database frame: the ship 78 m east
+    rec = XpressRecognizer(cfg)
+    cos = rec.query_vectors(_descriptor(place, cfg)) @ l2_normalize(seen.histogram)
+    assert int(np.argmax(cos)) == 9 and cos[9] > 0.999
+    assert cos[0] < 0.95
+    rec.add(0, seen)
+    for k in range(1, 6):
+        rec.add(k, _descriptor(_place(k), cfg))
+    top = rec.query(_descriptor(place, cfg), k=3)
+    assert top[0].frame_id == 0 and top[0].score > 0.999
+
+
+def test_shifted_queries_keep_xpress_rotation_invariant():
+    """The query image turned by 90 deg (the ring's centres turn onto each other) scores the same best
+    cosine against the place seen from a shifted centre."""
+    from xpress_slam.place_recognition.base import l2_normalize
+    from xpress_slam.place_recognition.xpress import XpressRecognizer, query_shift_offsets_px
+
+    cfg = _shift_config()
+    place = _place(1)
+    c = (SIZE_PX - 1) / 2.0
+    turned = place.copy()
+    turned[:, 0], turned[:, 1] = c - (place[:, 1] - c), c + (place[:, 0] - c)
+    turned[:, 4] = place[:, 4] + np.pi / 2
+    seen = l2_normalize(_descriptor(_seen_from(place, query_shift_offsets_px(cfg, RES_M)[3]), cfg).histogram)
+    rec = XpressRecognizer(cfg)
+    best = (rec.query_vectors(_descriptor(place, cfg)) @ seen).max()
+    best_turned = (rec.query_vectors(_descriptor(turned, cfg)) @ seen).max()
+    assert best > 0.999 and best_turned > 0.99
+
+
+def test_shifted_query_top_k_is_the_best_cosine_over_the_shifts():
+    """The merged per-shift searches give exactly the brute-force top-k of max over shifts."""
+    from xpress_slam.place_recognition.base import l2_normalize
+    from xpress_slam.place_recognition.xpress import XpressRecognizer
+
+    cfg = _shift_config(cluster_count_tolerance=100)
+    rec = XpressRecognizer(cfg)
+    db = [_descriptor(_seen_from(_place(k), np.array([k % 5 - 2.0, k % 3 - 1.0]) * 6), cfg) for k in range(40)]
+    for k, d in enumerate(db):
+        rec.add(k, d)
+    query = _descriptor(_place(3), cfg)
+    score = (rec.query_vectors(query) @ np.array([l2_normalize(d.histogram) for d in db]).T).max(axis=0)
+    top = rec.query(query, k=5)
+    assert [m.frame_id for m in top] == list(np.argsort(-score, kind="stable")[:5])
+    assert np.allclose([m.score for m in top], np.sort(score)[::-1][:5], atol=1e-5)
+
+
+def test_shifted_queries_are_off_within_a_session_and_on_between_sessions():
+    from xpress_slam.multisession.config import inter_session_place_recognition
+    from xpress_slam.place_recognition.xpress import XpressRecognizer
+
+    cfg = XpressSlamConfig()
+    assert not cfg.place_recognition.xpress.query_shifts
+    assert XpressRecognizer(cfg.place_recognition).query_vectors(_descriptor(_place(0), cfg.place_recognition.xpress)).shape[0] == 1
+    assert inter_session_place_recognition(cfg).xpress.query_shifts
+    cfg.multi_session.shifted_queries = False
+    assert inter_session_place_recognition(cfg) is cfg.place_recognition

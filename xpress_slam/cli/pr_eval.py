@@ -20,6 +20,7 @@ from ..io.report import fmt, write_pr_report
 from ..io.results import write_json
 from ..io.run_folder import RunFolder
 from ..io.tables import markdown_table, write_table
+from ..multisession.config import inter_session_place_recognition
 from ..place_recognition import DISPLAY_NAMES, METHODS, make_place_recognizer
 from ..place_recognition.base import PlaceRecognizer
 from ..place_recognition.experiment import (SWEEP_GRID, PrExperiment, evaluate, run_inter_session,
@@ -82,7 +83,7 @@ def pr_task(dataset: Path, db: Path | None, cfg: XpressSlamConfig, format: str |
             parameter: str | None, max_frames: int | None, jump: int = 0) -> PrExperiment:
     """One task of ``pr-eval --sweep``: the listed methods (``parameter`` None) or the XPRESS variants of
     one swept parameter; returns the experiment (every query's top-1 answer, no images)."""
-    pr_cfg = cfg.place_recognition
+    pr_cfg = cfg.place_recognition if db is None else inter_session_place_recognition(cfg)
     if parameter is None:
         recs = {m: make_place_recognizer(m, pr_cfg) for m in methods}
     else:
@@ -154,7 +155,8 @@ def pr_eval_cmd(
             exp = _sweep_experiment(dataset, db, cfg, format, names, frames,
                                     make_executor(workers, scheduler, task_memory), jump)
         else:
-            recs = {m: make_place_recognizer(m, cfg.place_recognition) for m in names}
+            pr_cfg = cfg.place_recognition if db is None else inter_session_place_recognition(cfg)
+            recs = {m: make_place_recognizer(m, pr_cfg) for m in names}
             exp = run_experiment(dataset, db, cfg, format, recs, frames, progress_bar, jump)
         run_dir, title, rows, srows = _write_pr_run(folder, exp, names, cfg, sweep, query_seq, figure_frame)
     except BaseException:

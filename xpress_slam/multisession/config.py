@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from pydantic import Field
 
 from ..config_base import Section
+from ..place_recognition.config import PlaceRecognitionConfig
+
+if TYPE_CHECKING:
+    from ..config import XpressSlamConfig
 
 
 class MultiSessionConfig(Section):
@@ -13,6 +19,10 @@ class MultiSessionConfig(Section):
     (``backend.verification``, without an odometry guess: the sessions' frames are unrelated) and the
     set-consistency step (``backend.consistency``) per pair of sessions."""
 
+    shifted_queries: bool = Field(True, description="Inter-session XPRESS queries also from shifted centres "
+                                  "(xpress.query_shifts).")
+    """Two sessions' passes lie tens of metres apart, which changes V_ESS (docs/multi_session.md); also
+    what ``pr-eval --db`` queries with."""
     top_k: int = Field(3, ge=1, description="Matches verified per keyframe query and other session.")
     min_score: float | None = Field(None, description="Scores below this are not verified; None = the "
                                     "method's own threshold.")
@@ -34,3 +44,12 @@ class MultiSessionConfig(Section):
                                     "the first fix.")
     localize_window_keyframes: int = Field(6, ge=1, description="... found within this many consecutive "
                                            "keyframes.")
+
+
+def inter_session_place_recognition(config: "XpressSlamConfig") -> PlaceRecognitionConfig:
+    """The place-recognition config of inter-session queries: ``place_recognition`` with XPRESS's
+    ``query_shifts`` on when ``multi_session.shifted_queries`` (multi-session runs, localize, pr-eval --db)."""
+    pr = config.place_recognition
+    if not config.multi_session.shifted_queries or pr.xpress.query_shifts:
+        return pr
+    return pr.model_copy(update={"xpress": pr.xpress.model_copy(update={"query_shifts": True})})

@@ -36,6 +36,7 @@ from ..pipeline import SlamResult
 from ..place_recognition import XpressDescriptor, make_place_recognizer
 from ..radar.polar import frame_polar
 from ..types import Sequence, Trajectory
+from .config import inter_session_place_recognition
 
 log = logging.getLogger(__name__)
 
@@ -138,7 +139,7 @@ def match_sessions(query: SessionKeyframes, database: SessionKeyframes, query_in
     verified best first, up to the first accepted one (``LoopVerifier`` without an odometry guess)."""
     ms = config.multi_session
     verifier = verifier or inter_session_verifier(config)
-    recognizer = make_place_recognizer(config.place_recognition.method, config.place_recognition)
+    recognizer = make_place_recognizer(config.place_recognition.method, inter_session_place_recognition(config))
     for k, d in enumerate(database.descriptors):
         recognizer.add(k, d)
     out = []

@@ -26,6 +26,7 @@ from ..config import XpressSlamConfig
 from ..geometry import relative_pose, se2_inverse
 from ..place_recognition import make_place_recognizer
 from ..types import Trajectory
+from .config import inter_session_place_recognition
 from .core import InterSessionCandidate, SessionKeyframes, inter_session_verifier
 
 log = logging.getLogger(__name__)
@@ -116,7 +117,7 @@ class _Localizer:
                  cfg: XpressSlamConfig):
         self.map, self.session, self.odometry, self.cfg = map_keyframes, session, odometry, cfg
         self.verifier = inter_session_verifier(cfg)
-        self.recognizer = make_place_recognizer(cfg.place_recognition.method, cfg.place_recognition)
+        self.recognizer = make_place_recognizer(cfg.place_recognition.method, inter_session_place_recognition(cfg))
         for k, desc in enumerate(map_keyframes.descriptors):
             self.recognizer.add(k, desc)
         self.odo = odometry.se2()

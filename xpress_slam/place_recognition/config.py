@@ -53,6 +53,17 @@ class XpressConfig(Section):
     a busy frame while it suits a sparse one (docs/weather.md)."""
     cluster_count_fallback: bool = Field(True, description="Search the whole database when the window holds no "
                                          "frame (False = paper).")
+    query_shifts: bool = Field(False, description="Also describe each query from shifted own-ship positions "
+                               "(inter-session).")
+    """Not in the paper. V_ESS is a histogram over range from the own ship, so two passes tens of metres
+    apart describe one place differently. With this on, a query's ellipses are also summed over range
+    from centres on rings about the own ship (``query_shift_radii_m`` x ``query_shift_directions``), the
+    database searched once per centre and each frame scored by its best cosine over the centres. Off
+    within a session (its laps lie close); ``multi_session.shifted_queries`` turns it on between
+    sessions (docs/multi_session.md)."""
+    query_shift_radii_m: list[float] = Field(default_factory=lambda: [25.0, 50.0, 75.0, 100.0],
+                                             description="Radii (m) of the rings of shifted query centres.")
+    query_shift_directions: int = Field(8, ge=1, description="Centres per ring, evenly spaced in azimuth.")
 
 
 class ScanContextConfig(Section):

@@ -42,6 +42,10 @@ class XpressDescriptor:
     """l_F: clusters kept after the size filter."""
     ellipses: np.ndarray
     """(l_F, 5) float64 rows (xc, yc, a, b, theta) in pixels / radians (image coordinates)."""
+    size_px: int = 0
+    """Side of the image the ellipses come from (0: unknown, e.g. a stored map's descriptor)."""
+    resolution_m: float = 0.0
+    """Metres per pixel of that image (0: unknown); shifted queries need both."""
 
 
 def binarize(image: np.ndarray, threshold: int, blind_radius_px: float = 0.0, clutter_k: float = 0.0) -> np.ndarray:
@@ -211,8 +215,9 @@ def _triangle_cdf(x: np.ndarray) -> np.ndarray:
 
 
 def xpress_descriptor(image: np.ndarray, config: XpressConfig | None = None,
-                      blind_radius_px: float = 0.0) -> XpressDescriptor:
-    """The XPRESS descriptor of a heading-up Cartesian radar image (own ship at the centre)."""
+                      blind_radius_px: float = 0.0, resolution_m: float = 0.0) -> XpressDescriptor:
+    """The XPRESS descriptor of a heading-up Cartesian radar image (own ship at the centre);
+    ``resolution_m`` (metres per pixel) is only recorded, for shifted queries."""
     cfg = config or XpressConfig()
     image = np.asarray(image)
     if image.ndim != 2 or image.shape[0] != image.shape[1]:
@@ -220,12 +225,41 @@ def xpress_descriptor(image: np.ndarray, config: XpressConfig | None = None,
     binary = binarize(image, cfg.binary_threshold, blind_radius_px if cfg.mask_blind_zone else 0.0,
                       cfg.clutter_k)
     ellipses = cluster_ellipses(binary, cfg.min_cluster_size_px)
-    if cfg.polar_histogram == "curve":
-        hist = polar_curve_histogram(ellipses, image.shape[0], cfg.descriptor_size, cfg.n_azimuth)
-    else:
-        hist = range_histogram(draw_ellipses(ellipses, image.shape[0], cfg.ellipse_thickness_px),
-                               cfg.descriptor_size)
-    return XpressDescriptor(hist, int(len(ellipses)), ellipses)
+    return XpressDescriptor(ellipse_histogram(ellipses, image.shape[0], cfg), int(len(ellipses)), ellipses,
+                            int(image.shape[0]), float(resolution_m))
+
+
+def ellipse_histogram(ellipses: np.ndarray, size_px: int, config: XpressConfig) -> np.ndarray:
+    """V_ESS of the ellipses of a (size_px x size_px) image about its centre (``polar_histogram``)."""
+    if config.polar_histogram == "curve":
+        return polar_curve_histogram(ellipses, size_px, config.descriptor_size, config.n_azimuth)
+    return range_histogram(draw_ellipses(ellipses, size_px, config.ellipse_thickness_px), config.descriptor_size)
+
+
+def query_shift_offsets_px(config: XpressConfig, resolution_m: float) -> np.ndarray:
+    """(S, 2) image offsets (x, y) in pixels of the shifted query centres, the own ship (0, 0) first,
+    then ``query_shift_directions`` centres on each ring of ``query_shift_radii_m``."""
+    out = [np.zeros((1, 2))]
+    n = int(config.query_shift_directions)
+    angle = 2.0 * np.pi * np.arange(n) / n
+    for r in config.query_shift_radii_m:
+        if r > 0:
+            out.append((r / resolution_m) * np.stack([np.cos(angle), np.sin(angle)], axis=1))
+    return np.concatenate(out)
+
+
+def shifted_histograms(ellipses: np.ndarray, size_px: int, offsets_px: np.ndarray,
+                       config: XpressConfig) -> np.ndarray:
+    """(S, N) V_ESS of the ellipses summed over range from the image centre moved by each offset (x, y):
+    the histogram the own ship would see at that position if it saw the same ellipses."""
+    ellipses = np.asarray(ellipses, np.float64).reshape(-1, 5)
+    out = np.zeros((len(offsets_px), config.descriptor_size), np.float32)
+    for k, (dx, dy) in enumerate(np.asarray(offsets_px, float)):
+        moved = ellipses.copy()
+        moved[:, 0] -= dx
+        moved[:, 1] -= dy
+        out[k] = ellipse_histogram(moved, size_px, config)
+    return out
 
 
 def blind_radius_px(frame: RadarFrame) -> float:
@@ -248,7 +282,7 @@ class XpressRecognizer(PlaceRecognizer):
         self.index = ClusterCountIndex(self.config.cluster_count_tolerance)
 
     def describe(self, frame: RadarFrame) -> XpressDescriptor:
-        return xpress_descriptor(frame.image, self.config, blind_radius_px(frame))
+        return xpress_descriptor(frame.image, self.config, blind_radius_px(frame), frame.resolution_m)
 
     def add(self, frame_id: int, descriptor: XpressDescriptor) -> None:
         self.index.add(frame_id, descriptor.cluster_count, l2_normalize(descriptor.histogram))
@@ -259,11 +293,34 @@ class XpressRecognizer(PlaceRecognizer):
         return max(int(cfg.cluster_count_tolerance), int(np.ceil(cfg.cluster_count_relative * cluster_count)))
 
     def query(self, descriptor: XpressDescriptor, k: int = 1, max_id: int | None = None) -> list[Match]:
-        vec, count = l2_normalize(descriptor.histogram), descriptor.cluster_count
-        ids, scores = self.index.query(vec, count, k, max_id, tolerance=self.tolerance(count))
+        """The k best frames; with ``query_shifts`` scored by their best cosine over the shifted centres."""
+        vecs, count = self.query_vectors(descriptor), descriptor.cluster_count
+        tol = self.tolerance(count)
+        ids, scores = self.index.query(vecs[0], count, k, max_id, tolerance=tol)
         if len(ids) == 0 and self.config.cluster_count_fallback and len(self.index):
-            ids, scores = self.index.query(vec, count, k, max_id, tolerance=self.index.max_count_spread())
-        return [Match(int(i), float(s), None) for i, s in zip(ids, scores)]
+            tol = self.index.max_count_spread()
+            ids, scores = self.index.query(vecs[0], count, k, max_id, tolerance=tol)
+        if len(vecs) == 1:
+            return [Match(int(i), float(s), None) for i, s in zip(ids, scores)]
+        best = dict(zip(ids.tolist(), scores.tolist()))
+        for vec in vecs[1:]:  # the exact top-k of the best score over the shifts lies in the union of each one's top-k
+            ids, scores = self.index.query(vec, count, k, max_id, tolerance=tol)
+            for i, s in zip(ids.tolist(), scores.tolist()):
+                if s > best.get(i, -np.inf):
+                    best[i] = s
+        order = sorted(best.items(), key=lambda t: (-t[1], t[0]))[:k]
+        return [Match(int(i), float(s), None) for i, s in order]
+
+    def query_vectors(self, descriptor: XpressDescriptor) -> np.ndarray:
+        """(S, N) unit V_ESS the query searches with: its own, then (``query_shifts``, and the descriptor
+        knows its image) those from the shifted centres of ``query_shift_offsets_px``."""
+        own = l2_normalize(descriptor.histogram)[None]
+        cfg = self.config
+        if not cfg.query_shifts or descriptor.size_px <= 0 or descriptor.resolution_m <= 0:
+            return own
+        offsets = query_shift_offsets_px(cfg, descriptor.resolution_m)[1:]
+        shifted = shifted_histograms(descriptor.ellipses, descriptor.size_px, offsets, cfg)
+        return np.concatenate([own, l2_normalize(shifted)])
 
     def __len__(self) -> int:
         return len(self.index)
