@@ -16,7 +16,7 @@ The queries are scored as inter-session queries are (``multi_session.inter_sessi
 with ``multi_session.shifted_queries``, XPRESS's best cosine over the shifted query centres);
 ``--no-shifts`` scores them from the own ship only, and ``--shift-grids`` adds the Recall@1 of other
 grids of centres from the same ellipses ("25,50x8;100x16": rings of 25 and 50 m with 8 centres each,
-then one ring of 100 m with 16).
+then one ring of 100 m with 16; a trailing "p0.02" sets the penalty per 100 m: "25,50x8p0.02").
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from xpress_slam.place_recognition.base import l2_normalize
 from xpress_slam.config import XpressSlamConfig
 from xpress_slam.multisession.config import inter_session_place_recognition
 from xpress_slam.place_recognition.config import XpressConfig
-from xpress_slam.place_recognition.xpress import polar_curve_histogram, query_shift_offsets_px, shifted_histograms
+from xpress_slam.place_recognition.xpress import XpressRecognizer, polar_curve_histogram
 
 
 def describe(seq, indices, recognizer, sizes=(), grids=()):
@@ -46,30 +46,39 @@ def describe(seq, indices, recognizer, sizes=(), grids=()):
     for k in indices:
         frame = seq[int(k)]
         d = recognizer.describe(frame)
-        hist.append(recognizer.query_vectors(d))
+        hist.append(recognizer.query_vectors(d))  # (vectors, penalties)
         count.append(d.cluster_count)
         for n in sizes:
             other[n].append(l2_normalize(polar_curve_histogram(d.ellipses, frame.image.shape[0], n,
                                                                recognizer.config.n_azimuth)))
         for g, grid in enumerate(grids):
-            offsets = query_shift_offsets_px(grid, frame.resolution_m)
-            shifted[g].append(l2_normalize(shifted_histograms(d.ellipses, frame.image.shape[0], offsets, grid)))
-    return (np.array(hist), np.array(count), {n: np.array(v) for n, v in other.items()},
-            [np.array(v) for v in shifted])
+            shifted[g].append(XpressRecognizer(grid).query_vectors(d))
+    return (_stack(hist), np.array(count), {n: np.array(v) for n, v in other.items()},
+            [_stack(v) for v in shifted])
 
 
-def best_over_shifts(query: np.ndarray, database: np.ndarray) -> np.ndarray:
-    """(Q, D) best cosine over each query's S vectors against the database's own V_ESS."""
-    return np.einsum("qsn,dn->qsd", query, database).max(axis=1)
+def _stack(pairs):
+    """[(vectors (S, N), penalties (S,))] -> ((frames, S, N), (frames, S))."""
+    return np.array([v for v, _ in pairs]), np.array([p for _, p in pairs])
+
+
+def best_over_shifts(query: tuple[np.ndarray, np.ndarray], database: np.ndarray) -> np.ndarray:
+    """(Q, D) best score over each query's S vectors (cosine minus the shift's penalty) against the
+    database's own V_ESS, as ``XpressRecognizer.query`` scores."""
+    vectors, penalty = query
+    return (np.einsum("qsn,dn->qsd", vectors, database) - penalty[:, :, None]).max(axis=1)
 
 
 def parse_grids(text: str, base: XpressConfig) -> list[XpressConfig]:
     """"25,50x8;100x16" -> XPRESS configs with those rings of shifted centres."""
     out = []
     for item in filter(None, (t.strip() for t in text.split(";"))):
+        item, _, pen = item.partition("p")
         radii, _, n = item.partition("x")
-        out.append(base.model_copy(update={"query_shift_radii_m": [float(r) for r in radii.split(",") if r],
-                                           "query_shift_directions": int(n or base.query_shift_directions)}))
+        out.append(base.model_copy(update={
+            "query_shifts": True, "query_shift_radii_m": [float(r) for r in radii.split(",") if r],
+            "query_shift_directions": int(n or base.query_shift_directions),
+            "query_shift_penalty_per_100m": float(pen) if pen else base.query_shift_penalty_per_100m}))
     return out
 
 
@@ -112,7 +121,7 @@ def main() -> None:
     qh, qc, q_other, q_grids = describe(q_seq, q_idx, rec, sizes, grids)
     db_rec = make_place_recognizer("xpress", full.place_recognition)  # the database frames: own ship only
     dh, dc, d_other, _ = describe(d_seq, d_idx, db_rec, sizes)
-    dh = dh[:, 0]
+    dh = dh[0][:, 0]
 
     dist, true_k = cKDTree(dt.xy).query(qt.xy)
     has = dist <= args.radius
@@ -135,7 +144,8 @@ def main() -> None:
           f"p = {p}, r = {cfg.xpress.cluster_count_relative:g}, "
           f"minimum cluster {cfg.xpress.min_cluster_size_px} px, {cfg.xpress.descriptor_size} range bins; "
           + (f"query centres: own ship + rings {cfg.xpress.query_shift_radii_m} m x "
-             f"{cfg.xpress.query_shift_directions}" if cfg.xpress.query_shifts else "query from the own ship only"))
+             f"{cfg.xpress.query_shift_directions}, penalty {cfg.xpress.query_shift_penalty_per_100m:g} per 100 m"
+             if cfg.xpress.query_shifts else "query from the own ship only"))
     print(f"Recall@1: {top1_ok[has].mean():.3f}")
     fail = has & ~top1_ok
     print(f"failed queries: {int(fail.sum())}; of them every true place excluded by the count prefilter: "
@@ -166,7 +176,8 @@ def main() -> None:
         ok = np.where(allowed, best_over_shifts(qv, dh), -np.inf)
         hit = (np.hypot(*(dt.xy[ok.argmax(axis=1)] - qt.xy).T) <= args.radius) & np.isfinite(ok.max(axis=1))
         label = ",".join(f"{r:g}" for r in grid.query_shift_radii_m) or "none"
-        print(f"| {label} x {grid.query_shift_directions} | {hit[has].mean():.3f} |")
+        print(f"| {label} x {grid.query_shift_directions}, penalty {grid.query_shift_penalty_per_100m:g} / 100 m "
+              f"| {hit[has].mean():.3f} |")
     buckets("heading difference", heading, ((0, 30), (30, 150), (150, 181)), "deg", has, top1_ok)
     buckets("distance of the passes", dist, ((0, 25), (25, 50), (50, 100.01)), "m", has, top1_ok)
 

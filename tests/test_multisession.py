@@ -144,7 +144,7 @@ def test_cli_multi_session_run_and_localize(sessions, tmp_path):
     out = tmp_path / "results"
     assert main(["run", str(a), str(b), "--out", str(out), "--config", str(cfg_file)]) == 0
     run_dir = out / "small_loop+small_loop_twins" / "run" / "latest"
-    for name in ("loops.csv", "graph.g2o", "metrics.json", "sessions.png", "map.npz", "config.yaml",
+    for name in ("loops.csv", "graph.g2o", "metrics.json", "sessions.png", "map.npz", "config.yaml", "report.html",
                  "small_loop/optimized.tum", "small_loop/optimized_enu.tum", "small_loop_twins/optimized.tum"):
         assert (run_dir / name).is_file(), name
     metrics = json.loads((run_dir / "metrics.json").read_text())
@@ -152,6 +152,8 @@ def test_cli_multi_session_run_and_localize(sessions, tmp_path):
     assert metrics["inter_session"]["accepted"] == 0
     header = (run_dir / "loops.csv").read_text().splitlines()[0].split(",")
     assert header[:2] == ["query_session", "match_session"]
+    report = (run_dir / "report.html").read_text()
+    assert "1 of 2 sessions placed" in report and "unanchored: small_loop_twins" in report
 
     day2 = sessions["small_loop_day2"][0]
     assert main(["localize", str(run_dir), str(day2), "--out", str(out), "--config", str(cfg_file)]) == 0
@@ -227,6 +229,7 @@ def _seen_from(ellipses: np.ndarray, offset_px: np.ndarray) -> np.ndarray:
 def _shift_config(**kw):
     from xpress_slam.place_recognition.config import XpressConfig
 
+    kw = {"query_shift_penalty_per_100m": 0.0, **kw}
     return XpressConfig(query_shifts=True, query_shift_radii_m=[39.0, 78.0], query_shift_directions=8, **kw)
 
 
@@ -242,7 +245,7 @@ def test_a_query_shifted_by_a_known_offset_matches_its_unshifted_self_best_at_th
     assert offsets.shape == (17, 2) and np.allclose(offsets[0], 0) and np.allclose(offsets[9], [12.0, 0.0])
     seen = _descriptor(_seen_from(place, offsets[9]), cfg)  # the database frame: the ship 78 m east
     rec = XpressRecognizer(cfg)
-    cos = rec.query_vectors(_descriptor(place, cfg)) @ l2_normalize(seen.histogram)
+    cos = rec.query_vectors(_descriptor(place, cfg))[0] @ l2_normalize(seen.histogram)
     assert int(np.argmax(cos)) == 9 and cos[9] > 0.999
     assert cos[0] < 0.95
     rec.add(0, seen)
@@ -266,23 +269,26 @@ def test_shifted_queries_keep_xpress_rotation_invariant():
     turned[:, 4] = place[:, 4] + np.pi / 2
     seen = l2_normalize(_descriptor(_seen_from(place, query_shift_offsets_px(cfg, RES_M)[3]), cfg).histogram)
     rec = XpressRecognizer(cfg)
-    best = (rec.query_vectors(_descriptor(place, cfg)) @ seen).max()
-    best_turned = (rec.query_vectors(_descriptor(turned, cfg)) @ seen).max()
+    best = (rec.query_vectors(_descriptor(place, cfg))[0] @ seen).max()
+    best_turned = (rec.query_vectors(_descriptor(turned, cfg))[0] @ seen).max()
     assert best > 0.999 and best_turned > 0.99
 
 
 def test_shifted_query_top_k_is_the_best_cosine_over_the_shifts():
-    """The merged per-shift searches give exactly the brute-force top-k of max over shifts."""
+    """The merged per-shift searches give exactly the brute-force top-k of the best over the shifts of
+    cosine minus the shift's penalty (0.2 per 100 m here: 0.078 on the first ring, 0.156 on the second)."""
     from xpress_slam.place_recognition.base import l2_normalize
     from xpress_slam.place_recognition.xpress import XpressRecognizer
 
-    cfg = _shift_config(cluster_count_tolerance=100)
+    cfg = _shift_config(cluster_count_tolerance=100, query_shift_penalty_per_100m=0.2)
     rec = XpressRecognizer(cfg)
     db = [_descriptor(_seen_from(_place(k), np.array([k % 5 - 2.0, k % 3 - 1.0]) * 6), cfg) for k in range(40)]
     for k, d in enumerate(db):
         rec.add(k, d)
     query = _descriptor(_place(3), cfg)
-    score = (rec.query_vectors(query) @ np.array([l2_normalize(d.histogram) for d in db]).T).max(axis=0)
+    vectors, penalty = rec.query_vectors(query)
+    assert np.allclose(penalty, [0.0] + [0.078] * 8 + [0.156] * 8)
+    score = (vectors @ np.array([l2_normalize(d.histogram) for d in db]).T - penalty[:, None]).max(axis=0)
     top = rec.query(query, k=5)
     assert [m.frame_id for m in top] == list(np.argsort(-score, kind="stable")[:5])
     assert np.allclose([m.score for m in top], np.sort(score)[::-1][:5], atol=1e-5)
@@ -294,7 +300,7 @@ def test_shifted_queries_are_off_within_a_session_and_on_between_sessions():
 
     cfg = XpressSlamConfig()
     assert not cfg.place_recognition.xpress.query_shifts
-    assert XpressRecognizer(cfg.place_recognition).query_vectors(_descriptor(_place(0), cfg.place_recognition.xpress)).shape[0] == 1
+    assert XpressRecognizer(cfg.place_recognition).query_vectors(_descriptor(_place(0), cfg.place_recognition.xpress))[0].shape[0] == 1
     assert inter_session_place_recognition(cfg).xpress.query_shifts
     cfg.multi_session.shifted_queries = False
     assert inter_session_place_recognition(cfg) is cfg.place_recognition

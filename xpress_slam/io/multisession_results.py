@@ -15,6 +15,8 @@
                                                 keyframes (poses in the common frame, descriptors,
                                                 polar images, local maps), the ENU alignment, origin
     config.yaml                                 the effective config
+    report.html                                 the sessions table, the inter-session decisions by
+                                                reason, sessions.png, the files, the config
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from .report import write_multisession_report
 from .results import write_effective_config, write_json, write_trajectory
 from .run_folder import RunFolder, output_errors
 from .slam_results import write_g2o, write_loops_csv
@@ -134,6 +137,7 @@ def write_multisession_run(out_root: str | Path, result: Any, config: Any, folde
     if any(result.anchored):
         np.savez_compressed(run_dir / MAP_FILE, **map_arrays(result))
     write_json(run_dir / "metrics.json", result.summary())
+    write_multisession_report(run_dir, result, config)
     return folder.commit()
 
 

@@ -32,6 +32,8 @@ FILE_DESCRIPTIONS = {
     "map.png": "the radar map with the loop-closed track",
     "map.tif": "the radar map as a GeoTIFF in the run's local projection",
     "loops.csv": "every loop candidate: scores, decision, reason",
+    "sessions.png": "every session on one map, the inter-session loops drawn",
+    "map.npz": "the anchored sessions' keyframes: what `xpress-slam localize` reads",
     "graph.g2o": "the pose graph (g2o)",
     "metrics.json": "all numbers of this run",
     "config.yaml": "the effective configuration",
@@ -203,6 +205,42 @@ def write_slam_report(run_dir: str | Path, result: Any, config: Any = None) -> P
                          tables, [run_dir / f for f in SLAM_FIGURES],
                          subtitle=f"{result.n_frames} frames, {result.n_keyframes} keyframes",
                          config_text=_config_text(config))
+
+
+MULTISESSION_COLUMNS = [("session", "session"), ("frames", "frames"), ("keyframes", "keyframes"),
+                        ("anchored", "anchored"), ("inter_session_loops", "inter-session loops"),
+                        ("intra_session_loops", "intra-session loops"), ("ate_alone_m", "ATE alone (m)"),
+                        ("ate_in_map_m", "ATE in the map (m)")]
+
+
+def multisession_verdict(result: Any) -> str:
+    """One sentence on a multi-session map: sessions placed, inter-session loops accepted and wrong."""
+    placed = sum(bool(a) for a in result.anchored)
+    wrong = result.n_wrong
+    text = (f"{placed} of {len(result.anchored)} sessions placed in {result.names[0]}'s frame by "
+            f"{len(result.accepted)} inter-session loops (of {len(result.candidates)} candidates"
+            + ("" if wrong is None else f", {wrong} wrong against the ground truth") + ")")
+    unanchored = [n for n, a in zip(result.names, result.anchored) if not a]
+    return text + (f"; unanchored: {', '.join(unanchored)}." if unanchored else ".")
+
+
+def write_multisession_report(run_dir: str | Path, result: Any, config: Any = None) -> Path:
+    """``report.html`` of a multi-session run folder (a ``MultiSessionResult``; written last)."""
+    run_dir = Path(run_dir)
+    rows = [[r["session"] if k == "session" else fmt(r[k]) for k, _ in MULTISESSION_COLUMNS]
+            for r in result.session_rows()]
+    tables = [{"title": "Sessions", "header": [h for _, h in MULTISESSION_COLUMNS], "rows": rows,
+               "note": "ATE in the map: after aligning the first session alone to its GPS; each session's own "
+                       "files in its sub-folder"}]
+    tally = reason_tally(result.candidates)
+    if tally:
+        tables.append({"title": "Inter-session loop decisions by reason",
+                       "header": ["decision", "reason", "candidates"],
+                       "rows": [(d, r, str(n)) for d, r, n in tally],
+                       "note": "every candidate with its two sessions and numbers: loops.csv"})
+    return render_report(run_dir / "report.html", f"multi-session map: {' + '.join(result.names)}",
+                         multisession_verdict(result), tables, [run_dir / "sessions.png"],
+                         subtitle=f"{len(result.names)} sessions", config_text=_config_text(config))
 
 
 def odometry_verdict(metrics: Any, n_frames: int) -> str:

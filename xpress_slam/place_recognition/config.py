@@ -63,7 +63,12 @@ class XpressConfig(Section):
     sessions (docs/multi_session.md)."""
     query_shift_radii_m: list[float] = Field(default_factory=lambda: [25.0, 50.0, 75.0, 100.0],
                                              description="Radii (m) of the rings of shifted query centres.")
-    query_shift_directions: int = Field(8, ge=1, description="Centres per ring, evenly spaced in azimuth.")
+    query_shift_directions: int = Field(12, ge=1, description="Centres per ring, evenly spaced in azimuth.")
+    query_shift_penalty_per_100m: float = Field(0.05, ge=0.0, description="A shifted centre's cosine is lowered "
+                                                "by this per 100 m of shift.")
+    """Every extra centre also lifts wrong places; the penalty keeps a far centre from outscoring the own
+    ship on a near-identical view (complex_island's many islands). Grid and penalty were chosen on
+    held-out sessions (docs/multi_session.md)."""
 
 
 class ScanContextConfig(Section):

@@ -293,8 +293,10 @@ class XpressRecognizer(PlaceRecognizer):
         return max(int(cfg.cluster_count_tolerance), int(np.ceil(cfg.cluster_count_relative * cluster_count)))
 
     def query(self, descriptor: XpressDescriptor, k: int = 1, max_id: int | None = None) -> list[Match]:
-        """The k best frames; with ``query_shifts`` scored by their best cosine over the shifted centres."""
-        vecs, count = self.query_vectors(descriptor), descriptor.cluster_count
+        """The k best frames; with ``query_shifts`` scored by their best cosine over the shifted centres
+        (each lowered by ``query_shift_penalty_per_100m`` for its distance from the own ship)."""
+        vecs, penalty = self.query_vectors(descriptor)
+        count = descriptor.cluster_count
         tol = self.tolerance(count)
         ids, scores = self.index.query(vecs[0], count, k, max_id, tolerance=tol)
         if len(ids) == 0 and self.config.cluster_count_fallback and len(self.index):
@@ -303,24 +305,27 @@ class XpressRecognizer(PlaceRecognizer):
         if len(vecs) == 1:
             return [Match(int(i), float(s), None) for i, s in zip(ids, scores)]
         best = dict(zip(ids.tolist(), scores.tolist()))
-        for vec in vecs[1:]:  # the exact top-k of the best score over the shifts lies in the union of each one's top-k
+        # the exact top-k of the best score over the shifts lies in the union of each shift's top-k
+        for vec, pen in zip(vecs[1:], penalty[1:]):
             ids, scores = self.index.query(vec, count, k, max_id, tolerance=tol)
-            for i, s in zip(ids.tolist(), scores.tolist()):
+            for i, s in zip(ids.tolist(), (scores - pen).tolist()):
                 if s > best.get(i, -np.inf):
                     best[i] = s
         order = sorted(best.items(), key=lambda t: (-t[1], t[0]))[:k]
         return [Match(int(i), float(s), None) for i, s in order]
 
-    def query_vectors(self, descriptor: XpressDescriptor) -> np.ndarray:
-        """(S, N) unit V_ESS the query searches with: its own, then (``query_shifts``, and the descriptor
-        knows its image) those from the shifted centres of ``query_shift_offsets_px``."""
+    def query_vectors(self, descriptor: XpressDescriptor) -> tuple[np.ndarray, np.ndarray]:
+        """((S, N) unit V_ESS, (S,) score penalties) the query searches with: its own (penalty 0), then
+        (``query_shifts``, and the descriptor knows its image) those from the shifted centres of
+        ``query_shift_offsets_px``."""
         own = l2_normalize(descriptor.histogram)[None]
         cfg = self.config
         if not cfg.query_shifts or descriptor.size_px <= 0 or descriptor.resolution_m <= 0:
-            return own
-        offsets = query_shift_offsets_px(cfg, descriptor.resolution_m)[1:]
-        shifted = shifted_histograms(descriptor.ellipses, descriptor.size_px, offsets, cfg)
-        return np.concatenate([own, l2_normalize(shifted)])
+            return own, np.zeros(1)
+        offsets = query_shift_offsets_px(cfg, descriptor.resolution_m)
+        shifted = shifted_histograms(descriptor.ellipses, descriptor.size_px, offsets[1:], cfg)
+        penalty = cfg.query_shift_penalty_per_100m * np.hypot(*offsets.T) * descriptor.resolution_m / 100.0
+        return np.concatenate([own, l2_normalize(shifted)]), penalty
 
     def __len__(self) -> int:
         return len(self.index)
