@@ -147,6 +147,11 @@ def main() -> None:
              f"{cfg.xpress.query_shift_directions}, penalty {cfg.xpress.query_shift_penalty_per_100m:g} per 100 m"
              if cfg.xpress.query_shifts else "query from the own ship only"))
     print(f"Recall@1: {top1_ok[has].mean():.3f}")
+    k = full.multi_session.top_k
+    topk = np.argsort(-np.where(allowed, sim, -np.inf), axis=1, kind="stable")[:, :k]
+    topk_ok = (np.take_along_axis(np.hypot(*(dt.xy[None, :, :] - qt.xy[:, None, :]).transpose(2, 0, 1)), topk, 1)
+               <= args.radius).any(axis=1)
+    print(f"Recall@{k} (multi_session.top_k, the matches a multi-session run verifies): {topk_ok[has].mean():.3f}")
     fail = has & ~top1_ok
     print(f"failed queries: {int(fail.sum())}; of them every true place excluded by the count prefilter: "
           f"{int((fail & excluded).sum())}, outranked by another place: {int((fail & ~excluded).sum())}")

@@ -304,3 +304,56 @@ def test_shifted_queries_are_off_within_a_session_and_on_between_sessions():
     assert inter_session_place_recognition(cfg).xpress.query_shifts
     cfg.multi_session.shifted_queries = False
     assert inter_session_place_recognition(cfg) is cfg.place_recognition
+
+
+def _straight_pair(offset_m: float, bent: int, scale: float = 1.0):
+    """Two straight sessions 40 m apart (b's odometry stretched by ``scale``: drift) and five true loops
+    between them, loop ``bent`` moved ``offset_m`` sideways (a wrong ICP fit)."""
+    from types import SimpleNamespace
+
+    from xpress_slam.backend.verification import VerificationResult
+    from xpress_slam.geometry import relative_pose, se2
+    from xpress_slam.multisession.core import InterSessionCandidate
+
+    n = 100
+    stamps = np.arange(n, dtype=np.int64) * 2_500_000_000
+    xs = np.arange(n) * 15.0
+    a = Trajectory(stamps, xs, np.zeros(n), np.zeros(n))
+    b_world = Trajectory(stamps, xs + 7.0, np.full(n, 40.0), np.zeros(n))
+    b_own = Trajectory(stamps, (xs - xs[0]) * scale, np.zeros(n), np.zeros(n))  # b's own (drifting) frame
+    loops = []
+    for k, f in enumerate([10, 30, 50, 70, 90]):
+        rel = relative_pose(a.se2()[f], b_world.se2()[f])
+        if k == bent:
+            rel = rel @ se2(0.0, offset_m, 0.0)
+        loops.append(InterSessionCandidate(f, f, 0, 0.9, VerificationResult(True, "verified", relative=rel,
+                                                                            gate="verified"), 1, 0))
+    return loops, SimpleNamespace(optimized=b_own), SimpleNamespace(optimized=a)
+
+
+def test_a_loop_that_places_the_session_elsewhere_is_rejected_by_the_transform_check():
+    """A loop 14 m off (within what PCM's noise model lets through) puts the second session 14 m
+    from where the four others agree to put it: rejected; the four are kept."""
+    from xpress_slam.multisession.core import agreeing_pair, consistent_pair
+
+    cfg = XpressSlamConfig()
+    loops, b, a = _straight_pair(14.0, bent=2)
+    consistent_pair(loops, b, a, cfg)
+    assert all(c.accepted for c in loops)  # PCM alone keeps it
+    assert agreeing_pair(loops, b, a, cfg) == [0, 1, 3, 4]
+    assert [c.accepted for c in loops] == [True, True, False, True, True]
+    assert loops[2].result.gate == "transform" and "14.0 m" in loops[2].result.reason
+
+
+def test_true_loops_through_a_drifting_session_agree():
+    """Session b's odometry stretched by 0.8 % (9.6 m over the 1.2 km between the outer loops): within
+    the tolerance that grows with the path between loops, all five true loops are kept; with the check
+    off nothing is rejected either."""
+    from xpress_slam.multisession.core import agreeing_pair
+
+    cfg = XpressSlamConfig()
+    loops, b, a = _straight_pair(0.0, bent=-1, scale=1.008)
+    assert agreeing_pair(loops, b, a, cfg) == [0, 1, 2, 3, 4]
+    cfg.multi_session.transform_tolerance_m = None
+    loops, b, a = _straight_pair(14.0, bent=2)
+    assert agreeing_pair(loops, b, a, cfg) is None and all(c.accepted for c in loops)

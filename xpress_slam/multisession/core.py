@@ -23,7 +23,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..backend.consistency import ConsistencyResult, consistent_loops
+from ..backend.consistency import ConsistencyResult, consistent_loops, max_clique
 from ..backend.loop_closure import MatchCandidate
 from ..backend.pose_graph import OptimizationResult, PoseGraph
 from ..backend.verification import KeyframeData, LoopVerifier, VerificationResult
@@ -184,6 +184,39 @@ def consistent_pair(candidates: list[InterSessionCandidate], query: SlamResult, 
     return res
 
 
+def agreeing_pair(candidates: list[InterSessionCandidate], query: SlamResult, match: SlamResult,
+                  config: XpressSlamConfig) -> list[int] | None:
+    """The accepted loops between two sessions that agree on one placement of the query session in the
+    match session's frame (``multi_session.transform_tolerance_m``); the others are marked rejected
+    ('transform'). Returns the indices (among the accepted loops) kept, None when the check is off."""
+    ms = config.multi_session
+    acc = [c for c in candidates if c.accepted]
+    if ms.transform_tolerance_m is None or len(acc) < 2:
+        return None if ms.transform_tolerance_m is None else list(range(len(acc)))
+    pm, pq = match.optimized.se2(), query.optimized.se2()
+    dm, dq = match.optimized.path_length_m(), query.optimized.path_length_m()
+    qf = np.array([c.query_frame for c in acc])
+    mf = np.array([c.match_frame for c in acc])
+    place = pm[mf] @ np.array([c.result.relative for c in acc]) @ se2_inverse(pq[qf])  # query frame -> match frame
+    x = pq[qf][:, :2, 2]  # each loop's query keyframe in the query session's frame
+    # mapped[a, b]: loop b's keyframe placed by loop a
+    mapped = np.einsum("aij,bj->abi", place[:, :2, :2], x) + place[:, None, :2, 2]
+    own = mapped[np.arange(len(acc)), np.arange(len(acc))]
+    e = np.linalg.norm(mapped - own[None], axis=2)
+    e = np.maximum(e, e.T)
+    d = np.maximum(np.abs(dq[qf][:, None] - dq[qf][None]), np.abs(dm[mf][:, None] - dm[mf][None]))
+    agree = e <= ms.transform_tolerance_m + ms.transform_tolerance_per_m * d
+    kept = max_clique(agree)
+    keep = set(kept)
+    for k, c in enumerate(acc):
+        if k not in keep:
+            worst = float(np.median(e[k, kept])) if kept else float("nan")
+            c.result.accepted, c.result.gate = False, "transform"
+            c.result.reason = (f"transform: places the session {worst:.1f} m (median) from where the "
+                               f"{len(kept)} agreeing inter-session loops put it")
+    return kept
+
+
 @dataclass
 class MultiSessionResult:
     """Every session of a multi-session run, placed in the first session's frame where anchored."""
@@ -332,6 +365,7 @@ class MultiSessionMapper:
             for m in range(q):
                 pair = match_sessions(keyframes[q], keyframes[m], q, m, cfg, verifier, progress)
                 consistent_pair(pair, sessions[q], sessions[m], cfg)
+                agreeing_pair(pair, sessions[q], sessions[m], cfg)
                 candidates += pair
                 kept = [c for c in pair if c.accepted]
                 log.info("%s -> %s: %d of %d inter-session loops verified and consistent", sessions[q].sequence_name,
