@@ -170,3 +170,28 @@ def test_too_few_points():
     fa, pa = scan(WORLD, POSE_A, 0)
     res = LoopVerifier(CFG).verify(keyframe(0, fa, pa, CFG), keyframe(1, fa, pa[:10], CFG))
     assert not res.accepted and res.reason == res.gate == "too few points"
+
+
+@pytest.mark.parametrize("align_px, sharp", [(3.0, True), (0.0, False)])
+def test_local_map_lays_earlier_frames_on_the_keyframe(align_px, sharp):
+    """Odometry poses 0.5 deg off smear land 1.5 km away by 13 m in a three-frame local map; laid on the
+    keyframe by ICP, the earlier frames' coastlines fall on the true coastline (within the 1 m noise)."""
+    from scipy.spatial import cKDTree
+
+    from xpress_slam.backend.config import BackendConfig
+    from xpress_slam.backend.loop_closure import LoopClosure
+
+    cfg = BackendConfig(keyframes={"every_frames": 2},
+                        verification={"local_map_frames": 3, "local_map_align_px": align_px, "max_points": 100000})
+    closure = LoopClosure(cfg)
+    true = [POSE_A @ se2(7.0 * k, 0.0, np.deg2rad(0.3 * k)) for k in range(3)]
+    est = [true[0] @ se2(0.0, 0.0, np.deg2rad(-0.5)), true[1] @ se2(0.0, 0.0, np.deg2rad(0.5)), true[2]]
+    for k in range(3):
+        frame, p = scan(WORLD, true[k], seed=10 + k)
+        closure.process(k + 1, frame, est[k], p, 7.0 * k)
+    local = closure.keyframes[3].points
+    coast = transform_points(se2_inverse(true[2]), WORLD)
+    d, _ = cKDTree(coast).query(local)
+    far = np.hypot(local[:, 0], local[:, 1]) > 1000
+    assert far.sum() > 100
+    assert (np.percentile(d[far], 90) < 3.0) == sharp, np.percentile(d[far], 90)

@@ -1,9 +1,9 @@
 """The loop-closure stage: keyframes -> place-recognition candidates -> verification -> loop constraints.
 
 A chain of plain steps (as in KISS-SLAM): every ``keyframes.every_frames`` frames (or metres), the
-keyframe's local map (its points and those of the few frames before it, in its own vessel frame) and
-a coarse polar image are kept; its descriptor queries the place-recognition database for frames
-older than the recent window; each of the ``top_k`` matches is verified (``verification``), and a
+keyframe's local map (its points and those of the few frames before it, laid on its own by ICP, in its
+vessel frame) and a coarse polar image are kept; its descriptor queries the place-recognition database
+for frames older than the recent window; each of the ``top_k`` matches is verified (``verification``), and a
 verified one becomes a ``LoopConstraint``. Before the final optimisation the verified loops go
 through the set-consistency step (``consistency``: the largest set of loops that can all be true
 together through the odometry) and those kept go into the pose graph. Every candidate is recorded
@@ -34,7 +34,7 @@ from ..radar.polar import frame_polar
 from ..types import RadarFrame
 from .config import BackendConfig, VerificationConfig
 from .consistency import ConsistencyResult, consistent_loops
-from .verification import KeyframeData, LoopVerifier, VerificationResult
+from .verification import KeyframeData, LoopVerifier, VerificationResult, align_onto
 
 CONSISTENCY_LEVER_M = 500.0
 """Two consecutive loops are compared by translation plus yaw times this lever (m)."""
@@ -257,16 +257,29 @@ class LoopClosure:
         return ids[best] if d[best] <= radius else None
 
     def _local_map(self, pose: np.ndarray, resolution_m: float) -> np.ndarray:
-        """The recent frames' points in the vessel frame of ``pose``, voxel-subsampled and capped."""
+        """The recent frames' points in the vessel frame of ``pose`` (the last of them, the keyframe), the
+        earlier ones laid on the keyframe's points by ICP from their odometry poses; voxel-subsampled and
+        capped."""
         c = self.config.verification
         inv = se2_inverse(pose)
-        parts = [transform_points(inv @ r.pose, r.points) for r in self._recent if len(r.points)]
+        own = self._recent[-1].points if self._recent else np.zeros((0, 2))
+        parts = [transform_points(self._laid_on(own, r.points, inv @ r.pose, resolution_m), r.points)
+                 for r in self._recent if len(r.points)]
         if not parts:
             return np.zeros((0, 2), np.float32)
         pts = voxel_subsample(np.concatenate(parts), 0.5 * c.voxel_size_px * resolution_m)
         if len(pts) > c.max_points:
             pts = pts[np.linspace(0, len(pts) - 1, c.max_points).astype(np.int64)]
         return pts.astype(np.float32)
+
+    def _laid_on(self, keyframe_points: np.ndarray, points: np.ndarray, relative: np.ndarray,
+                 resolution_m: float) -> np.ndarray:
+        """Pose of a recent frame in the keyframe's frame: ``relative`` (the odometry's) refined by ICP onto
+        the keyframe's own points (``verification.local_map_align_px``; the keyframe itself stays put)."""
+        distance_m = self.config.verification.local_map_align_px * resolution_m
+        if points is keyframe_points or distance_m <= 0:
+            return relative
+        return align_onto(keyframe_points, points, relative, distance_m)
 
     def process(self, index: int, frame: RadarFrame | None, pose: np.ndarray, points: np.ndarray,
                 distance_m: float) -> list[LoopConstraint]:
