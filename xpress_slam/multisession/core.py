@@ -184,6 +184,21 @@ def consistent_pair(candidates: list[InterSessionCandidate], query: SlamResult, 
     return res
 
 
+def placement_agreement(place: np.ndarray, x: np.ndarray, distance_m: np.ndarray, tolerance_m: float,
+                        tolerance_per_m: float) -> tuple[list[int], np.ndarray]:
+    """The largest set of loops that agree on one placement of a session: ``place`` (n, 3, 3) each loop's
+    transform of the session's frame into the other's, ``x`` (n, 2) each loop's keyframe in the session's
+    frame, ``distance_m`` (n, n) the path between two loops. Loops a and b agree when the two
+    placements put each one's keyframe within ``tolerance_m + tolerance_per_m * distance`` of each
+    other. Returns (kept indices, (n, n) the larger of the two misplacements in metres)."""
+    n = len(place)
+    mapped = np.einsum("aij,bj->abi", place[:, :2, :2], x) + place[:, None, :2, 2]  # [a, b]: b's keyframe by a
+    own = mapped[np.arange(n), np.arange(n)]
+    e = np.linalg.norm(mapped - own[None], axis=2)
+    e = np.maximum(e, e.T)
+    return max_clique(e <= tolerance_m + tolerance_per_m * distance_m), e
+
+
 def agreeing_pair(candidates: list[InterSessionCandidate], query: SlamResult, match: SlamResult,
                   config: XpressSlamConfig) -> list[int] | None:
     """The accepted loops between two sessions that agree on one placement of the query session in the
@@ -198,15 +213,8 @@ def agreeing_pair(candidates: list[InterSessionCandidate], query: SlamResult, ma
     qf = np.array([c.query_frame for c in acc])
     mf = np.array([c.match_frame for c in acc])
     place = pm[mf] @ np.array([c.result.relative for c in acc]) @ se2_inverse(pq[qf])  # query frame -> match frame
-    x = pq[qf][:, :2, 2]  # each loop's query keyframe in the query session's frame
-    # mapped[a, b]: loop b's keyframe placed by loop a
-    mapped = np.einsum("aij,bj->abi", place[:, :2, :2], x) + place[:, None, :2, 2]
-    own = mapped[np.arange(len(acc)), np.arange(len(acc))]
-    e = np.linalg.norm(mapped - own[None], axis=2)
-    e = np.maximum(e, e.T)
     d = np.maximum(np.abs(dq[qf][:, None] - dq[qf][None]), np.abs(dm[mf][:, None] - dm[mf][None]))
-    agree = e <= ms.transform_tolerance_m + ms.transform_tolerance_per_m * d
-    kept = max_clique(agree)
+    kept, e = placement_agreement(place, pq[qf][:, :2, 2], d, ms.transform_tolerance_m, ms.transform_tolerance_per_m)
     keep = set(kept)
     for k, c in enumerate(acc):
         if k not in keep:

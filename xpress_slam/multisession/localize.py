@@ -27,7 +27,7 @@ from ..geometry import relative_pose, se2_inverse
 from ..place_recognition import make_place_recognizer
 from ..types import Trajectory
 from .config import inter_session_place_recognition
-from .core import InterSessionCandidate, SessionKeyframes, inter_session_verifier
+from .core import InterSessionCandidate, SessionKeyframes, inter_session_verifier, placement_agreement
 
 log = logging.getLogger(__name__)
 
@@ -156,6 +156,19 @@ class _Localizer:
                                 np.array([c.result.relative for _, c in loops]), self.poses, self.d,
                                 self.cfg.backend.consistency)
 
+    def agreeing(self, loops: list[InterSessionCandidate]) -> list[int]:
+        """Of loops PCM kept, the largest set that agree on one placement of the session in the map
+        (``multi_session.transform_tolerance_m``, ``placement_agreement``); all when the check is off."""
+        ms = self.cfg.multi_session
+        if ms.transform_tolerance_m is None or len(loops) < 2:
+            return list(range(len(loops)))
+        f = np.array([c.query_frame for c in loops])
+        place = np.array([self.anchor(c, c.query_frame) for c in loops])
+        d = np.abs(self.dist[f][:, None] - self.dist[f][None])
+        kept, _ = placement_agreement(place, self.odo[f][:, :2, 2], d, ms.transform_tolerance_m,
+                                      ms.transform_tolerance_per_m)
+        return kept
+
     def anchor(self, c: InterSessionCandidate, frame: int) -> np.ndarray:
         """The session odometry -> map transform that loop ``c`` (at session frame ``frame``) gives."""
         return self.map.poses[c.match_keyframe] @ c.result.relative @ se2_inverse(self.odo[frame])
@@ -172,10 +185,12 @@ class _Localizer:
         if len(self.window) < ms.localize_min_loops:
             return
         res = self.consistent(self.window)
-        if len(res.kept) < ms.localize_min_loops:
+        kept = self.agreeing([self.window[k][1] for k in res.kept])
+        kept = [res.kept[k] for k in kept]
+        if len(kept) < ms.localize_min_loops:
             return
-        self.used.update(id(self.window[k][1]) for k in res.kept)
-        _, last = self.window[res.kept[-1]]
+        self.used.update(id(self.window[k][1]) for k in kept)
+        _, last = self.window[kept[-1]]
         self.fix = self.anchor(last, last.query_frame)
         self.fix_frame, self.fix_keyframe = int(self.session.frames[q]), q
         self.fixes.append(last.query_frame)
@@ -190,7 +205,7 @@ class _Localizer:
             return
         if self.pending is not None:
             res = self.consistent([(p.match_keyframe, p) for p in (self.pending, c)])
-            if len(res.kept) == 2:
+            if len(res.kept) == 2 and len(self.agreeing([self.pending, c])) == 2:
                 f = int(self.session.frames[q])
                 self.fix = self.anchor(c, f)
                 self.fixes.append(f)
