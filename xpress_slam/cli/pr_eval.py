@@ -116,7 +116,8 @@ def _sweep_experiment(dataset: Path, db: Path | None, cfg: XpressSlamConfig, for
 @app.command("pr-eval")
 def pr_eval_cmd(
     dataset: Path = typer.Argument(..., help="Query sequence folder (intra-session: also the database)."),
-    db: Optional[Path] = typer.Option(None, "--db", help="Database sequence: inter-session evaluation."),
+    db: Optional[Path] = typer.Option(None, "--db", help="Database sequence: inter-session evaluation (XPRESS "
+                                      "queries as multi-session ones: multi_session.shifted_queries)."),
     methods: str = typer.Option(DEFAULT_METHODS, "--methods", "-m",
                                 help=f"Comma-separated, from: {', '.join(METHODS)}."),
     out: OutOption = DEFAULT_OUT,
