@@ -40,16 +40,16 @@ class MultiSessionConfig(Section):
     """The set-consistency step closes each pair of inter-session loops through the two sessions'
     loop-closed trajectories, which drift less than the odometry: their error between two loops is
     taken as the odometry's (``backend.consistency``) over this share of the distance between them."""
-    transform_tolerance_m: float | None = Field(8.0, gt=0.0, description="Loops of one session pair must agree "
-                                                "on where one session lies in the other's frame ...")
+    transform_tolerance_m: float | None = Field(8.0, gt=0.0, description="Loops of one session pair must place "
+                                                "the session alike within this (m) ...")
     """Each inter-session loop places the query session in the match session's frame (the loop's pose
     through both loop-closed trajectories). Two loops agree when the two placements put each loop's
     keyframe within this of each other, plus ``transform_tolerance_per_m`` of the path between them
     (the trajectories' drift); the largest set of loops that all agree is kept, the rest rejected
     ('transform'), before the session is placed. None = off (PCM alone). Chosen on held-out
     sessions (docs/multi_session.md)."""
-    transform_tolerance_per_m: float = Field(0.01, ge=0.0, description="... plus this share of the path between "
-                                             "the two loops (longer of the two sessions').")
+    transform_tolerance_per_m: float = Field(0.01, ge=0.0, description="... plus this share of the path "
+                                             "between the two loops.")
     localize_min_loops: int = Field(2, ge=1, description="Relocalisation: consistent loops to the map needed for "
                                     "the first fix.")
     localize_window_keyframes: int = Field(6, ge=1, description="... found within this many consecutive "

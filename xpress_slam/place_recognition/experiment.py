@@ -63,10 +63,12 @@ class PrExperiment:
 
 
 def _describe_key(rec: PlaceRecognizer) -> object:
-    """Recognizers with the same key produce the same descriptor (XPRESS variants that differ only in p)."""
+    """Recognizers with the same key produce the same descriptor (XPRESS variants that differ only in p
+    or in how they query)."""
     if isinstance(rec, XpressRecognizer):
         return ("xpress", tuple(sorted(rec.config.model_dump(
-            exclude={"cluster_count_tolerance", "cluster_count_relative", "cluster_count_fallback"}).items())))
+            exclude={"cluster_count_tolerance", "cluster_count_relative", "cluster_count_fallback", "query_shifts",
+                     "query_shift_radii_m", "query_shift_directions", "query_shift_penalty_per_100m"}).items())))
     return id(rec)
 
 
