@@ -62,8 +62,8 @@ class VerificationConfig(Section):
     yaw_search_step_deg: float = Field(1.0, gt=0.0, description="Step of that yaw search.")
     local_map_frames: int = Field(3, ge=1, description="Frames (the keyframe and those before it) in its local "
                                   "map.")
-    local_map_align_px: float = Field(3.0, ge=0.0, description="ICP distance that lays the local map's earlier "
-                                      "frames on the keyframe (0 = odometry poses).")
+    local_map_align_px: float = Field(3.0, ge=0.0, description="ICP laying the local map's frames on the "
+                                      "keyframe (0 = odometry poses).")
     """The odometry's frame-to-frame poses are good to a few tenths of a degree, which smears land 2 km away
     by metres; on turns seen while the ship moves (each deskewed by its own motion) that was enough to
     shift loops 10-30 m."""
