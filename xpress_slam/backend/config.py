@@ -110,8 +110,10 @@ class VerificationConfig(Section):
     min_points: int = Field(50, ge=3, description="Fewer points in either map: rejected as 'too few points'.")
     max_correction_m: float = Field(30.0, ge=0.0, description="Plausibility: a loop may move the query from its "
                                     "odometry pose this much ...")
-    max_correction_per_m: float = Field(0.05, ge=0.0, description="... plus this share of the distance travelled "
+    max_correction_per_m: float = Field(0.10, ge=0.0, description="... plus this share of the distance travelled "
                                         "between the two frames.")
+    """The odometry drifts 1-4 % along coasts but 9 % in open water on turns seen while the ship moves (the
+    demo's route); at 5 % every right loop of that route after the open water was rejected as implausible."""
     max_correction_deg: float = Field(10.0, ge=0.0, description="Plausibility: a loop may turn the query this "
                                       "much ...")
     max_correction_deg_per_km: float = Field(5.0, ge=0.0, description="... plus this much per km travelled "
