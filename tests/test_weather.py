@@ -142,3 +142,30 @@ def test_weather_presets_keep_their_clear_session():
     assert rain.weather.rain and not clear.weather.rain and not clear.weather.sea_states
     sea = SCENARIOS["single_island_sea"].weather.sea_states
     assert sea[0].sea_state < sea[-1].sea_state
+
+
+def test_sea_texture_moves_with_the_waves_and_decorrelates_from_turn_to_turn():
+    """Sea spikes live about a second: the texture at one place is nearly the same 0.05 s later,
+    independent one antenna turn (2.5 s) later; a frozen pattern (life 0) is only shifted by the waves."""
+    steps = [SeaStateStep(from_s=0.0, sea_state=3.0)]
+    x, y = np.meshgrid(np.arange(0.0, 1500.0, 3.0), np.arange(0.0, 1500.0, 3.0))
+    nu = np.full(x.shape, 1.0)
+
+    def corr(cfg: WeatherConfig, dt: float) -> float:
+        weather = Weather(cfg, ClutterConfig(), seed=0)
+        a, b = weather.at(100.0).sea_texture(x, y, nu), weather.at(100.0 + dt).sea_texture(x, y, nu)
+        return float(np.corrcoef(a.ravel(), b.ravel())[0, 1])
+
+    living = WeatherConfig(sea_states=steps)
+    assert corr(living, 0.05) > 0.8
+    assert abs(corr(living, 2.5)) < 0.05
+    frozen = WeatherConfig(sea_states=steps, sea_spike_life_s=0.0)
+    weather = Weather(frozen, ClutterConfig(), seed=0)
+    a = weather.at(100.0)
+    b = weather.at(110.0)
+    (ax, ay), = a.wave_offset_m
+    (bx, by), = b.wave_offset_m
+    # the frozen pattern 10 s later is the same pattern, moved by the waves' run
+    # (nearest-cell sampling: a few cells on the boundaries of the 6 m grid may differ)
+    same = np.isclose(a.sea_texture(x, y, nu), b.sea_texture(x + (bx - ax), y + (by - ay), nu))
+    assert same.mean() > 0.95

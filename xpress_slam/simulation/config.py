@@ -196,6 +196,8 @@ class WeatherConfig(Section):
                                     "from one sea state to the next.")
     wave_patch_scale: float = Field(1.0, gt=0, description="Wavelength of the wave-crest pattern relative to "
                                     "the fully developed sea's dominant wavelength.")
+    sea_spike_life_s: float = Field(1.0, ge=0, description="Life (s) of the sea texture's spikes; "
+                                    "0: a frozen crest pattern that only moves.")
 
 
 class GpsConfig(Section):

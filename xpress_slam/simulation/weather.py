@@ -24,7 +24,12 @@ tied to ``ClutterConfig`` at sea state 2 and 200 m, so the sea states compare as
 The texture is K-distributed: a Gamma texture of shape nu (Ward's empirical fit to grazing angle,
 cell area, polarisation and aspect to the swell) laid on a field of wave crests of the fully
 developed sea's dominant wavelength (Pierson-Moskowitz), which moves downwind with the waves'
-phase speed; the sensor's speckle multiplies it (compound K distribution).
+phase speed; the sensor's speckle multiplies it (compound K distribution). The texture does not
+last: breaking crests and sea spikes live about a second (``WeatherConfig.sea_spike_life_s``), so
+the moving field is a blend of two independent views of the crest field that hands over from one to
+the next every spike life (the statistics of one frame are unchanged). A frozen pattern that only moved would
+make the same spikes reappear a wavelength on in the next antenna turn (at sea state 1.5 the waves
+run 11 m per 2.5 s turn, 0.86 of their wavelength), which a real sea does not do.
 """
 
 from __future__ import annotations
@@ -132,13 +137,11 @@ def _gamma_table() -> np.ndarray:
 
 
 def _wave_tile(seed: int, wavelength_m: float, toward_rad: float) -> np.ndarray:
-    """uint8 uniform scores (0..255) of a periodic Gaussian field of crests ``wavelength_m`` apart.
+    """float32 unit-variance periodic Gaussian field of crests ``wavelength_m`` apart.
 
     The spectrum is a ring at the dominant wavenumber (relative width 0.25) spread +-25 deg about the
     direction the waves run to, so crests are long across the wind and short along it.
     """
-    from scipy.stats import norm
-
     n, d = WAVE_TILE_CELLS, WAVE_TILE_CELL_M
     rng = np.random.default_rng(seed)
     k = 2.0 * np.pi * np.fft.fftfreq(n, d)
@@ -149,7 +152,7 @@ def _wave_tile(seed: int, wavelength_m: float, toward_rad: float) -> np.ndarray:
     spectrum = np.exp(-0.5 * ((kk - kp) / (0.25 * kp)) ** 2) * np.exp(-0.5 * (ang / np.radians(25.0)) ** 2)
     field = np.fft.ifft2(np.sqrt(spectrum) * (rng.standard_normal((n, n)) + 1j * rng.standard_normal((n, n)))).real
     field /= max(field.std(), 1e-12)
-    return np.clip(norm.cdf(field) * TEXTURE_LEVELS, 0, TEXTURE_LEVELS - 1).astype(np.uint8)
+    return field.astype(np.float32)
 
 
 @dataclass
@@ -168,7 +171,11 @@ class WeatherState:
     sea_state: float | None
     """Douglas sea state at t_s; None: the sea of ``ClutterConfig`` (no weather)."""
     wave_tile: np.ndarray | None
-    wave_offset_m: tuple[float, float]
+    """Unit-variance Gaussian crest field (``_wave_tile``) of the current sea state."""
+    wave_offset_m: tuple[tuple[float, float], ...]
+    """ENU offsets of the views of the crest field blended at t_s (the waves' run plus each view's shift)."""
+    wave_weight: tuple[float, ...]
+    """Weights of those views (squares sum to 1: the blend stays a unit-variance Gaussian field)."""
     toward_rad: float
     """ENU direction the wind (and the waves, and the rain) go to."""
 
@@ -200,11 +207,20 @@ class WeatherState:
         """Mean-1 K texture (float32) at world positions: Gamma(nu) quantiles of the wave-crest field."""
         if self.wave_tile is None:
             return np.ones(np.broadcast_shapes(np.shape(x_m), np.shape(y_m)), np.float32)
+        from scipy.special import ndtr
+
         n, d = WAVE_TILE_CELLS, WAVE_TILE_CELL_M
-        col = np.mod((np.asarray(x_m, np.float32) - np.float32(self.wave_offset_m[0])) / np.float32(d), n)
-        row = np.mod((np.asarray(y_m, np.float32) - np.float32(self.wave_offset_m[1])) / np.float32(d), n)
-        u = cv2.remap(self.wave_tile, col.astype(np.float32), row.astype(np.float32), cv2.INTER_NEAREST,
-                      borderMode=cv2.BORDER_WRAP)
+        x = np.asarray(x_m, np.float32)
+        y = np.asarray(y_m, np.float32)
+        g = None
+        for (ox, oy), w in zip(self.wave_offset_m, self.wave_weight):
+            if w == 0.0:
+                continue
+            col = np.mod((x - np.float32(ox)) / np.float32(d), n).astype(np.float32)
+            row = np.mod((y - np.float32(oy)) / np.float32(d), n).astype(np.float32)
+            view = cv2.remap(self.wave_tile, col, row, cv2.INTER_NEAREST, borderMode=cv2.BORDER_WRAP)
+            g = view * np.float32(w) if g is None else g + view * np.float32(w)
+        u = np.clip(ndtr(g) * TEXTURE_LEVELS, 0, TEXTURE_LEVELS - 1).astype(np.uint8)
         nu_idx = np.clip(np.searchsorted(NU_LEVELS, nu), 0, len(NU_LEVELS) - 1)
         return _gamma_table()[nu_idx, u]
 
@@ -227,6 +243,7 @@ class Weather:
         steps = sorted(cfg.sea_states, key=lambda s: s.from_s)
         self._steps = steps
         tile_seed = int(rng.integers(2 ** 31))
+        self._view_seed = tile_seed
         self._tiles = {}
         for s in steps:
             if s.sea_state not in self._tiles:
@@ -276,15 +293,33 @@ class Weather:
         radius = np.array([s.radius_m for s in cfg.rain], float)
         rate = np.array([s.rain_rate_mmph for s in cfg.rain], float) * self.rain_envelope(t_s)
         ss = self.sea_state_at(t_s)
-        tile, offset = None, (0.0, 0.0)
+        tile, offsets, weights = None, ((0.0, 0.0),), (1.0,)
         if ss is not None:
             current = max((s for s in self._steps if s.from_s <= t_s), key=lambda s: s.from_s, default=self._steps[0])
             tile = self._tiles[current.sea_state]
             _, speed = dominant_wave(current.sea_state)
-            offset = (speed * t_s * np.cos(self.toward_rad), speed * t_s * np.sin(self.toward_rad))
+            run = (speed * t_s * np.cos(self.toward_rad), speed * t_s * np.sin(self.toward_rad))
+            offsets, weights = self._views(t_s, run)
         phase = np.array(self._phase).reshape(len(cfg.rain), RAIN_STRUCTURE_WAVES, 3)
         return WeatherState(t_s, centers, radius, rate, phase,
-                            cfg.rain_texture, ss, tile, offset, self.toward_rad)
+                            cfg.rain_texture, ss, tile, offsets, weights, self.toward_rad)
+
+    def _views(self, t_s: float, run_m: tuple[float, float]
+               ) -> tuple[tuple[tuple[float, float], ...], tuple[float, ...]]:
+        """The views of the crest field blended at t_s: view k is shifted by a random offset of its
+        own (an independent patch of the stationary field) and lives over [k - 1, k + 1) spike lives,
+        fading in and out as cos / sin of the phase within the life (unit variance throughout)."""
+        life = self.cfg.sea_spike_life_s
+        if life <= 0:
+            return ((run_m[0], run_m[1]),), (1.0,)
+        span = WAVE_TILE_CELLS * WAVE_TILE_CELL_M
+        k = int(np.floor(t_s / life))
+        f = t_s / life - k
+        out = []
+        for epoch in (k, k + 1):
+            sx, sy = np.random.default_rng([self._view_seed, epoch & 0x7FFFFFFF]).uniform(0.0, span, 2)
+            out.append((run_m[0] + sx, run_m[1] + sy))
+        return tuple(out), (float(np.cos(0.5 * np.pi * f)), float(np.sin(0.5 * np.pi * f)))
 
 
 def rain_power(rate_mmph: np.ndarray, range_m: np.ndarray, range_gain_db: np.ndarray, sensor: SensorConfig,
