@@ -4,7 +4,9 @@ For each scenario, every ``--step``-th frame is simulated in memory (seed 0) wit
 components; a pixel is a compact echo (land face, vessel, buoy) when the echo is at least 3 dB above
 the clutter there, clutter (rain, sea) in the opposite case (``evaluation.clutter``). Of the pixels
 that reach each ``--thresholds`` intensity - what a thresholding stage would use - the table gives
-the share of compact-echo pixels the front-end keeps and of clutter pixels it removes.
+the share of compact-echo pixels the front-end keeps and of clutter pixels it removes. The frames
+are read through the front-end's sequence wrapper (``datasets.filtered``), so the scan-to-scan
+correlation with the neighbouring turns applies when configured (``clutter_filter.scan_correlation``).
 
     .venv/bin/python benchmarks/clutter_frontend.py [--scenarios single_island_storm,single_island]
         [--step 40] [--thresholds 1,90,128] [--config YAML]
@@ -33,12 +35,13 @@ def main() -> None:
 
     from xpress_slam.config import load_config
     from xpress_slam.evaluation.clutter import ClutterScores, score_clutter_filter
-    from xpress_slam.radar.clutter import ClutterFilter
+    from xpress_slam.datasets.filtered import ClutterFilteredSequence
     from xpress_slam.simulation import get_scenario, simulate
     from xpress_slam.simulation.weather import truth_masks
 
     print(f"machine: {machine()}")
-    filt = ClutterFilter(load_config(args.config).clutter_filter)
+    filter_cfg = load_config(args.config).clutter_filter
+    print(f"scan correlation: {filter_cfg.scan_correlation} ({filter_cfg.scan_neighbours})")
     thresholds = [int(t) for t in args.thresholds.split(",")]
     header = "| scenario | frames | ms/frame | " + " | ".join(
         f"echo recall @{t} | clutter removed @{t}" for t in thresholds) + " |"
@@ -46,13 +49,14 @@ def main() -> None:
     total = {t: ClutterScores(0, 0, 0, 0) for t in thresholds}
     for name in [s.strip() for s in args.scenarios.split(",") if s.strip()]:
         sim = simulate(get_scenario(name), seed=0)
+        filtered = ClutterFilteredSequence(sim, filter_cfg)
         frames = range(args.step // 2, len(sim), args.step)
         scores = {t: ClutterScores(0, 0, 0, 0) for t in thresholds}
         spent = 0.0
         for i in tqdm(frames, desc=name, leave=False):
             image, echo, clutter = truth_masks(sim, i)
             t0 = time.perf_counter()
-            keep = filt.keep_mask(image, sim.settings.resolution_m, sim.settings.min_range_m)
+            keep = filtered.keep_mask(i)  # (its neighbours rendered and filtered too)
             spent += time.perf_counter() - t0
             for t in thresholds:
                 scores[t] = scores[t] + score_clutter_filter(image, keep, echo, clutter, t)

@@ -3,6 +3,7 @@ behind the clutter still found; the XPRESS window that follows the cluster count
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -137,3 +138,100 @@ def test_pr_eval_experiments_and_sweep_tasks_read_through_the_front_end(small_se
     sequence, config = seen[0]
     whole = pr_eval.open_window(small_sequence_dir, cfg.dataset, None, 0)
     assert config.enabled and sequence.stamps_ns[0] == whole.stamps_ns[2]  # the window, from --jump
+
+
+# ---------------------------------------------------------------- scan-to-scan correlation
+
+def _spike(image: np.ndarray, bearing_deg: float = 200.0, range_m: float = 1200.0):
+    """``image`` with a sea spike: a compact bright patch (60 m x 1.5 deg) on quiet water, which the
+    single-frame detector keeps (nothing in front to mistake it for)."""
+    c = (SIZE - 1) / 2.0
+    i = np.arange(SIZE)
+    fwd, stbd = (c - i)[:, None] * RES, (i - c)[None, :] * RES
+    r, b = np.hypot(fwd, stbd), np.degrees(np.arctan2(stbd, fwd)) % 360.0
+    out = image.copy()
+    out[(np.abs(b - bearing_deg) < 0.75) & (r >= range_m) & (r < range_m + 60.0)] = 230
+    return out, (np.abs(b - bearing_deg) < 0.75) & (r >= range_m) & (r < range_m + 60.0)
+
+
+class _Turns:
+    """A sequence of given images and stamps (seconds)."""
+
+    def __init__(self, images, stamps_s):
+        self.images, self.stamps_s = images, stamps_s
+        self.settings = RadarSettings(resolution_m=RES, max_range_m=SIZE / 2 * RES, image_size_px=SIZE)
+
+    def __len__(self):
+        return len(self.images)
+
+    def __getitem__(self, i):
+        return RadarFrame(int(self.stamps_s[i] * 1e9), self.images[i].copy(), self.settings, i)
+
+
+def test_scan_correlation_keeps_what_persists_and_drops_a_one_turn_spike():
+    from xpress_slam.datasets.filtered import ClutterFilteredSequence
+
+    base, echo, _ = _scene(0)
+    spiky, spike = _spike(_scene(1)[0])
+    cfg = ClutterFilterConfig(enabled=True)
+    alone = ClutterFilter(cfg).detections(spiky, RES, 75.0)
+    assert alone[spike].mean() > 0.9  # one turn cannot tell the spike from a buoy
+    seq = ClutterFilteredSequence(_Turns([base, spiky, _scene(2)[0]], [0.0, 2.5, 5.0]), cfg)
+    kept = seq.keep_mask(1)
+    assert kept[spike].mean() < 0.05  # not there in the turns before and after: removed
+    assert kept[echo & alone].mean() > 0.98  # the island and the vessel are there in every turn
+    frame = seq[1]
+    assert np.all(frame.image[spike] == 0) and np.all(frame.image[~kept] == 0)
+
+
+@pytest.mark.parametrize("stamps_s, neighbours, spike_kept", [
+    ([0.0, 2.5, 5.0], "either", False),
+    ([0.0, 7.5, 15.0], "either", True),   # both neighbours more than 1.5 turns away: the single-frame result
+    ([0.0, 7.5, 10.0], "either", False),  # a dropped turn before: the next turn alone decides
+    ([0.0, 7.5, 10.0], "previous", True),  # ... but the causal mode has no neighbour left
+])
+def test_scan_correlation_without_a_neighbour_falls_back_to_the_single_frame(stamps_s, neighbours, spike_kept):
+    from xpress_slam.datasets.filtered import ClutterFilteredSequence
+
+    spiky, spike = _spike(_scene(1)[0])
+    cfg = ClutterFilterConfig(enabled=True, scan_neighbours=neighbours)
+    kept = ClutterFilteredSequence(_Turns([_scene(0)[0], spiky, _scene(2)[0]], stamps_s), cfg).keep_mask(1)
+    assert (kept[spike].mean() > 0.9) == spike_kept
+
+
+def test_scan_correlation_off_is_the_single_frame_front_end():
+    from xpress_slam.datasets.filtered import ClutterFilteredSequence
+
+    spiky, _ = _spike(_scene(1)[0])
+    cfg = ClutterFilterConfig(enabled=True, scan_correlation=False)
+    seq = ClutterFilteredSequence(_Turns([_scene(0)[0], spiky, _scene(2)[0]], [0.0, 2.5, 5.0]), cfg)
+    assert np.array_equal(seq[1].image, ClutterFilter(cfg)(spiky, RES, 75.0))
+
+
+def test_turn_alignment_finds_the_ego_motion_between_two_turns():
+    from xpress_slam.radar.clutter import turn_alignment
+
+    rng = np.random.default_rng(3)
+    size = 256
+    prev = np.zeros((size, size), np.float32)
+    for _ in range(40):  # scattered islands of different sizes
+        x, y = rng.integers(20, size - 20, 2)
+        prev[y - rng.integers(1, 6): y + rng.integers(1, 6), x - rng.integers(1, 6): x + rng.integers(1, 6)] = 200.0
+    c = (size - 1) / 2.0
+    truth = np.vstack([cv2.getRotationMatrix2D((c, c), -3.0, 1.0), [0, 0, 1]])  # the ship yawed 3 deg to port
+    truth[:2, 2] += (4.0, -2.5)  # and moved
+    cur = cv2.warpAffine(prev, truth[:2], (size, size), flags=cv2.INTER_LINEAR)
+    found = turn_alignment(prev, cur)
+    corners = np.array([[30.0, 30.0, 1.0], [220.0, 40.0, 1.0], [128.0, 230.0, 1.0]]).T
+    assert np.abs((found @ corners) - (truth @ corners))[:2].max() < 1.0  # px
+
+
+def test_scan_correlate_tolerates_a_shift_within_its_tolerance():
+    from xpress_slam.radar.clutter import scan_correlate
+
+    det = np.zeros((100, 100), bool)
+    det[40:50, 40:50] = True
+    other = np.roll(det, 3, axis=1)
+    assert scan_correlate(det, [(other, np.eye(3))], 4.0)[det].all()
+    assert not scan_correlate(det, [(np.roll(det, 30, axis=1), np.eye(3))], 4.0).any()
+    assert np.array_equal(scan_correlate(det, [], 4.0), det)  # no neighbour: as it was

@@ -3,16 +3,41 @@
 The SLAM pipeline, ``pr-eval`` and ``odometry`` read every sequence through ``with_clutter_filter``
 (``XpressSlamConfig.clutter_filter``), so the point extraction, XPRESS and the baselines all see the
 same clutter-free frames; readers themselves return the frames as stored.
+
+With ``scan_correlation`` a frame's detections are kept only where a neighbouring turn (the previous
+or the next one, ``scan_neighbours``) saw an echo too, after warping that turn onto this one by the
+ego-motion registered between the two images (``radar.clutter.turn_alignment``): the wrapper has no
+odometry. A neighbour more than ``scan_max_gap_turns`` antenna turns away in time (a dropped turn)
+is none; a frame with no neighbour keeps its single-frame result.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
+import logging
+from collections import OrderedDict
+from dataclasses import dataclass, replace
 from typing import Any
 
-from ..radar.clutter import ClutterFilter
+import cv2
+import numpy as np
+
+from ..radar.clutter import ClutterFilter, scan_correlate, turn_alignment, upscale_alignment
 from ..radar.config import ClutterFilterConfig
 from ..types import RadarFrame
+
+log = logging.getLogger(__name__)
+
+CACHED_TURNS = 4
+"""Single-frame results kept (reading in order computes each frame's once for its two neighbours)."""
+
+
+@dataclass
+class _Turn:
+    frame: RadarFrame
+    detections: np.ndarray
+    """Boolean: the single-frame detections."""
+    small: np.ndarray
+    """float32: the detected echoes downsampled (``scan_downsample``), registered between turns."""
 
 
 class ClutterFilteredSequence:
@@ -20,19 +45,85 @@ class ClutterFilteredSequence:
 
     def __init__(self, sequence: Any, config: ClutterFilterConfig):
         self.sequence = sequence
+        self.config = config
         self.filter = ClutterFilter(config)
         self.metadata = {**getattr(sequence, "metadata", {}), "clutter_filter": config.model_dump(mode="json")}
+        self._turns: OrderedDict[int, _Turn] = OrderedDict()
 
     def __getattr__(self, name: str) -> Any:  # name, settings, stamps_ns, gps, ground_truth, root, ...
+        if name in ("sequence", "_turns"):
+            raise AttributeError(name)
         return getattr(self.sequence, name)
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_turns": OrderedDict()}  # worker processes recompute what they read
 
     def __len__(self) -> int:
         return len(self.sequence)
 
     def __getitem__(self, index: int) -> RadarFrame:
+        if index < 0:
+            index += len(self)
+        turn = self._turn(index)
+        keep = self.keep_mask(index)
+        return replace(turn.frame, image=np.where(keep, turn.frame.image, 0).astype(turn.frame.image.dtype))
+
+    def keep_mask(self, index: int) -> np.ndarray:
+        """Boolean mask of the pixels of frame ``index`` the front-end keeps (detections confirmed by a
+        neighbouring turn, and the pixels too dark to judge)."""
+        turn = self._turn(index)
+        image = turn.frame.image
+        return self.confirmed(index) | (image < self.config.min_intensity)
+
+    def confirmed(self, index: int) -> np.ndarray:
+        """The detections of frame ``index`` after the scan-to-scan correlation (if configured)."""
+        cfg = self.config
+        turn = self._turn(index)
+        if not cfg.scan_correlation:
+            return turn.detections
+        sides = {"either": (-1, 1), "both": (-1, 1), "previous": (-1,)}[cfg.scan_neighbours]
+        neighbours = []
+        for side in sides:
+            other = self._neighbour(index, side)
+            if other is None:
+                continue
+            k = cfg.scan_downsample
+            affine = upscale_alignment(turn_alignment(other.small, turn.small), k) if k > 1 else \
+                turn_alignment(other.small, turn.small)
+            neighbours.append((other.detections, affine))
+        tolerance_px = cfg.scan_tolerance_m / turn.frame.settings.resolution_m
+        return scan_correlate(turn.detections, neighbours, tolerance_px, require_all=cfg.scan_neighbours == "both",
+                              component_share=cfg.scan_component_share)
+
+    def _neighbour(self, index: int, side: int) -> _Turn | None:
+        j = index + side
+        if not 0 <= j < len(self):
+            return None
+        turn, other = self._turn(index), self._turn(j)
+        period_ns = turn.frame.settings.rotation_period_s * 1e9
+        if abs(other.frame.stamp_ns - turn.frame.stamp_ns) > self.config.scan_max_gap_turns * period_ns:
+            log.debug("frame %d: turn %d is %.1f turns away, no neighbour on that side", index, j,
+                      abs(other.frame.stamp_ns - turn.frame.stamp_ns) / period_ns)
+            return None
+        return other
+
+    def _turn(self, index: int) -> _Turn:
+        turn = self._turns.get(index)
+        if turn is not None:
+            self._turns.move_to_end(index)
+            return turn
         frame = self.sequence[index]
         s = frame.settings
-        return replace(frame, image=self.filter(frame.image, s.resolution_m, s.min_range_m))
+        det = self.filter.detections(frame.image, s.resolution_m, s.min_range_m)
+        k = self.config.scan_downsample
+        echoes = np.where(det, frame.image, 0).astype(np.float32)
+        small = echoes if k <= 1 else cv2.resize(echoes, (echoes.shape[1] // k, echoes.shape[0] // k),
+                                                 interpolation=cv2.INTER_AREA)
+        turn = _Turn(frame, det, small)
+        self._turns[index] = turn
+        while len(self._turns) > CACHED_TURNS:
+            self._turns.popitem(last=False)
+        return turn
 
     def __repr__(self) -> str:
         return f"ClutterFilteredSequence({self.sequence!r})"

@@ -7,6 +7,14 @@ CA-CFAR over range and azimuth in the log (display) domain - the software counte
 FTC, which differentiates the video along range so that only the rising edge of an extended return
 is left - with a hold along range, so that the body of an island behind its face stays.
 
+Scan-to-scan correlation (``scan_correlate``, applied by ``datasets.filtered`` over a sequence): a
+sea spike is as compact and as bright as a small vessel in one turn, but it lives about a second,
+while land and moored vessels are there again in the next turn. The neighbouring turn's detections
+are warped onto the current turn by the ego-motion between them (``turn_alignment``: yaw from the
+circular cross-correlation of the polar images, ``radar.rotation``, then translation by phase
+correlation of the downsampled images) and dilated by a tolerance; a detection is kept only where
+a neighbour's dilated detections cover it.
+
 The range-level threshold below predates it:
 
 Sea clutter fills most bearings at a given range - strongest round the own ship, falling with range -
@@ -25,6 +33,7 @@ import numpy as np
 
 from .config import ClutterFilterConfig
 from .polar import cartesian_to_polar, polar_to_cartesian
+from .rotation import azimuth_spectrum, rotation_from_spectra
 
 CLUTTER_AZIMUTHS = 128
 """Azimuth samples of a Cartesian image the clutter statistics are taken over."""
@@ -193,6 +202,94 @@ def _keep_compact(mask: np.ndarray, cell: np.ndarray, start_level: np.ndarray, m
     return ok[labels]
 
 
+def _as_uint8(image: np.ndarray) -> np.ndarray:
+    image = np.asarray(image)
+    if image.ndim != 2 or image.shape[0] != image.shape[1]:
+        raise ValueError(f"radar images must be square and single-channel, got shape {image.shape}")
+    return image if image.dtype == np.uint8 else np.clip(image, 0, 255).astype(np.uint8)
+
+
+def _polar_of(small: np.ndarray, n_azimuth: int) -> np.ndarray:
+    half = small.shape[0] / 2.0
+    return cartesian_to_polar(small, 1.0, n_azimuth=n_azimuth, n_range=int(half), max_range_m=half)
+
+
+def _rotation(yaw_rad: float, size: int) -> np.ndarray:
+    """3 x 3 pixel affine turning a heading-up image's echoes as the ship's yaw ``yaw_rad`` (ccw)
+    turns them: bearings (clockwise from the bow) grow by it, the echoes turn clockwise."""
+    c = (size - 1) / 2.0
+    return np.vstack([cv2.getRotationMatrix2D((c, c), -float(np.rad2deg(yaw_rad)), 1.0), [0.0, 0.0, 1.0]])
+
+
+def turn_alignment(prev: np.ndarray, cur: np.ndarray, n_azimuth: int = 720, rounds: int = 2) -> np.ndarray:
+    """3 x 3 affine (pixels of these images) that warps turn ``prev`` onto turn ``cur`` (same shape,
+    heading-up, own ship at the centre): the ego-motion between the two turns, from the images alone.
+
+    Each round: the yaw from the circular cross-correlation of the polar images about the centre
+    (``radar.rotation``), then the translation from the phase correlation of the turned ``prev``
+    with ``cur``; the next round starts from ``prev`` warped by what the previous found (the
+    translation biases the yaw of near echoes abeam).
+    """
+    size = prev.shape[0]
+    cur_f = np.asarray(cur, np.float32)
+    spec_cur = azimuth_spectrum(_polar_of(cur_f, n_azimuth))
+    window = cv2.createHanningWindow(cur_f.shape[::-1], cv2.CV_32F)
+    total = np.eye(3)
+    warped = np.asarray(prev, np.float32)
+    for _ in range(max(int(rounds), 1)):
+        yaw = rotation_from_spectra(azimuth_spectrum(_polar_of(warped, n_azimuth)), spec_cur, n_azimuth).yaw_rad
+        step = _rotation(yaw, size)
+        turned = cv2.warpAffine(warped, step[:2], (size, size), flags=cv2.INTER_LINEAR)
+        (dx, dy), _ = cv2.phaseCorrelate(turned, cur_f, window)
+        step = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy], [0.0, 0.0, 1.0]]) @ step
+        total = step @ total
+        warped = cv2.warpAffine(np.asarray(prev, np.float32), total[:2], (size, size), flags=cv2.INTER_LINEAR)
+    return total
+
+
+def upscale_alignment(affine: np.ndarray, factor: int) -> np.ndarray:
+    """An affine found on images downsampled by ``factor`` (area average) as one on the full images."""
+    b = 0.5 / factor - 0.5  # full pixel u -> small pixel u / factor + b
+    down = np.array([[1.0 / factor, 0.0, b], [0.0, 1.0 / factor, b], [0.0, 0.0, 1.0]])
+    return np.linalg.inv(down) @ affine @ down
+
+
+def scan_correlate(detections: np.ndarray, neighbours: list[tuple[np.ndarray, np.ndarray]], tolerance_px: float,
+                   require_all: bool = False, component_share: float = 1.0) -> np.ndarray:
+    """The detections of one turn that a neighbouring turn confirms (boolean, image shape).
+
+    ``neighbours``: (detections of a neighbouring turn, 3 x 3 affine warping that turn onto this one,
+    ``turn_alignment``). A detection is confirmed where a neighbour's detections, warped and dilated
+    by ``tolerance_px``, cover it: by any neighbour, or by every one with ``require_all``. A
+    connected detection (8-connectivity) of which at least ``component_share`` is confirmed is kept
+    whole (the single-frame detector misses a few pixels of a land face from one turn to the next).
+    Without neighbours the detections are returned as they are (the single-frame result).
+    """
+    if not neighbours:
+        return detections
+    size = detections.shape[::-1]
+    r = max(int(round(tolerance_px)), 0)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    out = None
+    for mask, affine in neighbours:
+        seen = cv2.warpAffine(mask.view(np.uint8) if mask.dtype == bool else mask.astype(np.uint8),
+                              np.asarray(affine, np.float64)[:2], size, flags=cv2.INTER_NEAREST)
+        if r > 0:
+            seen = cv2.dilate(seen, kernel)
+        seen = seen > 0
+        out = seen if out is None else (out & seen if require_all else out | seen)
+    confirmed = detections & out
+    if component_share >= 1.0 or not confirmed.any():
+        return confirmed
+    n, labels = cv2.connectedComponents(detections.view(np.uint8) if detections.dtype == bool
+                                        else detections.astype(np.uint8), connectivity=8)
+    size = np.bincount(labels[detections], minlength=n)
+    share = np.bincount(labels[confirmed], minlength=n) / np.maximum(size, 1)
+    whole = share >= max(float(component_share), 1e-9)
+    whole[0] = False
+    return confirmed | whole[labels]
+
+
 class ClutterFilter:
     """The shared clutter front-end: a heading-up Cartesian image -> the same image with diffuse
     clutter (rain, sea) set to 0 and compact returns (land, vessels, buoys) kept as they were."""
@@ -201,16 +298,18 @@ class ClutterFilter:
         self.config = config or ClutterFilterConfig()
 
     def keep_mask(self, image: np.ndarray, resolution_m: float, min_range_m: float = 0.0) -> np.ndarray:
-        """Boolean mask (image shape) of the pixels the front-end keeps.
+        """Boolean mask (image shape) of the pixels the front-end keeps: its detections (``detections``)
+        and the pixels too dark to judge (below ``min_intensity``)."""
+        image = _as_uint8(image)
+        return self.detections(image, resolution_m, min_range_m) | (image < self.config.min_intensity)
+
+    def detections(self, image: np.ndarray, resolution_m: float, min_range_m: float = 0.0) -> np.ndarray:
+        """Boolean mask (image shape) of the compact echoes of one turn (``compact_echo_mask``).
 
         Inside the blind zone (``min_range_m``) the image is dark by construction, not quiet: the
         first bins beyond it stand in for it, so the clutter round the ship is judged as clutter.
         """
-        image = np.asarray(image)
-        if image.ndim != 2 or image.shape[0] != image.shape[1]:
-            raise ValueError(f"radar images must be square and single-channel, got shape {image.shape}")
-        if image.dtype != np.uint8:
-            image = np.clip(image, 0, 255).astype(np.uint8)
+        image = _as_uint8(image)
         size = image.shape[0]
         max_range = size / 2.0 * resolution_m * np.sqrt(2.0)
         n_range = int(np.ceil(size / 2.0 * np.sqrt(2.0) / self.config.range_bin_px))
@@ -223,7 +322,7 @@ class ClutterFilter:
         mask[:, :blind] = False
         mask = mask.astype(np.uint8) * np.uint8(255)
         cart = polar_to_cartesian(mask, resolution_m, size, max_range)
-        return (cart > 0) | (image < self.config.min_intensity)
+        return (cart > 0) & (image >= self.config.min_intensity)
 
     def __call__(self, image: np.ndarray, resolution_m: float, min_range_m: float = 0.0) -> np.ndarray:
         """The image with the pixels outside ``keep_mask`` set to 0 (a new array)."""

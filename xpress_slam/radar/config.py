@@ -105,3 +105,21 @@ class ClutterFilterConfig(Section):
     cell_azimuth_deg: float = Field(1.0, gt=0, description="Azimuth width of that smoothing (about the beam).")
     counts_per_db: float = Field(10.2, gt=0, description="Display counts per dB of echo power.")
     min_intensity: int = Field(1, ge=0, le=255, description="Pixels below this are left as they are (noise).")
+    scan_correlation: bool = Field(True, description="Keep an echo only where a neighbouring turn saw one too "
+                                   "(needs a sequence).")
+    """Scan-to-scan correlation: sea spikes and speckle decorrelate from one turn to the next, land
+    and moored vessels stay. Applied by ``datasets.filtered``; a single image is filtered alone."""
+    scan_neighbours: Literal["either", "both", "previous"] = Field(
+        "either", description="Which neighbouring turns must confirm: either, both, or previous (causal).")
+    """either: the previous or the next turn (offline; a dropped turn on one side costs nothing);
+    both: the two of them (stricter); previous: the previous turn only (online use)."""
+    scan_tolerance_m: float = Field(16.0, ge=0, description="How far a neighbour's echo may lie and still "
+                                    "confirm (registration, shear).")
+    scan_component_share: float = Field(0.5, ge=0, le=1, description="A connected echo this much confirmed is "
+                                        "kept whole (1: pixel by pixel).")
+    """The single-frame detector misses a few pixels of a land face from one turn to the next."""
+    scan_max_gap_turns: float = Field(1.5, gt=0, description="A neighbour further than this many antenna "
+                                      "turns in time is none.")
+    """A dropped turn leaves no neighbour on that side; with none on either, the single-frame result."""
+    scan_downsample: int = Field(4, ge=1, description="Downsampling of the images the turns' ego-motion is "
+                                 "registered on.")
