@@ -1,3 +1,3 @@
-# Weather: the shared clutter front-end on (docs/weather.md)
+# Weather: the shared clutter front-end on, with its scan-to-scan correlation (docs/weather.md)
 clutter_filter:
   enabled: true

@@ -14,6 +14,7 @@ is none; a frame with no neighbour keeps its single-frame result.
 from __future__ import annotations
 
 import logging
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass, replace
 from typing import Any
@@ -22,6 +23,7 @@ import cv2
 import numpy as np
 
 from ..radar.clutter import ClutterFilter, scan_correlate, turn_alignment, upscale_alignment
+from ..errors import FrameReadError
 from ..radar.config import ClutterFilterConfig
 from ..types import RadarFrame
 
@@ -49,14 +51,21 @@ class ClutterFilteredSequence:
         self.filter = ClutterFilter(config)
         self.metadata = {**getattr(sequence, "metadata", {}), "clutter_filter": config.model_dump(mode="json")}
         self._turns: OrderedDict[int, _Turn] = OrderedDict()
+        self._lock = threading.RLock()  # a prefetching reader thread and the caller may both read
 
     def __getattr__(self, name: str) -> Any:  # name, settings, stamps_ns, gps, ground_truth, root, ...
-        if name in ("sequence", "_turns"):
+        if name in ("sequence", "_turns", "_lock"):
             raise AttributeError(name)
         return getattr(self.sequence, name)
 
     def __getstate__(self) -> dict:
-        return {**self.__dict__, "_turns": OrderedDict()}  # worker processes recompute what they read
+        state = dict(self.__dict__)
+        state.pop("_lock", None)
+        return {**state, "_turns": OrderedDict()}  # worker processes recompute what they read
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._lock = threading.RLock()
 
     def __len__(self) -> int:
         return len(self.sequence)
@@ -64,19 +73,23 @@ class ClutterFilteredSequence:
     def __getitem__(self, index: int) -> RadarFrame:
         if index < 0:
             index += len(self)
-        turn = self._turn(index)
-        keep = self.keep_mask(index)
+        with self._lock:
+            turn = self._turn(index)
+            keep = self.keep_mask(index)
         return replace(turn.frame, image=np.where(keep, turn.frame.image, 0).astype(turn.frame.image.dtype))
 
     def keep_mask(self, index: int) -> np.ndarray:
         """Boolean mask of the pixels of frame ``index`` the front-end keeps (detections confirmed by a
         neighbouring turn, and the pixels too dark to judge)."""
-        turn = self._turn(index)
-        image = turn.frame.image
-        return self.confirmed(index) | (image < self.config.min_intensity)
+        with self._lock:
+            return self.confirmed(index) | (self._turn(index).frame.image < self.config.min_intensity)
 
     def confirmed(self, index: int) -> np.ndarray:
         """The detections of frame ``index`` after the scan-to-scan correlation (if configured)."""
+        with self._lock:
+            return self._confirmed(index)
+
+    def _confirmed(self, index: int) -> np.ndarray:
         cfg = self.config
         turn = self._turn(index)
         if not cfg.scan_correlation:
@@ -99,7 +112,12 @@ class ClutterFilteredSequence:
         j = index + side
         if not 0 <= j < len(self):
             return None
-        turn, other = self._turn(index), self._turn(j)
+        turn = self._turn(index)
+        try:
+            other = self._turn(j)
+        except FrameReadError as exc:  # a corrupt or missing neighbour is no neighbour
+            log.debug("frame %d: neighbour %d unreadable (%s)", index, j, exc)
+            return None
         period_ns = turn.frame.settings.rotation_period_s * 1e9
         if abs(other.frame.stamp_ns - turn.frame.stamp_ns) > self.config.scan_max_gap_turns * period_ns:
             log.debug("frame %d: turn %d is %.1f turns away, no neighbour on that side", index, j,
