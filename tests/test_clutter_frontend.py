@@ -235,3 +235,19 @@ def test_scan_correlate_tolerates_a_shift_within_its_tolerance():
     assert scan_correlate(det, [(other, np.eye(3))], 4.0)[det].all()
     assert not scan_correlate(det, [(np.roll(det, 30, axis=1), np.eye(3))], 4.0).any()
     assert np.array_equal(scan_correlate(det, [], 4.0), det)  # no neighbour: as it was
+
+
+def test_sea_clutter_round_the_ship_is_clutter_not_an_echo_starting_at_the_blind_zone():
+    """Speckled sea clutter from the blind zone (75 m) out to 400 m, nothing else: the bins nearer than
+    one training window have the clutter itself in front of them, not a dark (zero) level."""
+    rng = np.random.default_rng(5)
+    c = (SIZE - 1) / 2.0
+    i = np.arange(SIZE)
+    r = np.hypot((i - c)[:, None], (i - c)[None, :]) * RES
+    sea_db = np.where(r < 400.0, 10.0 - 10.0 * r / 400.0, -30.0)
+    power = 10 ** (-30.0 / 10) + 10 ** (sea_db / 10) * rng.gamma(1.0, 1.0, (SIZE, SIZE))
+    image = np.clip(10.2 * 10.0 * np.log10(power), 0, 255).astype(np.uint8)
+    image[r < 75.0] = 0
+    det = ClutterFilter(ClutterFilterConfig(enabled=True)).detections(image, RES, 75.0)
+    sea = (r >= 75.0) & (r < 400.0) & (image >= 90)
+    assert sea.sum() > 1000 and det[sea].mean() < 0.1

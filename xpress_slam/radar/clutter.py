@@ -144,6 +144,10 @@ def compact_echo_mask(polar: np.ndarray, range_bin_m: float, cfg: ClutterFilterC
     level = np.zeros_like(mean)
     if shift < n_r:
         level[:, shift:] = mean[:, : n_r - shift]
+        # nearer than one full training window in front: the nearest full window (the first bins
+        # were compared with a level of 0 before, so the clutter round the ship started echoes that
+        # then held outward and, on 'quiet' water in front, skipped the compactness test)
+        level[:, :shift] = level[:, shift:shift + 1]
     counts = np.float32(cfg.counts_per_db)
     visible = cell >= np.float32(cfg.min_intensity)
     margin, hold_db = np.float32(cfg.margin_db) * counts, np.float32(cfg.hold_db) * counts
@@ -307,7 +311,9 @@ class ClutterFilter:
         """Boolean mask (image shape) of the compact echoes of one turn (``compact_echo_mask``).
 
         Inside the blind zone (``min_range_m``) the image is dark by construction, not quiet: the
-        first bins beyond it stand in for it, so the clutter round the ship is judged as clutter.
+        mean of the first ``train_m`` beyond it (over the training window's azimuth width) stands in
+        for it, so the clutter round the ship is judged against itself (one speckled bin at the
+        blind edge standing in left a dark training window on many bearings).
         """
         image = _as_uint8(image)
         size = image.shape[0]
@@ -317,7 +323,11 @@ class ClutterFilter:
                                    max_range_m=max_range)
         blind = min(int(np.ceil(min_range_m / (max_range / n_range))), n_range - 1)
         if blind > 0:
-            polar[:, :blind] = polar[:, blind:blind + 1]
+            depth = max(1, int(round(self.config.train_m / (max_range / n_range))))
+            ahead = polar[:, blind:blind + depth].astype(np.float32).mean(axis=1, keepdims=True)
+            width = max(1, int(round(self.config.train_azimuth_deg * self.config.n_azimuth / 360.0)))
+            ahead = cv2.blur(cv2.copyMakeBorder(ahead, width, width, 0, 0, cv2.BORDER_WRAP), (1, width))[width:-width]
+            polar[:, :blind] = np.clip(np.rint(ahead), 0, 255).astype(polar.dtype)
         mask = compact_echo_mask(polar, max_range / n_range, self.config)
         mask[:, :blind] = False
         mask = mask.astype(np.uint8) * np.uint8(255)
