@@ -1,3 +1,4 @@
-# Weather: the shared clutter front-end on, with its scan-to-scan correlation (docs/weather.md)
+# Weather: the shared clutter front-end on, single-frame (docs/weather.md; configs/weather_scan.yaml adds
+# the scan-to-scan correlation)
 clutter_filter:
   enabled: true

@@ -173,7 +173,7 @@ def test_scan_correlation_keeps_what_persists_and_drops_a_one_turn_spike():
 
     base, echo, _ = _scene(0)
     spiky, spike = _spike(_scene(1)[0])
-    cfg = ClutterFilterConfig(enabled=True)
+    cfg = ClutterFilterConfig(enabled=True, scan_correlation=True)
     alone = ClutterFilter(cfg).detections(spiky, RES, 75.0)
     assert alone[spike].mean() > 0.9  # one turn cannot tell the spike from a buoy
     seq = ClutterFilteredSequence(_Turns([base, spiky, _scene(2)[0]], [0.0, 2.5, 5.0]), cfg)
@@ -194,7 +194,7 @@ def test_scan_correlation_without_a_neighbour_falls_back_to_the_single_frame(sta
     from xpress_slam.datasets.filtered import ClutterFilteredSequence
 
     spiky, spike = _spike(_scene(1)[0])
-    cfg = ClutterFilterConfig(enabled=True, scan_neighbours=neighbours)
+    cfg = ClutterFilterConfig(enabled=True, scan_correlation=True, scan_neighbours=neighbours)
     kept = ClutterFilteredSequence(_Turns([_scene(0)[0], spiky, _scene(2)[0]], stamps_s), cfg).keep_mask(1)
     assert (kept[spike].mean() > 0.9) == spike_kept
 
@@ -203,9 +203,9 @@ def test_scan_correlation_off_is_the_single_frame_front_end():
     from xpress_slam.datasets.filtered import ClutterFilteredSequence
 
     spiky, _ = _spike(_scene(1)[0])
-    cfg = ClutterFilterConfig(enabled=True, scan_correlation=False)
-    seq = ClutterFilteredSequence(_Turns([_scene(0)[0], spiky, _scene(2)[0]], [0.0, 2.5, 5.0]), cfg)
-    assert np.array_equal(seq[1].image, ClutterFilter(cfg)(spiky, RES, 75.0))
+    for cfg in (ClutterFilterConfig(enabled=True, scan_correlation=False), ClutterFilterConfig(enabled=True)):
+        seq = ClutterFilteredSequence(_Turns([_scene(0)[0], spiky, _scene(2)[0]], [0.0, 2.5, 5.0]), cfg)
+        assert np.array_equal(seq[1].image, ClutterFilter(cfg)(spiky, RES, 75.0))  # off by default
 
 
 def test_turn_alignment_finds_the_ego_motion_between_two_turns():

@@ -105,10 +105,12 @@ class ClutterFilterConfig(Section):
     cell_azimuth_deg: float = Field(1.0, gt=0, description="Azimuth width of that smoothing (about the beam).")
     counts_per_db: float = Field(10.2, gt=0, description="Display counts per dB of echo power.")
     min_intensity: int = Field(1, ge=0, le=255, description="Pixels below this are left as they are (noise).")
-    scan_correlation: bool = Field(True, description="Keep an echo only where a neighbouring turn saw one too "
-                                   "(needs a sequence).")
+    scan_correlation: bool = Field(False, description="Keep an echo only where a neighbouring turn saw one "
+                                   "too (needs a sequence).")
     """Scan-to-scan correlation: sea spikes and speckle decorrelate from one turn to the next, land
-    and moored vessels stay. Applied by ``datasets.filtered``; a single image is filtered alone."""
+    and moored vessels stay. Applied by ``datasets.filtered``; a single image is filtered alone. Off
+    by default: it removes more clutter but costs land recall, and place recognition and odometry
+    in weather were no better with it (docs/weather.md); ``configs/weather_scan.yaml`` turns it on."""
     scan_neighbours: Literal["either", "both", "previous"] = Field(
         "either", description="Which neighbouring turns must confirm: either, both, or previous (causal).")
     """either: the previous or the next turn (offline; a dropped turn on one side costs nothing);
