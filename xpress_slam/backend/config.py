@@ -62,6 +62,11 @@ class VerificationConfig(Section):
     yaw_search_step_deg: float = Field(1.0, gt=0.0, description="Step of that yaw search.")
     local_map_frames: int = Field(3, ge=1, description="Frames (the keyframe and those before it) in its local "
                                   "map.")
+    local_map_align_px: float = Field(3.0, ge=0.0, description="ICP laying the local map's frames on the "
+                                      "keyframe (0 = odometry poses).")
+    """The odometry's frame-to-frame poses are good to a few tenths of a degree, which smears land 2 km away
+    by metres; on turns seen while the ship moves (each deskewed by its own motion) that was enough to
+    shift loops 10-30 m."""
     voxel_size_px: float = Field(2.0, gt=0.0, description="Voxel of the local maps and of ICP's fine stage.")
     max_points: int = Field(4000, ge=100, description="Local maps are subsampled to at most this many points.")
     icp_max_correspondence_px: float = Field(12.0, gt=0.0, description="First ICP stage: pulls in the guess's "
@@ -105,8 +110,10 @@ class VerificationConfig(Section):
     min_points: int = Field(50, ge=3, description="Fewer points in either map: rejected as 'too few points'.")
     max_correction_m: float = Field(30.0, ge=0.0, description="Plausibility: a loop may move the query from its "
                                     "odometry pose this much ...")
-    max_correction_per_m: float = Field(0.05, ge=0.0, description="... plus this share of the distance travelled "
+    max_correction_per_m: float = Field(0.10, ge=0.0, description="... plus this share of the distance travelled "
                                         "between the two frames.")
+    """The odometry drifts 1-4 % along coasts but 9 % in open water on turns seen while the ship moves (the
+    demo's route); at 5 % every right loop of that route after the open water was rejected as implausible."""
     max_correction_deg: float = Field(10.0, ge=0.0, description="Plausibility: a loop may turn the query this "
                                       "much ...")
     max_correction_deg_per_km: float = Field(5.0, ge=0.0, description="... plus this much per km travelled "
