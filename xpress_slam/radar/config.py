@@ -110,7 +110,7 @@ class ClutterFilterConfig(Section):
     """Scan-to-scan correlation: sea spikes and speckle decorrelate from one turn to the next, land
     and moored vessels stay. Applied by ``datasets.filtered``; a single image is filtered alone. Off
     by default: it removes more clutter but costs land recall, and place recognition and odometry
-    in weather were no better with it (docs/weather.md); ``configs/weather_scan.yaml`` turns it on."""
+    in weather were about even with it (docs/weather.md); ``configs/weather_scan.yaml`` turns it on."""
     scan_neighbours: Literal["either", "both", "previous"] = Field(
         "either", description="Which neighbouring turns must confirm: either, both, or previous (causal).")
     """either: the previous or the next turn (offline; a dropped turn on one side costs nothing);
