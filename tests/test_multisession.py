@@ -147,6 +147,14 @@ def test_cli_multi_session_run_and_localize(sessions, tmp_path):
     for name in ("loops.csv", "graph.g2o", "metrics.json", "sessions.png", "map.npz", "config.yaml", "report.html",
                  "small_loop/optimized.tum", "small_loop/optimized_enu.tum", "small_loop_twins/optimized.tum"):
         assert (run_dir / name).is_file(), name
+    # the placed session's tracks in WGS84 lie on its true track; none for the unanchored one
+    tracks = {f["properties"]["name"]: np.array(f["geometry"]["coordinates"])
+              for f in json.loads((run_dir / "small_loop" / "tracks.geojson").read_text())["features"]}
+    assert (run_dir / "small_loop" / "tracks.gpx").is_file()
+    assert not (run_dir / "small_loop_twins" / "tracks.geojson").exists()
+    lat_m = 111_320.0
+    off = (tracks["loop-closed"] - tracks["ground truth"]) * [lat_m * np.cos(np.deg2rad(tracks["GPS"][0, 1])), lat_m]
+    assert np.median(np.hypot(off[:, 0], off[:, 1])) < PLACED_WITHIN_M
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["unanchored"] == ["small_loop_twins"]
     assert metrics["inter_session"]["accepted"] == 0

@@ -98,6 +98,21 @@ def read_map(run_dir: str | Path) -> tuple[Any, np.ndarray | None, tuple[float, 
             None if not np.isfinite(origin).all() else (float(origin[0]), float(origin[1])))
 
 
+def _write_session_tracks(sub: Path, enu: Any, reference: Any, truth: Any, origin: tuple[float, float] | None) -> None:
+    """``tracks.geojson`` / ``tracks.gpx`` of a session placed in ENU (loop-closed, GPS, truth), as a
+    single-session run writes them; nothing for an unanchored session or without GPS."""
+    from .geo import write_tracks
+
+    if enu is None:
+        return
+    tracks = {"loop-closed": enu}
+    if reference is not None:
+        tracks["GPS"] = reference
+    if truth is not None:
+        tracks["ground truth"] = truth
+    write_tracks(sub, tracks, origin)
+
+
 def write_multisession_run(out_root: str | Path, result: Any, config: Any, folder: RunFolder | None = None) -> Path:
     """Write a ``MultiSessionResult`` (see the module docstring); staged, then renamed in together."""
     from ..plotting.multisession import plot_sessions
@@ -118,6 +133,8 @@ def write_multisession_run(out_root: str | Path, result: Any, config: Any, folde
         if s.ground_truth is not None:
             write_trajectory(sub, "ground_truth", s.ground_truth)
         write_loops_csv(sub / "loops.csv", s.candidates)
+        _write_session_tracks(sub, enu[k], result.reference[k] if result.reference else None, s.ground_truth,
+                              result.geodetic_origin)
     names = result.names
     write_rows_csv(run_dir / "loops.csv", [c.to_row(names) for c in result.candidates], INTER_LOOP_FIELDS)
     write_g2o(run_dir / "graph.g2o", result.graph, result.optimization.poses)
