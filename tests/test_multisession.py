@@ -308,7 +308,9 @@ def test_shifted_queries_are_off_within_a_session_and_on_between_sessions():
 
     cfg = XpressSlamConfig()
     assert not cfg.place_recognition.xpress.query_shifts
-    assert XpressRecognizer(cfg.place_recognition).query_vectors(_descriptor(_place(0), cfg.place_recognition.xpress))[0].shape[0] == 1
+    place = _descriptor(_place(0), cfg.place_recognition.xpress)
+    own_ship_only = XpressRecognizer(cfg.place_recognition).query_vectors(place)
+    assert own_ship_only[0].shape[0] == 1
     assert inter_session_place_recognition(cfg).xpress.query_shifts
     cfg.multi_session.shifted_queries = False
     assert inter_session_place_recognition(cfg) is cfg.place_recognition
