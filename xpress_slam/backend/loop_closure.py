@@ -258,28 +258,22 @@ class LoopClosure:
 
     def _local_map(self, pose: np.ndarray, resolution_m: float) -> np.ndarray:
         """The recent frames' points in the vessel frame of ``pose`` (the last of them, the keyframe), the
-        earlier ones laid on the keyframe's points by ICP from their odometry poses; voxel-subsampled and
-        capped."""
+        earlier ones laid on the keyframe's points by ICP from their odometry poses
+        (``verification.local_map_align_px``); voxel-subsampled and capped."""
         c = self.config.verification
         inv = se2_inverse(pose)
-        own = self._recent[-1].points if self._recent else np.zeros((0, 2))
-        parts = [transform_points(self._laid_on(own, r.points, inv @ r.pose, resolution_m), r.points)
-                 for r in self._recent if len(r.points)]
-        if not parts:
+        recent = [r for r in self._recent if len(r.points)]
+        if not recent:
             return np.zeros((0, 2), np.float32)
+        earlier = [r for r in recent if r is not self._recent[-1]]
+        laid = align_onto(self._recent[-1].points, [r.points for r in earlier], [inv @ r.pose for r in earlier],
+                          c.local_map_align_px * resolution_m)
+        rel = dict(zip((r.index for r in earlier), laid))
+        parts = [transform_points(rel.get(r.index, inv @ r.pose), r.points) for r in recent]
         pts = voxel_subsample(np.concatenate(parts), 0.5 * c.voxel_size_px * resolution_m)
         if len(pts) > c.max_points:
             pts = pts[np.linspace(0, len(pts) - 1, c.max_points).astype(np.int64)]
         return pts.astype(np.float32)
-
-    def _laid_on(self, keyframe_points: np.ndarray, points: np.ndarray, relative: np.ndarray,
-                 resolution_m: float) -> np.ndarray:
-        """Pose of a recent frame in the keyframe's frame: ``relative`` (the odometry's) refined by ICP onto
-        the keyframe's own points (``verification.local_map_align_px``; the keyframe itself stays put)."""
-        distance_m = self.config.verification.local_map_align_px * resolution_m
-        if points is keyframe_points or distance_m <= 0:
-            return relative
-        return align_onto(keyframe_points, points, relative, distance_m)
 
     def process(self, index: int, frame: RadarFrame | None, pose: np.ndarray, points: np.ndarray,
                 distance_m: float) -> list[LoopConstraint]:

@@ -366,17 +366,20 @@ class LoopVerifier:
             res.reason = f"verified {distance:.0f} m apart"
 
 
-def align_onto(target: np.ndarray, source: np.ndarray, guess: np.ndarray, correspondence_m: float) -> np.ndarray:
-    """ICP (KISS-ICP's point-to-point registration) of the (N, 2) ``source`` onto ``target`` from the 3x3
-    ``guess``, correspondences within ``correspondence_m`` -> 3x3 pose of the source in the target's frame."""
-    if min(len(source), len(target)) < 3 or correspondence_m <= 0:
-        return np.asarray(guess, float)
+def align_onto(target: np.ndarray, sources: list[np.ndarray], guesses: list[np.ndarray],
+               correspondence_m: float) -> list[np.ndarray]:
+    """ICP (KISS-ICP's point-to-point registration) of each (N, 2) source onto ``target`` (one voxel map)
+    from its 3x3 guess, correspondences within ``correspondence_m`` -> 3x3 pose of each source in the
+    target's frame (the guess where either set has fewer than 3 points)."""
+    if len(target) < 3 or correspondence_m <= 0:
+        return [np.asarray(g, float) for g in guesses]
     vmap = VoxelHashMap(voxel_size=correspondence_m / 1.5, max_distance=1e9, max_points_per_voxel=5)
     vmap.add_points(points_to_3d(target))
     registration = Registration(max_num_iterations=100, convergence_criterion=1e-4, max_num_threads=1)
-    pose = registration.align_points_to_map(points_to_3d(source), vmap, se2_to_se3(guess), correspondence_m,
-                                            correspondence_m / 3.0)
-    return se3_to_se2(np.asarray(pose))
+    return [np.asarray(g, float) if len(src) < 3 else
+            se3_to_se2(np.asarray(registration.align_points_to_map(points_to_3d(src), vmap, se2_to_se3(g),
+                                                                   correspondence_m, correspondence_m / 3.0)))
+            for src, g in zip(sources, guesses)]
 
 
 def constraint_ratio(target: np.ndarray, tree: cKDTree, moved_source: np.ndarray, inlier_m: float,
