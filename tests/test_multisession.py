@@ -171,6 +171,109 @@ def test_cli_multi_session_run_and_localize(sessions, tmp_path):
     assert (out / "small_loop_day2" / "localize" / "latest" / "errors.csv").is_file()
 
 
+@pytest.fixture(scope="module")
+def two_session_run(sessions, config, tmp_path_factory):
+    """(MultiSessionResult, its run folder) of small_loop + small_loop_day2, and the run folder of small_loop
+    written alone: what every session's sub-folder is compared with."""
+    from xpress_slam.io.multisession_results import write_multisession_run
+    from xpress_slam.io.slam_results import write_slam_run
+
+    ms = _map(sessions, ["small_loop", "small_loop_day2"], config)
+    out = tmp_path_factory.mktemp("outputs")
+    return ms, write_multisession_run(out, ms, config), write_slam_run(out, sessions["small_loop"][2], config)
+
+
+def _files(folder: Path) -> set[str]:
+    return {p.name for p in folder.iterdir() if p.is_file()}
+
+
+def test_each_placed_session_folder_holds_what_a_run_alone_writes_in_the_common_frame(two_session_run):
+    from xpress_slam.io.trajectory_files import read_tum
+
+    ms, run, alone = two_session_run
+    assert "graph.g2o" in _files(run)  # the one graph of the map, at the top
+    for k, name in enumerate(ms.names):
+        sub = run / name
+        assert _files(alone) - {"graph.g2o"} <= _files(sub), _files(alone) - _files(sub)
+        assert "graph.g2o" not in _files(sub)
+        # the poses are the joint graph's, in the first session's frame, and in its ENU by its alignment
+        placed = ms.trajectories[k]
+        np.testing.assert_allclose(read_tum(sub / "optimized.tum").xy, placed.xy, atol=1e-3)
+        np.testing.assert_allclose(read_tum(sub / "optimized_enu.tum").xy, placed.transformed(ms.alignment_se2).xy,
+                                   atol=1e-3)
+        odometry = read_tum(sub / "odometry.tum")  # starts where the session starts in the map
+        np.testing.assert_allclose(odometry.xy[0], placed.xy[0], atol=1e-3)
+    # the second session's start in the map is the known offset between the two true starts, not its own origin
+    t0, t1 = ms.sessions[0].ground_truth, ms.sessions[1].ground_truth
+    true_start = (se2_inverse(t0.se2()[0]) @ t1.se2()[0])[:2, 2]
+    start = read_tum(run / "small_loop_day2" / "odometry.tum").xy[0]
+    assert np.hypot(*(start - true_start)) < PLACED_WITHIN_M < np.hypot(*true_start)
+    report = (run / "small_loop_day2" / "report.html").read_text()
+    assert "one of the 2 sessions of the multi-session map" in report and "placed in small_loop&#39;s frame" in report
+
+
+def test_a_session_folders_metrics_are_the_maps_numbers_for_it(two_session_run):
+    ms, run, _ = two_session_run
+    top = json.loads((run / "metrics.json").read_text())
+    for k, name in enumerate(ms.names):
+        own = json.loads((run / name / "metrics.json").read_text())
+        row = top["sessions"][k]
+        assert own["multi_session"]["session"] == name
+        assert {key: own["multi_session"][key] for key in row} == row
+        assert own["multi_session"]["anchored"] is True and own["multi_session"]["frame"] == "map"
+        assert own["optimized"] == top["per_session"][k]["optimized"]  # its single-session metrics, the same
+        assert own["n_loops_accepted"] == len(ms.sessions[k].accepted)
+        assert own["files"]["map_ply"] == "map.ply" and "graph" not in own["files"]
+    in_map = json.loads((run / "small_loop_day2" / "metrics.json").read_text())["multi_session"]["ate_in_map_m"]
+    assert in_map == top["sessions"][1]["ate_in_map_m"] == pytest.approx(ms.ate_rmse_m[1])
+    assert in_map < PLACED_WITHIN_M
+
+
+def test_the_second_sessions_map_points_lie_on_the_first_ones(two_session_run):
+    """Both sessions see the island and the anchorage: placed by the joint graph, the second session's map
+    points lie within a pixel or two of the first session's (nearest neighbour, median); laid by its own
+    loop-closed poses, in its own frame whose origin is its start 470 m from the first's, they do not."""
+    from scipy.spatial import cKDTree
+
+    from xpress_slam.io.map_files import assemble_map, read_ply
+
+    ms, run, _ = two_session_run
+    first, second = (read_ply(run / name / "map.ply") for name in ms.names)
+    s = ms.sessions[1]
+    np.testing.assert_allclose(second, assemble_map(s.keyframe_points, ms.alignment_se2 @ ms.trajectories[1].se2(),
+                                                    s.map_resolution_m), atol=1e-3)
+    own_frame = assemble_map(s.keyframe_points, ms.alignment_se2 @ s.optimized.se2(), s.map_resolution_m)
+    tree = cKDTree(first)
+    assert np.median(tree.query(second)[0]) < 2 * PIXEL_M
+    assert np.median(tree.query(own_frame)[0]) > 6 * PIXEL_M
+
+
+def test_an_unanchored_session_folder_is_in_its_own_frame(sessions, config, tmp_path):
+    from xpress_slam.io.map_files import assemble_map, read_ply
+    from xpress_slam.io.multisession_results import write_multisession_run
+    from xpress_slam.io.trajectory_files import read_tum
+
+    ms = _map(sessions, ["small_loop", "small_loop_twins"], config)
+    sub = write_multisession_run(tmp_path, ms, config) / "small_loop_twins"
+    s = ms.sessions[1]
+    metrics = json.loads((sub / "metrics.json").read_text())
+    assert metrics["multi_session"]["anchored"] is False
+    assert metrics["multi_session"]["frame"] == "odom:small_loop_twins"
+    assert metrics["multi_session"]["ate_in_map_m"] is None
+    assert metrics["optimized"]["ate_rmse_m"] == pytest.approx(s.metrics_optimized.ate_rmse_m)  # alone: its own
+    files = _files(sub)
+    assert {"report.html", "metrics.json", "config.yaml", "loops.csv", "odometry.tum", "optimized.kitti",
+            "ground_truth.tum", "map.ply", "map.png", "trajectories.png", "loop_candidates.png"} <= files
+    assert not [f for f in files if "_enu" in f or f.startswith(("tracks", "gps_reference")) or f == "map.tif"]
+    # never placed by guess: the poses and the map are the session's own, untouched
+    np.testing.assert_allclose(read_tum(sub / "optimized.tum").xy, s.optimized.xy, atol=1e-3)
+    np.testing.assert_allclose(read_tum(sub / "odometry.tum").xy, s.odometry.xy, atol=1e-3)
+    np.testing.assert_allclose(read_ply(sub / "map.ply"),
+                               assemble_map(s.keyframe_points, s.optimized.se2(), s.map_resolution_m), atol=1e-3)
+    report = (sub / "report.html").read_text()
+    assert "unanchored" in report and "own frame (&#39;odom:small_loop_twins&#39;)" in report
+
+
 def test_localize_needs_a_map_folder(tmp_path, small_sequence_dir, capsys):
     from xpress_slam.cli.app import main
 

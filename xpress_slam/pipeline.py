@@ -35,6 +35,32 @@ log = logging.getLogger(__name__)
 
 
 @dataclass
+class RunPoses:
+    """A run's trajectories in the frame its run folder is written in and, when that frame is tied to the
+    earth, in local ENU with the GPS in both: what ``io.slam_results`` writes, plots and lays the map by."""
+
+    odometry: Trajectory
+    optimized: Trajectory
+    """The two in the run's frame (``Trajectory.frame``): 'odom' (a run alone), 'map' (a session placed in a
+    multi-session map), 'odom:<name>' (a session not placed)."""
+    alignment: str
+    """How ``frame`` is tied to local ENU ('umeyama', 'first', ...), or why it is not ('no GPS')."""
+    odometry_enu: Trajectory | None = None
+    optimized_enu: Trajectory | None = None
+    """The two in local ENU (None: the frame is not tied to the earth)."""
+    reference: Trajectory | None = None
+    """GPS at the radar stamps in local ENU (None without GPS)."""
+    reference_in_frame: Trajectory | None = None
+    """The same GPS carried into ``frame``."""
+    errors_m: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    """Per estimate ('odometry', 'loop-closed'): (distance travelled, position error) against the GPS, m."""
+    ate_m: dict[str, float] = field(default_factory=dict)
+    """Per estimate: ATE RMSE against the GPS in ENU (m)."""
+    geodetic_origin: tuple[float, float] | None = None
+    """(lat, lon) of that local ENU frame."""
+
+
+@dataclass
 class SlamResult:
     """Everything one SLAM run produced (data only; see ``io.slam_results`` for the files)."""
 
@@ -153,16 +179,19 @@ class SlamResult:
             out[key] = out.get(key, 0) + 1
         return out
 
-    def aligned_trajectories(self) -> tuple[Trajectory | None, Trajectory, Trajectory]:
-        """(GPS reference, odometry, loop-closed), the estimates carried into local ENU by their own
-        headline alignment (all frames), or (None, odometry, loop-closed) in 'odom' without GPS."""
+    def run_poses(self) -> RunPoses:
+        """The run in its own frame ('odom') and, with GPS, each estimate carried into local ENU by its own
+        headline alignment (all frames); the GPS carried back by the loop-closed one's Umeyama fit."""
         mo, mc = self.metrics_odometry, self.metrics_optimized
         if mo is None or mc is None:
-            return None, self.odometry, self.optimized
+            return RunPoses(self.odometry, self.optimized, "no GPS")
         odo = self.odometry.transformed(mo.alignment_se2[mo.alignment])
         opt = self.optimized.transformed(mc.alignment_se2[mc.alignment])
         odo.frame = opt.frame = "enu"
-        return mc.reference, odo, opt
+        return RunPoses(self.odometry, self.optimized, mc.alignment, odo, opt, mc.reference,
+                        mc.reference_in_estimate_frame(),
+                        {"odometry": (mo.distance_m, mo.errors_m), "loop-closed": (mc.distance_m, mc.errors_m)},
+                        {"odometry": mo.ate_rmse_m, "loop-closed": mc.ate_rmse_m}, self.geodetic_origin)
 
     def comparison_rows(self) -> list[dict[str, Any]]:
         """One row per trajectory ('odometry', 'loop-closed') with the headline numbers (tables)."""

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import XpressSlamError
 from ..geodesy import LocalFrame
-from ..geometry import fit_rigid_2d, relative_pose, se2, se2_params, wrap_angle
+from ..geometry import fit_rigid_2d, relative_pose, se2, se2_inverse, se2_params, wrap_angle
 from ..types import GpsTrack, Trajectory
 from .config import EvaluationConfig
 
@@ -302,6 +302,10 @@ class TrajectoryMetrics:
     distance_m: np.ndarray
     """Per used frame: reference distance travelled since the first used frame."""
     errors_by_alignment: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def reference_in_estimate_frame(self) -> Trajectory:
+        """The reference carried into the estimate's own frame (inverse of the Umeyama alignment)."""
+        return self.reference.transformed(se2_inverse(self.alignment_se2["umeyama"]))
 
     def to_dict(self) -> dict[str, Any]:
         return {

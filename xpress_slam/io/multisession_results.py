@@ -1,15 +1,22 @@
 """The run folder of a multi-session run (``<out>/<A>+<B>+.../run/<time>/``) and of a relocalisation
 (``<out>/<session>/localize/<time>/``)::
 
-    <session>/optimized.tum/.kitti/_times.txt   each session's loop-closed poses in the common frame
-                                                (the first session's odometry frame, 'map'); an
-                                                unanchored session's in its own frame
-    <session>/optimized_enu.tum                 the same in local ENU (the common frame aligned to GPS
-                                                by the first session alone); anchored sessions only
-    <session>/odometry.tum, gps_reference_enu.tum, ground_truth.tum, loops.csv (intra-session)
+    <session>/                                  what a run alone writes (``slam_results.write_slam_files``:
+                                                poses, ENU copies, tracks, map.ply/png/tif, loops.csv
+                                                (within the session), the figures, config.yaml) but
+                                                graph.g2o, and its metrics.json and report.html:
+      placed (anchored) session                 optimized.* from the joint graph in the common frame
+                                                ('map': the first session's odometry frame), odometry.*
+                                                started at its first pose there, gps_reference.* carried
+                                                into it; *_enu, tracks and map files in local ENU through
+                                                the first session's alignment alone
+      unanchored session                        all in its own frame ('odom:<name>', untouched); no ENU
+      <session>/metrics.json                    its single-session summary plus 'multi_session': its row
+                                                of the top-level 'sessions' (the same numbers)
     loops.csv                                   every inter-session candidate, with its two sessions
     graph.g2o                                   the joint pose graph (anchored sessions)
-    metrics.json                                per-session metrics, inter-session figures, unanchored
+    metrics.json                                per-session rows (anchored, frame, ATE in the map, ...),
+                                                inter-session figures, unanchored, single-session summaries
     sessions.png                                every session on one map, inter-session loops drawn
     map.npz                                     what relocalisation needs: the anchored sessions'
                                                 keyframes (poses in the common frame, descriptors,
@@ -27,10 +34,10 @@ from typing import Any
 
 import numpy as np
 
-from .report import write_multisession_report
+from .report import write_multisession_report, write_slam_report
 from .results import write_effective_config, write_json, write_trajectory
 from .run_folder import RunFolder, output_errors
-from .slam_results import write_g2o, write_loops_csv
+from .slam_results import write_g2o, write_loops_csv, write_slam_files
 from .tables import csv_cell
 
 MAP_FILE = "map.npz"
@@ -98,19 +105,21 @@ def read_map(run_dir: str | Path) -> tuple[Any, np.ndarray | None, tuple[float, 
             None if not np.isfinite(origin).all() else (float(origin[0]), float(origin[1])))
 
 
-def _write_session_tracks(sub: Path, enu: Any, reference: Any, truth: Any, origin: tuple[float, float] | None) -> None:
-    """``tracks.geojson`` / ``tracks.gpx`` of a session placed in ENU (loop-closed, GPS, truth), as a
-    single-session run writes them; nothing for an unanchored session or without GPS."""
-    from .geo import write_tracks
-
-    if enu is None:
-        return
-    tracks = {"loop-closed": enu}
-    if reference is not None:
-        tracks["GPS"] = reference
-    if truth is not None:
-        tracks["ground truth"] = truth
-    write_tracks(sub, tracks, origin)
+def write_session_folder(sub: Path, result: Any, k: int, summary: dict[str, Any], config: Any) -> Path:
+    """Session ``k``'s sub-folder: what a run alone writes (``write_slam_files``, no graph.g2o), its poses as
+    ``MultiSessionResult.run_poses`` gives them; metrics.json = its single-session summary plus the
+    ``multi_session`` entry (its row of the map's metrics.json, the same numbers); report.html last."""
+    s = result.sessions[k]
+    with output_errors(sub):
+        sub.mkdir(exist_ok=True)
+    files = write_slam_files(sub, s, result.run_poses(k), config, graph=False)
+    data = dict(summary["per_session"][k])
+    data["multi_session"] = {**summary["sessions"][k], "sessions": list(result.names),
+                             "alignment": summary["alignment"]}
+    data["files"] = {key: Path(v).name for key, v in files.items()}
+    write_json(sub / "metrics.json", data)
+    write_slam_report(sub, s, config, session=data["multi_session"])
+    return sub
 
 
 def write_multisession_run(out_root: str | Path, result: Any, config: Any, folder: RunFolder | None = None) -> Path:
@@ -119,22 +128,10 @@ def write_multisession_run(out_root: str | Path, result: Any, config: Any, folde
 
     folder = folder or RunFolder.create(out_root, "+".join(result.names), "run")
     run_dir = folder.staging
-    enu = result.enu_trajectories()
+    summary = result.summary()
     for k, s in enumerate(result.sessions):
-        sub = run_dir / s.sequence_name
-        with output_errors(sub):
-            sub.mkdir(exist_ok=True)
-        write_trajectory(sub, "optimized", result.trajectories[k])
-        write_trajectory(sub, "odometry", s.odometry)
-        if enu[k] is not None:
-            write_trajectory(sub, "optimized_enu", enu[k])
-        if result.reference and result.reference[k] is not None:
-            write_trajectory(sub, "gps_reference_enu", result.reference[k])
-        if s.ground_truth is not None:
-            write_trajectory(sub, "ground_truth", s.ground_truth)
-        write_loops_csv(sub / "loops.csv", s.candidates)
-        _write_session_tracks(sub, enu[k], result.reference[k] if result.reference else None, s.ground_truth,
-                              result.geodetic_origin)
+        write_session_folder(run_dir / s.sequence_name, result, k, summary, config)
+    enu = result.enu_trajectories()
     names = result.names
     write_rows_csv(run_dir / "loops.csv", [c.to_row(names) for c in result.candidates], INTER_LOOP_FIELDS)
     write_g2o(run_dir / "graph.g2o", result.graph, result.optimization.poses)
@@ -153,7 +150,7 @@ def write_multisession_run(out_root: str | Path, result: Any, config: Any, folde
                   + (" (east-north)" if result.alignment_se2 is not None else " (first session's frame)"))
     if any(result.anchored):
         np.savez_compressed(run_dir / MAP_FILE, **map_arrays(result))
-    write_json(run_dir / "metrics.json", result.summary())
+    write_json(run_dir / "metrics.json", summary)
     write_multisession_report(run_dir, result, config)
     return folder.commit()
 

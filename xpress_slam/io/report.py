@@ -140,11 +140,12 @@ def _figure(path: Path) -> dict[str, str]:
     return {"name": path.name, "data": base64.b64encode(path.read_bytes()).decode("ascii")}
 
 
-def _describe(name: str) -> str:
-    if name in FILE_DESCRIPTIONS:
-        return FILE_DESCRIPTIONS[name]
+def _describe(name: str, descriptions: dict[str, str] | None = None) -> str:
+    known = {**FILE_DESCRIPTIONS, **(descriptions or {})}
+    if name in known:
+        return known[name]
     stem = name.split(".")[0].removesuffix("_times")
-    what = FILE_DESCRIPTIONS.get(stem, "")
+    what = known.get(stem, "")
     if name.endswith("_times.txt"):
         return f"stamps (s) of the KITTI rows of {stem}" if what else "KITTI stamps (s)"
     if name.endswith(".kitti") and what:
@@ -158,9 +159,10 @@ def _describe(name: str) -> str:
 
 def render_report(path: str | Path, title: str, verdict: str, tables: Sequence[dict[str, Any]] = (),
                   figures: Sequence[Path] = (), subtitle: str = "", config_text: str = "",
-                  list_files: bool = True) -> Path:
+                  list_files: bool = True, descriptions: dict[str, str] | None = None) -> Path:
     """Render the template into ``path``: ``tables`` are ``{"title", "header", "rows", "note"}`` (a cell may
-    be ``{"text", "href"}`` for a link), ``figures`` PNG files embedded as base64."""
+    be ``{"text", "href"}`` for a link), ``figures`` PNG files embedded as base64; ``descriptions`` of the
+    listed files by name or stem, over ``FILE_DESCRIPTIONS``."""
     import jinja2
 
     from .. import __version__
@@ -170,7 +172,7 @@ def render_report(path: str | Path, title: str, verdict: str, tables: Sequence[d
                              autoescape=jinja2.select_autoescape(["html", "j2"]))
     files = []
     if list_files:
-        files = [(p.name, _describe(p.name)) for p in sorted(path.parent.iterdir())
+        files = [(p.name, _describe(p.name, descriptions)) for p in sorted(path.parent.iterdir())
                  if p.is_file() and p.name != path.name and not p.name.startswith(".")]
     html = env.get_template("report.html.j2").render(
         title=title, subtitle=subtitle, verdict=verdict, tables=list(tables),
@@ -191,26 +193,83 @@ def _config_text(config: Any) -> str:
 SLAM_FIGURES = ("trajectories.png", "map.png", "error_over_distance.png", "loop_candidates.png")
 
 
-def write_slam_report(run_dir: str | Path, result: Any, config: Any = None) -> Path:
-    """``report.html`` of a SLAM run folder (written after every other file of the run)."""
+def write_slam_report(run_dir: str | Path, result: Any, config: Any = None,
+                      session: dict[str, Any] | None = None) -> Path:
+    """``report.html`` of a SLAM run folder (written after every other file of the run); with ``session``
+    (the ``multi_session`` entry of its metrics.json: a row of ``MultiSessionResult.session_rows`` and the
+    map's sessions) the page of one session of a multi-session map, which says so and in which frame."""
     run_dir = Path(run_dir)
-    tables = [{"title": "Summary", "header": ["quantity", "odometry only", "loop-closed"],
-               "rows": slam_summary_rows(result)}]
+    tables = [{"title": "Summary" if session is None else "Summary of the session alone (its own alignment)",
+               "header": ["quantity", "odometry only", "loop-closed"], "rows": slam_summary_rows(result)}]
+    title, verdict, descriptions = f"SLAM run: {result.sequence_name}", slam_verdict(result), None
+    if session is not None:
+        enu = (run_dir / "optimized_enu.tum").is_file()
+        tables.insert(0, {"title": "In the multi-session map", "header": [h for _, h in MULTISESSION_COLUMNS],
+                          "rows": session_table_rows([session]), "note": MULTISESSION_NOTE})
+        title = f"session {result.sequence_name} of the multi-session map {' + '.join(session['sessions'])}"
+        verdict = f"{session_verdict(session, enu)} Alone, {verdict}"
+        descriptions = session_file_descriptions(session["frame"], enu)
     tally = reason_tally(result.candidates)
     if tally:
         tables.append({"title": "Loop decisions by reason", "header": ["decision", "reason", "candidates"],
                        "rows": [(d, r, str(n)) for d, r, n in tally],
                        "note": "every candidate with its numbers: loops.csv"})
-    return render_report(run_dir / "report.html", f"SLAM run: {result.sequence_name}", slam_verdict(result),
+    return render_report(run_dir / "report.html", title, verdict,
                          tables, [run_dir / f for f in SLAM_FIGURES],
                          subtitle=f"{result.n_frames} frames, {result.n_keyframes} keyframes",
-                         config_text=_config_text(config))
+                         config_text=_config_text(config), descriptions=descriptions)
 
 
 MULTISESSION_COLUMNS = [("session", "session"), ("frames", "frames"), ("keyframes", "keyframes"),
-                        ("anchored", "anchored"), ("inter_session_loops", "inter-session loops"),
+                        ("anchored", "anchored"), ("frame", "frame"), ("inter_session_loops", "inter-session loops"),
                         ("intra_session_loops", "intra-session loops"), ("ate_alone_m", "ATE alone (m)"),
-                        ("ate_in_map_m", "ATE in the map (m)")]
+                        ("ate_in_map_m", "ATE in the map (m)"), ("ate_odometry_in_map_m", "odometry in the map (m)")]
+MULTISESSION_NOTE = ("ATE in the map: after aligning the first session alone to its GPS; the odometry in the map "
+                     "starts at the session's first pose there")
+
+
+def session_table_rows(rows: Sequence[dict[str, Any]], link: bool = False) -> list[list[Any]]:
+    """``MULTISESSION_COLUMNS`` of session rows; ``link``: each name links its sub-folder's report.html."""
+    return [[({"text": r["session"], "href": f"{r['session']}/report.html"} if link else r["session"])
+             if k == "session" else r[k] if k == "frame" else fmt(r[k]) for k, _ in MULTISESSION_COLUMNS]
+            for r in rows]
+
+
+def session_verdict(session: dict[str, Any], enu: bool) -> str:
+    """What one session of a multi-session map is in the map, and which frame its folder is in."""
+    name, first, names = session["session"], session["sessions"][0], session["sessions"]
+    loops = session["inter_session_loops"]
+    text = f"{name} is one of the {len(names)} sessions of the multi-session map {' + '.join(names)}"
+    if not session["anchored"]:
+        return (f"{text}, unanchored: no inter-session loops join it to the map, so every file here is in its own "
+                f"frame ('{session['frame']}'), not placed in the map and not tied to its east-north frame.")
+    if name == first:
+        text += f"; it fixes the common frame ('map': its own odometry frame), {loops} inter-session loops join it"
+    else:
+        text += f", placed in {first}'s frame ('map') by {loops} inter-session loops"
+    if session["ate_in_map_m"] is not None:
+        text += f"; ATE in the map {fmt(session['ate_in_map_m'])} m after aligning {first} alone to its GPS"
+    return text + ("; the *_enu files, tracks and map files are in local east-north metres through that alignment."
+                   if enu else "; the map is not tied to the earth (no GPS on the first session).")
+
+
+def session_file_descriptions(frame: str, enu: bool) -> dict[str, str]:
+    """The file descriptions of a session's sub-folder that differ from a run alone's (``FILE_DESCRIPTIONS``)."""
+    out = {"loops.csv": "the session's own loop candidates (within the session): scores, decision, reason"}
+    if frame != "map":
+        return {**out, "odometry": f"odometry-only poses in the session's own frame ('{frame}': first pose = origin)",
+                "optimized": "loop-closed poses of the session alone, same frame (not placed in the map)",
+                "map.ply": "the radar map: registered keyframe points, in the session's own frame"}
+    out.update({"odometry": "odometry-only poses in the map's frame ('map'), started at the session's first pose there",
+                "optimized": "loop-closed poses of the joint graph, frame 'map' (the first session's odometry frame)"})
+    if enu:
+        out.update({"gps_reference": "GPS at the radar stamps carried into 'map' (the first session's alignment)",
+                    "odometry_enu": "the odometry in local east-north metres by the first session's alignment",
+                    "optimized_enu": "the loop-closed poses in local east-north metres by the first session's "
+                                     "alignment"})
+    else:
+        out["map.ply"] = "the radar map: registered keyframe points, in the map's frame ('map')"
+    return out
 
 
 def multisession_verdict(result: Any) -> str:
@@ -227,11 +286,9 @@ def multisession_verdict(result: Any) -> str:
 def write_multisession_report(run_dir: str | Path, result: Any, config: Any = None) -> Path:
     """``report.html`` of a multi-session run folder (a ``MultiSessionResult``; written last)."""
     run_dir = Path(run_dir)
-    rows = [[r["session"] if k == "session" else fmt(r[k]) for k, _ in MULTISESSION_COLUMNS]
-            for r in result.session_rows()]
-    tables = [{"title": "Sessions", "header": [h for _, h in MULTISESSION_COLUMNS], "rows": rows,
-               "note": "ATE in the map: after aligning the first session alone to its GPS; each session's own "
-                       "files in its sub-folder"}]
+    tables = [{"title": "Sessions", "header": [h for _, h in MULTISESSION_COLUMNS],
+               "rows": session_table_rows(result.session_rows(), link=True),
+               "note": f"{MULTISESSION_NOTE}; each session's own files (and report) in its sub-folder"}]
     tally = reason_tally(result.candidates)
     if tally:
         tables.append({"title": "Inter-session loop decisions by reason",

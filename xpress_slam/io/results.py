@@ -29,7 +29,6 @@ import numpy as np
 
 from ..config import save_config
 from ..config_base import Section
-from ..geometry import se2_inverse
 from ..types import Sequence, Trajectory
 from .run_folder import RunFolder, write_atomically
 from .trajectory_files import write_kitti, write_tum
@@ -111,11 +110,6 @@ def write_evaluation(run_dir: str | Path, metrics: dict[str, Any], title: str = 
     return paths
 
 
-def reference_in_estimate_frame(metrics: Any) -> Trajectory:
-    """The GPS reference carried into the estimate's own frame (inverse of the Umeyama alignment)."""
-    return metrics.reference.transformed(se2_inverse(metrics.alignment_se2["umeyama"]))
-
-
 def write_odometry_run(out_root: str | Path, sequence: Sequence, result: Any, config: Section,
                        metrics: Any | None = None, ground_truth_metrics: Any | None = None,
                        origin: tuple[float, float] | None = None, folder: RunFolder | None = None) -> Path:
@@ -130,7 +124,7 @@ def write_odometry_run(out_root: str | Path, sequence: Sequence, result: Any, co
     files: dict[str, Any] = {"odometry": write_trajectory(run_dir, "odometry", result.trajectory, kitti)["tum"]}
     if metrics is not None:
         files["gps_reference"] = write_trajectory(run_dir, "gps_reference",
-                                                  reference_in_estimate_frame(metrics), kitti)["tum"]
+                                                  metrics.reference_in_estimate_frame(), kitti)["tum"]
         files.update(write_evaluation(run_dir, {"odometry": metrics}, title=f"{sequence.name}: radar odometry",
                                       ground_truth=truth, kitti_stamps=kitti))
         tracks = {"GPS": metrics.reference, "odometry": metrics.aligned}

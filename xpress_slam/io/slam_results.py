@@ -23,6 +23,9 @@
     error_over_distance.png               position error over distance travelled, both trajectories
     loop_candidates.png                   the candidates on the map coloured by decision (accepted, wrong,
                                           rejected per gate)
+
+Each session of a multi-session map gets the same files but graph.g2o in its sub-folder, in the map's
+frame (``write_slam_files`` with the poses ``MultiSessionResult.run_poses`` gives; ``io.multisession_results``).
 """
 
 from __future__ import annotations
@@ -33,8 +36,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from .results import (common_stamps, reference_in_estimate_frame, write_effective_config, write_json,
-                      write_trajectory)
+from .results import common_stamps, write_effective_config, write_json, write_trajectory
 from .run_folder import RunFolder
 from .tables import csv_cell
 
@@ -69,27 +71,14 @@ def write_slam_run(out_root: str | Path, result: Any, config: Any, folder: RunFo
     """Write a ``SlamResult`` into ``folder`` (default: a new run folder under ``out_root/<sequence>/run/``);
     the files are staged and renamed in together, then ``latest`` moves. Returns the run folder.
 
-    Steps: poses (TUM all frames, KITTI on the frames every reference has), loops.csv, graph.g2o,
-    config; with GPS the ENU copies, the plots and the tracks as GeoJSON/GPX; the map files;
-    metrics.json; report.html last (it embeds the figures and lists the files).
+    Steps: the run's files in its own frame (``write_slam_files``); metrics.json; report.html last (it
+    embeds the figures and lists the files).
     """
     from .report import write_slam_report
 
     folder = folder or RunFolder.create(out_root, result.sequence_name, "run")
     run_dir = folder.staging
-    mc, truth = result.metrics_optimized, result.ground_truth
-    kitti = common_stamps(result.odometry, mc.reference if mc is not None else None, truth)
-    files: dict[str, Path] = {}
-    files["odometry"] = write_trajectory(run_dir, "odometry", result.odometry, kitti)["tum"]
-    files["optimized"] = write_trajectory(run_dir, "optimized", result.optimized, kitti)["tum"]
-    if truth is not None:
-        files["ground_truth"] = write_trajectory(run_dir, "ground_truth", truth, kitti)["tum"]
-    files["loops"] = write_loops_csv(run_dir / "loops.csv", result.candidates)
-    files["graph"] = write_g2o(run_dir / "graph.g2o", result.graph, result.optimization.poses)
-    files["config"] = write_effective_config(run_dir, config)
-
-    map_track, map_origin = _write_figures_and_tracks(run_dir, result, kitti, files)
-    files.update(write_map_files(run_dir, result, map_track.se2(), map_track, map_origin))
+    files = write_slam_files(run_dir, result, result.run_poses(), config)
     data = result.summary()
     data["files"] = {k: Path(v).name for k, v in files.items()}
     write_json(run_dir / "metrics.json", data)
@@ -97,43 +86,72 @@ def write_slam_run(out_root: str | Path, result: Any, config: Any, folder: RunFo
     return folder.commit()
 
 
-def _write_figures_and_tracks(run_dir: Path, result: Any, kitti: Any, files: dict[str, Path]
-                              ) -> tuple[Any, tuple[float, float] | None]:
-    """The plots and, with GPS, the ENU poses and the tracks (GeoJSON, GPX), named into ``files``;
-    returns the loop-closed track the map is placed by (ENU with GPS, else 'odom') and its origin."""
+def write_slam_files(run_dir: Path, result: Any, poses: Any, config: Any, graph: bool = True) -> dict[str, Path]:
+    """Every file of a SLAM run folder but metrics.json and report.html, the trajectories as ``poses``
+    (a ``RunPoses``) gives them: a run alone in its own frame, or a session of a multi-session map in the
+    common frame (``graph=False``: the map's one graph.g2o is written beside the sessions).
+
+    Steps: poses (TUM all frames, KITTI on the frames every reference has), loops.csv, graph.g2o,
+    config; in ENU the ENU copies, the plots and the tracks as GeoJSON/GPX; the map files. Returns the
+    files by name, in the order written.
+    """
+    truth = result.ground_truth
+    kitti = common_stamps(poses.odometry, poses.reference, truth)
+    files: dict[str, Path] = {}
+    files["odometry"] = write_trajectory(run_dir, "odometry", poses.odometry, kitti)["tum"]
+    files["optimized"] = write_trajectory(run_dir, "optimized", poses.optimized, kitti)["tum"]
+    if truth is not None:
+        files["ground_truth"] = write_trajectory(run_dir, "ground_truth", truth, kitti)["tum"]
+    files["loops"] = write_loops_csv(run_dir / "loops.csv", result.candidates)
+    if graph:
+        files["graph"] = write_g2o(run_dir / "graph.g2o", result.graph, result.optimization.poses)
+    files["config"] = write_effective_config(run_dir, config)
+
+    map_track = _write_figures_and_tracks(run_dir, result, poses, kitti, files)
+    origin = poses.geodetic_origin if poses.optimized_enu is not None else None
+    files.update(write_map_files(run_dir, result, map_track.se2(), map_track, origin))
+    return files
+
+
+def _write_figures_and_tracks(run_dir: Path, result: Any, poses: Any, kitti: Any, files: dict[str, Path]) -> Any:
+    """The plots and, in ENU, the ENU poses and the tracks (GeoJSON, GPX), named into ``files``; returns
+    the loop-closed track the map is placed by (in ENU when the frame is tied to the earth)."""
     from ..plotting.slam import plot_loop_candidates, plot_slam_trajectories
     from ..plotting.trajectory import plot_error_over_distance
     from .geo import write_tracks
 
-    mo, mc, truth = result.metrics_odometry, result.metrics_optimized, result.ground_truth
+    truth, ref = result.ground_truth, poses.reference
     edges = [(lp.i, lp.j) for lp in result.loops]
     pairs = np.array([(c.query_frame, c.match_frame) for c in result.candidates], int).reshape(-1, 2)
     decisions = result.decisions()
     title = f"{result.sequence_name}"
-    if mo is None or mc is None:
-        files["trajectories_png"] = plot_slam_trajectories(run_dir / "trajectories.png", None, result.odometry,
-                                                           result.optimized, edges, f"{title} (no GPS)")
-        files["candidates_png"] = plot_loop_candidates(run_dir / "loop_candidates.png", result.optimized, pairs,
+    odo_enu, opt_enu = poses.odometry_enu, poses.optimized_enu
+    if opt_enu is None:
+        files["trajectories_png"] = plot_slam_trajectories(run_dir / "trajectories.png", None, poses.odometry,
+                                                           poses.optimized, edges, f"{title} ({poses.alignment})")
+        files["candidates_png"] = plot_loop_candidates(run_dir / "loop_candidates.png", poses.optimized, pairs,
                                                        decisions, None, f"{title}: loop candidates")
-        return result.optimized, None
-    files["gps_reference"] = write_trajectory(run_dir, "gps_reference", reference_in_estimate_frame(mc), kitti)["tum"]
-    files["gps_reference_enu"] = write_trajectory(run_dir, "gps_reference_enu", mc.reference, kitti)["tum"]
-    _, odo_enu, opt_enu = result.aligned_trajectories()
+        return poses.optimized
+    if ref is not None:
+        files["gps_reference"] = write_trajectory(run_dir, "gps_reference", poses.reference_in_frame, kitti)["tum"]
+        files["gps_reference_enu"] = write_trajectory(run_dir, "gps_reference_enu", ref, kitti)["tum"]
     files["odometry_enu"] = write_trajectory(run_dir, "odometry_enu", odo_enu, kitti)["tum"]
     files["optimized_enu"] = write_trajectory(run_dir, "optimized_enu", opt_enu, kitti)["tum"]
+    ate = poses.ate_m
     files["trajectories_png"] = plot_slam_trajectories(
-        run_dir / "trajectories.png", mc.reference, odo_enu, opt_enu, edges,
-        f"{title}: ATE {mo.ate_rmse_m:.1f} m -> {mc.ate_rmse_m:.1f} m ({mc.alignment})")
-    files["error_png"] = plot_error_over_distance(
-        run_dir / "error_over_distance.png",
-        {"odometry": (mo.distance_m, mo.errors_m), "loop-closed": (mc.distance_m, mc.errors_m)}, title)
+        run_dir / "trajectories.png", ref, odo_enu, opt_enu, edges,
+        f"{title}: ATE {ate['odometry']:.1f} m -> {ate['loop-closed']:.1f} m ({poses.alignment})" if ate else
+        f"{title} ({poses.alignment})")
+    if poses.errors_m:
+        files["error_png"] = plot_error_over_distance(run_dir / "error_over_distance.png", poses.errors_m, title)
     files["candidates_png"] = plot_loop_candidates(run_dir / "loop_candidates.png", opt_enu, pairs, decisions,
-                                                   mc.reference, f"{title}: loop candidates")
-    tracks = {"GPS": mc.reference, "odometry": odo_enu, "loop-closed": opt_enu}
+                                                   ref, f"{title}: loop candidates")
+    tracks = {"GPS": ref, "odometry": odo_enu, "loop-closed": opt_enu}
     if truth is not None:
         tracks["ground truth"] = truth
-    files.update({f"tracks_{k}": v for k, v in write_tracks(run_dir, tracks, result.geodetic_origin).items()})
-    return opt_enu, result.geodetic_origin
+    tracks = {k: v for k, v in tracks.items() if v is not None}
+    files.update({f"tracks_{k}": v for k, v in write_tracks(run_dir, tracks, poses.geodetic_origin).items()})
+    return opt_enu
 
 
 def write_map_files(run_dir: Path, result: Any, poses: np.ndarray, track: Any,

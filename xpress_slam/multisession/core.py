@@ -32,7 +32,7 @@ from ..errors import FrameReadError, XpressSlamError
 from ..evaluation.loops import is_wrong, loop_pose_errors
 from ..evaluation.trajectory import gps_reference, position_errors, umeyama_se2
 from ..geometry import relative_pose, se2_inverse
-from ..pipeline import SlamResult
+from ..pipeline import RunPoses, SlamResult
 from ..place_recognition import XpressDescriptor, make_place_recognizer
 from ..radar.polar import frame_polar
 from ..types import Sequence, Trajectory
@@ -248,6 +248,11 @@ class MultiSessionResult:
     """3x3: the common frame into local ENU, fitted on the first session alone."""
     ate_rmse_m: list[float | None] = field(default_factory=list)
     """Per session: ATE RMSE in ENU after ``alignment_se2`` (None: unanchored or no GPS)."""
+    ate_odometry_in_map_m: list[float | None] = field(default_factory=list)
+    """Per session: the same of its odometry started at its first pose in the map (``odometry_in_frame``)."""
+    errors_in_map_m: list[dict[str, tuple[np.ndarray, np.ndarray]] | None] = field(default_factory=list)
+    """Per session: {'odometry', 'loop-closed'}: (GPS distance travelled, position error) at its frames with
+    GPS, in ENU after ``alignment_se2`` (None: unanchored or no GPS)."""
     geodetic_origin: tuple[float, float] | None = None
     notes: list[str] = field(default_factory=list)
 
@@ -265,19 +270,44 @@ class MultiSessionResult:
             return None
         return sum(bool(c.wrong) for c in self.accepted)
 
+    def in_enu(self, traj: Trajectory) -> Trajectory:
+        """A trajectory in the common frame carried into local ENU by ``alignment_se2`` (the first session's)."""
+        e = traj.transformed(self.alignment_se2)
+        e.frame = "enu"
+        return e
+
     def enu_trajectories(self) -> list[Trajectory | None]:
         """Per session: its common-frame trajectory in local ENU (None: unanchored or no alignment)."""
         if self.alignment_se2 is None:
             return [None] * len(self.sessions)
-        out = []
-        for t, a in zip(self.trajectories, self.anchored):
-            if a:
-                e = t.transformed(self.alignment_se2)
-                e.frame = "enu"
-                out.append(e)
-            else:
-                out.append(None)
-        return out
+        return [self.in_enu(t) if a else None for t, a in zip(self.trajectories, self.anchored)]
+
+    def odometry_in_frame(self, k: int) -> Trajectory:
+        """Session ``k``'s odometry-only trajectory in the frame of its loop-closed one: in the map started at
+        the session's first pose there (as a run alone starts both at one pose); unanchored, its own."""
+        s, t = self.sessions[k], self.trajectories[k]
+        if not self.anchored[k]:
+            odo = s.odometry.subset(slice(None))
+        else:
+            odo = s.odometry.transformed(t.se2()[0] @ se2_inverse(s.odometry.se2()[0]))
+        odo.frame = t.frame
+        return odo
+
+    def run_poses(self, k: int) -> RunPoses:
+        """Session ``k`` as its sub-folder is written: in the common frame ('map') and, when the first session
+        has GPS, in its local ENU by the first session's alignment alone; an unanchored session in its own
+        frame ('odom:<name>'), not tied to the map's ENU."""
+        t, odo = self.trajectories[k], self.odometry_in_frame(k)
+        if not self.anchored[k]:
+            return RunPoses(odo, t, "own frame, not placed in the map")
+        if self.alignment_se2 is None:
+            return RunPoses(odo, t, "the map's frame: no GPS on the first session")
+        ref = self.reference[k] if self.reference else None
+        errors = self.errors_in_map_m[k] if self.errors_in_map_m else None
+        ate = {"odometry": self.ate_odometry_in_map_m[k], "loop-closed": self.ate_rmse_m[k]} if errors else {}
+        return RunPoses(odo, t, "the first session's alignment", self.in_enu(odo), self.in_enu(t), ref,
+                        ref.transformed(se2_inverse(self.alignment_se2)) if ref is not None else None,
+                        errors or {}, ate, self.geodetic_origin)
 
     def session_rows(self) -> list[dict[str, Any]]:
         """One row per session (tables and metrics.json)."""
@@ -286,10 +316,12 @@ class MultiSessionResult:
             acc = [c for c in self.accepted if k in (c.query_session, c.match_session)]
             m = s.metrics_optimized
             rows.append({"session": s.sequence_name, "frames": s.n_frames, "keyframes": len(self.keyframes[k]),
-                         "anchored": bool(self.anchored[k]), "inter_session_loops": len(acc),
-                         "intra_session_loops": len(s.loops),
+                         "anchored": bool(self.anchored[k]), "frame": self.trajectories[k].frame,
+                         "inter_session_loops": len(acc), "intra_session_loops": len(s.loops),
                          "ate_alone_m": m.ate_rmse_m if m is not None else None,
-                         "ate_in_map_m": self.ate_rmse_m[k] if self.ate_rmse_m else None})
+                         "ate_in_map_m": self.ate_rmse_m[k] if self.ate_rmse_m else None,
+                         "ate_odometry_in_map_m": self.ate_odometry_in_map_m[k] if self.ate_odometry_in_map_m
+                         else None})
         return rows
 
     def summary(self) -> dict[str, Any]:
@@ -452,6 +484,8 @@ class MultiSessionMapper:
                 refs.append(None)
         out.reference, out.geodetic_origin = refs, origin
         out.ate_rmse_m = [None] * len(refs)
+        out.ate_odometry_in_map_m = [None] * len(refs)
+        out.errors_in_map_m = [None] * len(refs)
         if refs[0] is None:
             out.notes.append("first session without GPS: sessions not evaluated in the map")
             return
@@ -461,5 +495,9 @@ class MultiSessionMapper:
         for k, (t, ref) in enumerate(zip(out.trajectories, refs)):
             if ref is None or not out.anchored[k]:
                 continue
-            err = position_errors(t.transformed(out.alignment_se2), ref)
-            out.ate_rmse_m[k] = float(np.sqrt(np.nanmean(err ** 2)))
+            sel = np.isin(t.stamps_ns, ref.stamps_ns)
+            err = {name: (ref.path_length_m(), position_errors(out.in_enu(est), ref)[sel])
+                   for name, est in (("odometry", out.odometry_in_frame(k)), ("loop-closed", t))}
+            out.errors_in_map_m[k] = err
+            out.ate_odometry_in_map_m[k], out.ate_rmse_m[k] = (float(np.sqrt(np.nanmean(err[n][1] ** 2)))
+                                                               for n in ("odometry", "loop-closed"))
