@@ -193,6 +193,14 @@ class SlamResult:
                         {"odometry": (mo.distance_m, mo.errors_m), "loop-closed": (mc.distance_m, mc.errors_m)},
                         {"odometry": mo.ate_rmse_m, "loop-closed": mc.ate_rmse_m}, self.geodetic_origin)
 
+    def aligned_trajectories(self) -> tuple[Trajectory | None, Trajectory, Trajectory]:
+        """(GPS reference, odometry, loop-closed) in local ENU (``run_poses``), or (None, odometry, loop-closed)
+        in 'odom' without GPS."""
+        p = self.run_poses()
+        if p.optimized_enu is None:
+            return None, p.odometry, p.optimized
+        return p.reference, p.odometry_enu, p.optimized_enu
+
     def comparison_rows(self) -> list[dict[str, Any]]:
         """One row per trajectory ('odometry', 'loop-closed') with the headline numbers (tables)."""
         rows = []
