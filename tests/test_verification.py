@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from xpress_slam.backend.config import VerificationConfig
-from xpress_slam.backend.verification import KeyframeData, LoopVerifier, translation_search, yaw_hypotheses
+from xpress_slam.backend.verification import (KeyframeData, LoopVerifier, persistent_points, translation_search,
+                                              yaw_hypotheses)
 from xpress_slam.geometry import relative_pose, se2, se2_inverse, se2_params, transform_points
 from xpress_slam.radar.polar import frame_polar
 from xpress_slam.types import RadarFrame, RadarSettings, vessel_to_pixel
@@ -32,19 +33,24 @@ def archipelago(seed: int, n_islands: int = 14, extent_m: float = 1500.0) -> np.
     return np.concatenate(pts)
 
 
-def scan(world: np.ndarray, pose: np.ndarray, seed: int) -> tuple[RadarFrame, np.ndarray]:
-    """What a radar at ``pose`` sees: a heading-up frame and the vessel-frame points (noisy, some lost)."""
+def scan(world: np.ndarray, pose: np.ndarray, seed: int, settings: RadarSettings = SETTINGS,
+         n_clutter: int = 0) -> tuple[RadarFrame, np.ndarray]:
+    """What a radar at ``pose`` sees: a heading-up frame and the vessel-frame points (noisy, some lost);
+    ``n_clutter`` sea spikes besides, at random 100-700 m from the ship (each turn its own)."""
     rng = np.random.default_rng(seed)
     local = transform_points(se2_inverse(pose), world)
     r = np.hypot(local[:, 0], local[:, 1])
-    keep = (r > SETTINGS.min_range_m) & (r < SETTINGS.max_range_m) & (rng.random(len(local)) > 0.2)
+    keep = (r > settings.min_range_m) & (r < settings.max_range_m) & (rng.random(len(local)) > 0.2)
     pts = local[keep] + rng.normal(0, 1.0, (keep.sum(), 2))
-    image = np.zeros((SETTINGS.image_size_px,) * 2, np.uint8)
-    rows, cols = vessel_to_pixel(pts, SETTINGS)
-    ok = (rows >= 0) & (rows < 512) & (cols >= 0) & (cols < 512)
+    spike_r, spike_a = np.sqrt(rng.uniform(100.0**2, 700.0**2, n_clutter)), rng.uniform(0, 2 * np.pi, n_clutter)
+    pts = np.concatenate([pts, spike_r[:, None] * np.stack([np.cos(spike_a), np.sin(spike_a)], 1)])
+    size = settings.image_size_px
+    image = np.zeros((size, size), np.uint8)
+    rows, cols = vessel_to_pixel(pts, settings)
+    ok = (rows >= 0) & (rows < size) & (cols >= 0) & (cols < size)
     image[rows[ok].astype(int), cols[ok].astype(int)] = 255
     image = cv2.dilate(image, np.ones((3, 3), np.uint8))
-    return RadarFrame(0, image, SETTINGS), pts
+    return RadarFrame(0, image, settings), pts
 
 
 def keyframe(frame_id: int, frame: RadarFrame, pts: np.ndarray, cfg: VerificationConfig) -> KeyframeData:
@@ -195,3 +201,65 @@ def test_local_map_lays_earlier_frames_on_the_keyframe(align_px, sharp):
     far = np.hypot(local[:, 0], local[:, 1]) > 1000
     assert far.sum() > 100
     assert (np.percentile(d[far], 90) < 3.0) == sharp, np.percentile(d[far], 90)
+
+
+def test_persistent_points_keep_the_land_and_drop_the_sea_spikes():
+    """Three turns of one coastline (1 m noise, a fifth of it lost in each turn) with 500 sea spikes each,
+    every turn its own: seen in >= 2 turns within 6 m keeps the coast; a spike survives only where a spike
+    of another turn falls within 6 m by chance, 1 - exp(-2 x 500 / (pi (700^2 - 100^2)) x pi 6^2) = 7 %."""
+    rng = np.random.default_rng(4)
+    coast = WORLD[np.hypot(WORLD[:, 0], WORLD[:, 1]) < 1600.0]
+    parts, is_land = [], []
+    for _ in range(3):
+        kept = coast[rng.random(len(coast)) > 0.2]
+        land = kept + rng.normal(0, 1.0, kept.shape)
+        r, a = np.sqrt(rng.uniform(100.0**2, 700.0**2, 500)), rng.uniform(0, 2 * np.pi, 500)
+        spikes = r[:, None] * np.stack([np.cos(a), np.sin(a)], 1)
+        parts.append(np.concatenate([land, spikes]))
+        is_land.append(np.arange(len(land) + 500) < len(land))
+    masks = persistent_points(parts, 6.0, 2)
+    land_kept = np.mean(np.concatenate([m[k] for m, k in zip(masks, is_land)]))
+    spikes_kept = np.mean(np.concatenate([m[~k] for m, k in zip(masks, is_land)]))
+    assert land_kept > 0.98
+    assert 0.03 < spikes_kept < 0.12
+    assert all(m.all() for m in persistent_points(parts, 6.0, 1))
+    assert persistent_points(parts[:1], 6.0, 2)[0].all()  # one frame: capped at 1 view, all kept
+    all_three = np.mean(np.concatenate([m[~k] for m, k in zip(persistent_points(parts, 6.0, 3), is_land)]))
+    assert all_three < 0.01
+
+
+def _clutter_keyframe(start: np.ndarray, seed: int, min_views: int) -> tuple[KeyframeData, np.ndarray]:
+    """A keyframe's local map (LoopClosure) after three turns 7 m apart, each with 1200 sea spikes of its
+    own, of a 2 m radar among 8 islands; and the keyframe's pose."""
+    from xpress_slam.backend.config import BackendConfig
+    from xpress_slam.backend.loop_closure import LoopClosure
+
+    settings = RadarSettings(resolution_m=2.0, max_range_m=1650.0, min_range_m=40.0, image_size_px=1650)
+    closure = LoopClosure(BackendConfig(keyframes={"every_frames": 2},
+                                        verification={"local_map_min_views": min_views}))
+    poses = [start @ se2(7.0 * k, 0.0, np.deg2rad(0.3 * k)) for k in range(3)]
+    for k, pose in enumerate(poses):
+        frame, p = scan(ISLANDS_8, pose, seed=10 * seed + k, settings=settings, n_clutter=1200)
+        closure.process(k + 1, frame, pose, p, 7.0 * k)
+    return closure.keyframes[3], poses[-1]
+
+
+ISLANDS_8 = archipelago(1, n_islands=8)
+
+
+@pytest.mark.parametrize("min_views, accepted", [(1, False), (2, True)])
+def test_a_loop_in_a_rough_sea_passes_the_overlap_gate_on_persistent_points(min_views, accepted):
+    """Two passes 34 m apart, each keyframe's three turns with more sea spikes than land points: on all
+    points the spikes, which match nothing, hold the overlap under the gate; on the points that persist
+    from turn to turn it is the land's, and the loop is found with its true pose."""
+    ka, pose_a = _clutter_keyframe(POSE_A, 1, min_views)
+    kb, pose_b = _clutter_keyframe(POSE_A @ se2(26.0, -30.0, np.deg2rad(25.0)), 2, min_views)
+    true_rel = se2_inverse(pose_a) @ pose_b
+    res = LoopVerifier(CFG).verify(ka, kb, true_rel @ se2(20.0, -10.0, np.deg2rad(2.0)), travelled_m=2000.0)
+    assert res.accepted == accepted, res.reason
+    if accepted:
+        err = se2_params(relative_pose(true_rel, res.relative))
+        assert np.hypot(err[0], err[1]) < 2.0 and abs(np.rad2deg(err[2])) < 0.3
+        assert res.inlier_ratio > 0.6
+    else:
+        assert res.gate in ("coarse overlap", "overlap") and res.inlier_ratio < CFG.min_inlier_ratio

@@ -67,6 +67,14 @@ class VerificationConfig(Section):
     """The odometry's frame-to-frame poses are good to a few tenths of a degree, which smears land 2 km away
     by metres; on turns seen while the ship moves (each deskewed by its own motion) that was enough to
     shift loops 10-30 m."""
+    local_map_min_views: int = Field(1, ge=1, description="Keep a local-map point seen in this many of its "
+                                     "frames (1 = keep all).")
+    """Seen: a point of that frame lies within ``local_map_view_px`` once the frames are laid on each other.
+    2 keeps what persists from one antenna turn to the next (land, moored vessels) and drops sea spikes,
+    which live about a second: in a rough sea they diluted the overlap of true loops below the gate
+    (docs/weather.md, section 4). Capped at the frames the local map has."""
+    local_map_view_px: float = Field(3.0, gt=0.0, description="A point is seen in another frame when one of its "
+                                     "points is this close.")
     voxel_size_px: float = Field(2.0, gt=0.0, description="Voxel of the local maps and of ICP's fine stage.")
     max_points: int = Field(4000, ge=100, description="Local maps are subsampled to at most this many points.")
     icp_max_correspondence_px: float = Field(12.0, gt=0.0, description="First ICP stage: pulls in the guess's "

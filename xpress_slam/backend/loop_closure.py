@@ -34,7 +34,7 @@ from ..radar.polar import frame_polar
 from ..types import RadarFrame
 from .config import BackendConfig, VerificationConfig
 from .consistency import ConsistencyResult, consistent_loops
-from .verification import KeyframeData, LoopVerifier, VerificationResult, align_onto
+from .verification import KeyframeData, LoopVerifier, VerificationResult, align_onto, persistent_points
 
 CONSISTENCY_LEVER_M = 500.0
 """Two consecutive loops are compared by translation plus yaw times this lever (m)."""
@@ -259,7 +259,8 @@ class LoopClosure:
     def _local_map(self, pose: np.ndarray, resolution_m: float) -> np.ndarray:
         """The recent frames' points in the vessel frame of ``pose`` (the last of them, the keyframe), the
         earlier ones laid on the keyframe's points by ICP from their odometry poses
-        (``verification.local_map_align_px``); voxel-subsampled and capped."""
+        (``verification.local_map_align_px``); with ``local_map_min_views`` only the points that persist from
+        frame to frame; voxel-subsampled and capped."""
         c = self.config.verification
         inv = se2_inverse(pose)
         recent = [r for r in self._recent if len(r.points)]
@@ -270,6 +271,9 @@ class LoopClosure:
                           c.local_map_align_px * resolution_m)
         rel = dict(zip((r.index for r in earlier), laid))
         parts = [transform_points(rel.get(r.index, inv @ r.pose), r.points) for r in recent]
+        if c.local_map_min_views > 1:
+            masks = persistent_points(parts, c.local_map_view_px * resolution_m, c.local_map_min_views)
+            parts = [p[m] for p, m in zip(parts, masks)]
         pts = voxel_subsample(np.concatenate(parts), 0.5 * c.voxel_size_px * resolution_m)
         if len(pts) > c.max_points:
             pts = pts[np.linspace(0, len(pts) - 1, c.max_points).astype(np.int64)]

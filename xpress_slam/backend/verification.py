@@ -382,6 +382,28 @@ def align_onto(target: np.ndarray, sources: list[np.ndarray], guesses: list[np.n
             for src, g in zip(sources, guesses)]
 
 
+def persistent_points(parts: list[np.ndarray], radius_m: float, min_views: int) -> list[np.ndarray]:
+    """Which points of each (N, 2) part (frames laid on each other) persist: a boolean mask per part, True
+    where at least ``min_views`` parts - the point's own included - hold a point within ``radius_m`` of it.
+
+    ``min_views`` is capped at the number of parts. A sea spike lives about a second, less than an antenna
+    turn, so it is in one frame only; land and moored vessels are in every frame.
+    """
+    parts = [np.asarray(p, float).reshape(-1, 2) for p in parts]
+    need = min(int(min_views), len(parts))
+    if need <= 1:
+        return [np.ones(len(p), bool) for p in parts]
+    trees = [cKDTree(p) if len(p) else None for p in parts]
+    masks = []
+    for i, p in enumerate(parts):
+        views = np.ones(len(p), np.int64)
+        for j, tree in enumerate(trees):
+            if j != i and tree is not None and len(p):
+                views += np.isfinite(tree.query(p, distance_upper_bound=radius_m)[0])
+        masks.append(views >= need)
+    return masks
+
+
 def constraint_ratio(target: np.ndarray, tree: cKDTree, moved_source: np.ndarray, inlier_m: float,
                      k: int = 8) -> float:
     """How well the matched points pin the translation: the smallest over the largest eigenvalue of
