@@ -1,6 +1,7 @@
 """Loop verification: the yaw guess recovers a known rotation, ICP recovers a known relative pose (also
 of a pass 300 m away with the odometry far off), a candidate from a different place, a straight coast
-and an implausible correction are rejected."""
+and an implausible correction are rejected; a persistent local map keeps the land and drops sea spikes,
+so a loop in a rough sea passes the overlap gate."""
 
 from __future__ import annotations
 
@@ -226,6 +227,16 @@ def test_persistent_points_keep_the_land_and_drop_the_sea_spikes():
     assert persistent_points(parts[:1], 6.0, 2)[0].all()  # one frame: capped at 1 view, all kept
     all_three = np.mean(np.concatenate([m[~k] for m, k in zip(persistent_points(parts, 6.0, 3), is_land)]))
     assert all_three < 0.01
+
+
+def test_persistence_radius_grows_with_range():
+    """Two turns each holding a point 15 m from the other's, at 2 km and at 300 m: within 9.75 m they do not
+    persist; with the arc of 0.35 deg added (12.2 m at 2 km, 1.8 m at 300 m) the far pair does, the near not."""
+    a = np.array([[2000.0, 0.0], [0.0, 300.0]])
+    b = np.array([[2000.0, 15.0], [15.0, 300.0]])
+    assert not any(m.any() for m in persistent_points([a, b], 9.75, 2))
+    far_near = persistent_points([a, b], 9.75, 2, np.deg2rad(0.35))
+    assert [m.tolist() for m in far_near] == [[True, False], [True, False]]
 
 
 def _clutter_keyframe(start: np.ndarray, seed: int, min_views: int) -> tuple[KeyframeData, np.ndarray]:

@@ -74,7 +74,11 @@ class VerificationConfig(Section):
     which live about a second: in a rough sea they diluted the overlap of true loops below the gate
     (docs/weather.md, section 4). Capped at the frames the local map has."""
     local_map_view_px: float = Field(3.0, gt=0.0, description="A point is seen in another frame when one of its "
-                                     "points is this close.")
+                                     "points is this close ...")
+    local_map_view_deg: float = Field(0.0, ge=0.0, description="... plus the arc of this angle at the point's "
+                                      "range.")
+    """The points of a far coast lie an azimuth bin apart (0.35 deg of the point extraction: 12 m at 2 km), so
+    two turns' points of it are further apart than near the ship."""
     voxel_size_px: float = Field(2.0, gt=0.0, description="Voxel of the local maps and of ICP's fine stage.")
     max_points: int = Field(4000, ge=100, description="Local maps are subsampled to at most this many points.")
     icp_max_correspondence_px: float = Field(12.0, gt=0.0, description="First ICP stage: pulls in the guess's "

@@ -272,7 +272,8 @@ class LoopClosure:
         rel = dict(zip((r.index for r in earlier), laid))
         parts = [transform_points(rel.get(r.index, inv @ r.pose), r.points) for r in recent]
         if c.local_map_min_views > 1:
-            masks = persistent_points(parts, c.local_map_view_px * resolution_m, c.local_map_min_views)
+            masks = persistent_points(parts, c.local_map_view_px * resolution_m, c.local_map_min_views,
+                                      np.deg2rad(c.local_map_view_deg))
             parts = [p[m] for p, m in zip(parts, masks)]
         pts = voxel_subsample(np.concatenate(parts), 0.5 * c.voxel_size_px * resolution_m)
         if len(pts) > c.max_points:

@@ -382,12 +382,15 @@ def align_onto(target: np.ndarray, sources: list[np.ndarray], guesses: list[np.n
             for src, g in zip(sources, guesses)]
 
 
-def persistent_points(parts: list[np.ndarray], radius_m: float, min_views: int) -> list[np.ndarray]:
+def persistent_points(parts: list[np.ndarray], radius_m: float, min_views: int,
+                      radius_per_m: float = 0.0) -> list[np.ndarray]:
     """Which points of each (N, 2) part (frames laid on each other) persist: a boolean mask per part, True
-    where at least ``min_views`` parts - the point's own included - hold a point within ``radius_m`` of it.
+    where at least ``min_views`` parts - the point's own included - hold a point within ``radius_m`` plus
+    ``radius_per_m`` times the point's range (its distance from the origin) of it.
 
     ``min_views`` is capped at the number of parts. A sea spike lives about a second, less than an antenna
-    turn, so it is in one frame only; land and moored vessels are in every frame.
+    turn, so it is in one frame only; land and moored vessels are in every frame. The radius may grow with
+    range as the spacing of the points along a far coast does (one azimuth bin).
     """
     parts = [np.asarray(p, float).reshape(-1, 2) for p in parts]
     need = min(int(min_views), len(parts))
@@ -396,10 +399,11 @@ def persistent_points(parts: list[np.ndarray], radius_m: float, min_views: int) 
     trees = [cKDTree(p) if len(p) else None for p in parts]
     masks = []
     for i, p in enumerate(parts):
+        radius = radius_m + radius_per_m * np.hypot(p[:, 0], p[:, 1])
         views = np.ones(len(p), np.int64)
         for j, tree in enumerate(trees):
             if j != i and tree is not None and len(p):
-                views += np.isfinite(tree.query(p, distance_upper_bound=radius_m)[0])
+                views += tree.query(p, distance_upper_bound=float(radius.max()) + 1e-9)[0] <= radius
         masks.append(views >= need)
     return masks
 
