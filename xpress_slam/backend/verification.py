@@ -382,6 +382,32 @@ def align_onto(target: np.ndarray, sources: list[np.ndarray], guesses: list[np.n
             for src, g in zip(sources, guesses)]
 
 
+def persistent_points(parts: list[np.ndarray], radius_m: float, min_views: int,
+                      radius_per_m: float = 0.0) -> list[np.ndarray]:
+    """Which points of each (N, 2) part (frames laid on each other) persist: a boolean mask per part, True
+    where at least ``min_views`` parts - the point's own included - hold a point within ``radius_m`` plus
+    ``radius_per_m`` times the point's range (its distance from the origin) of it.
+
+    ``min_views`` is capped at the number of parts. A sea spike lives about a second, less than an antenna
+    turn, so it is in one frame only; land and moored vessels are in every frame. The radius may grow with
+    range as the spacing of the points along a far coast does (one azimuth bin).
+    """
+    parts = [np.asarray(p, float).reshape(-1, 2) for p in parts]
+    need = min(int(min_views), len(parts))
+    if need <= 1:
+        return [np.ones(len(p), bool) for p in parts]
+    trees = [cKDTree(p) if len(p) else None for p in parts]
+    masks = []
+    for i, p in enumerate(parts):
+        radius = radius_m + radius_per_m * np.hypot(p[:, 0], p[:, 1])
+        views = np.ones(len(p), np.int64)
+        for j, tree in enumerate(trees):
+            if j != i and tree is not None and len(p):
+                views += tree.query(p, distance_upper_bound=float(radius.max()) + 1e-9)[0] <= radius
+        masks.append(views >= need)
+    return masks
+
+
 def constraint_ratio(target: np.ndarray, tree: cKDTree, moved_source: np.ndarray, inlier_m: float,
                      k: int = 8) -> float:
     """How well the matched points pin the translation: the smallest over the largest eigenvalue of
