@@ -219,3 +219,29 @@ def test_simulated_loop_moves_as_far_as_the_ship_with_small_drift(small_sequence
                             default_origin(small_sequence.gps, small_sequence.geodetic_origin), cfg.evaluation)
     assert g.n_frames_used >= len(truth) - 2 and g.n_frames_used + g.n_frames_without_gps == len(truth)
     assert g.drift_pct < 5.0
+
+
+def _jumping_run(world, config: OdometryConfig, n: int = 8, jump_from: int = 5, jump_to: int | None = 6):
+    """A ship moving 15 m per turn straight on; the frames in [jump_from, jump_to) (to the end: None) are seen
+    from a pose turned 40 deg more, as a registration lost in clutter would place them."""
+    poses = ship_poses(n, yaw_deg=0.0)
+    odo = RadarOdometry(config, PointsConfig())
+    est = []
+    for k, p in enumerate(poses):
+        jumped = k >= jump_from and (jump_to is None or k < jump_to)
+        seen = p @ se2(0.0, 0.0, np.deg2rad(40.0)) if jumped else p
+        est.append(odo.register_frame(RadarFrame(k * TURN_NS, render(*world, seen, seed=k), SETTINGS, k)).pose)
+    return odo, [relative_pose(poses[0], p) for p in poses], est
+
+
+def test_registration_jumping_far_from_the_prediction_is_refused_and_counted(world):
+    odo, true_rel, est = _jumping_run(world, OdometryConfig(max_yaw_jump_deg=5.0, max_translation_jump_m=20.0))
+    assert odo.n_refused == 1 and odo.n_degenerate == 1
+    err = se2_params(relative_pose(true_rel[5], est[5]))  # the refused frame keeps the constant-velocity pose
+    assert np.hypot(err[0], err[1]) < SETTINGS.resolution_m and abs(np.rad2deg(err[2])) < 1.0
+    end = se2_params(relative_pose(true_rel[-1], est[-1]))  # and the frames after it register as before
+    assert np.hypot(end[0], end[1]) < 2 * SETTINGS.resolution_m and abs(np.rad2deg(end[2])) < 1.0
+    off, _, est_off = _jumping_run(world, OdometryConfig())  # default: no gate, the jump is followed
+    assert off.n_refused == 0
+    assert abs(np.rad2deg(se2_params(relative_pose(true_rel[5], est_off[5]))[2])) > 30.0
+

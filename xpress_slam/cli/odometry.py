@@ -92,7 +92,7 @@ def _odometry_table(name: str, result: OdometryResult, metrics, gt_metrics) -> T
     table.add_column("value", justify="right")
     s = result.summary()
     table.add_row("frames", str(s["n_frames"]))
-    table.add_row("frames degenerate (too few points)", str(s["n_degenerate"]))
+    table.add_row("frames degenerate (too few points, refused)", str(s["n_degenerate"]))
     table.add_row("frames skipped (unreadable)", str(s["n_skipped"]))
     table.add_row("points per frame (mean)", f"{s['mean_points']:.0f}")
     for key, what in (("points", "points"), ("rotation", "yaw prior"), ("icp", "ICP"), ("total", "total")):

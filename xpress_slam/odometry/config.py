@@ -77,6 +77,17 @@ class OdometryConfig(Section):
                                "too.")
     """By the constant-velocity prediction: a turn of the ship during the antenna's turn shears the
     image by up to a degree, which biases their cross-correlation."""
+    max_yaw_jump_deg: float | None = Field(None, gt=0, description="A registration turning this much more than "
+                                           "predicted is refused; None = never.")
+    """Against the constant-velocity prediction over one step: a ship's rate of turn changes by a few degrees
+    per antenna turn at most; a registration (or a yaw prior) tens of degrees off is lost in clutter. Refused
+    frames keep the prediction, stay out of the map and count as degenerate. Off by default;
+    ``configs/weather.yaml`` turns it on."""
+    max_translation_jump_m: float | None = Field(None, gt=0, description="A registration moving this much farther "
+                                                 "than predicted is refused; None = never.")
+    max_refused_frames: int = Field(4, ge=1, description="After this many refused frames in a row the next "
+                                    "registration is accepted.")
+    """The prediction drifts while frames are refused; a longer stretch would refuse the true motion too."""
     min_points: int = Field(30, ge=3, description="Fewer points: the frame is degenerate (constant-velocity "
                             "prediction).")
     max_threads: int = Field(1, ge=0, description="KISS-ICP registration threads (0 = all cores).")

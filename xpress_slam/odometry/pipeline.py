@@ -45,7 +45,7 @@ class OdometryResult:
     timings_ms: dict[str, np.ndarray]
     """Per registered frame: 'points', 'rotation', 'icp', 'total' (ms)."""
     degenerate: np.ndarray
-    """(N,) bool per frame stamp: constant-velocity prediction because of too few points."""
+    """(N,) bool per frame stamp: a prediction because of too few points or a refused registration."""
     skipped: np.ndarray
     """(N,) bool per frame stamp: the frame could not be read."""
     n_points: np.ndarray

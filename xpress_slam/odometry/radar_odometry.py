@@ -69,7 +69,8 @@ class OdometryStep:
     constant-velocity motion when the odometry deskews; their final version comes from
     ``RadarOdometry.settled()``."""
     degenerate: bool
-    """True when the frame had too few points and the pose is a constant-velocity prediction."""
+    """True when the frame had too few points, or its registration was refused (``max_yaw_jump_deg``,
+    ``max_translation_jump_m``), and the pose is a prediction."""
     yaw_prior_rad: float
     """The polar cross-correlation yaw since the previous frame, NaN when not available or not trusted."""
     yaw_peak_ratio: float
@@ -152,6 +153,9 @@ class RadarOdometry:
         self.last_stamp_ns: int | None = None
         self.n_frames = 0
         self.n_degenerate = 0
+        self.n_refused = 0
+        """Frames whose registration jumped implausibly far from the prediction (counted as degenerate too)."""
+        self._refused_in_row = 0
         self.n_missing = 0
         self._last_small: np.ndarray | None = None
         self._last_small_deskewed = False
@@ -278,6 +282,7 @@ class RadarOdometry:
         guess_delta = self._guess_delta(dt, yaw_prior, translation_guess)
         degenerate = len(seen) < self.config.min_points
         sigma = self._sigma()
+        refused = False
         if degenerate:
             log.warning("frame %d (%d ns): %d points < %d, constant-velocity prediction", frame.index,
                         frame.stamp_ns, len(seen), self.config.min_points)
@@ -287,8 +292,23 @@ class RadarOdometry:
         else:
             new_pose, points, per_turn_used = self._register(seen, time_turns, guess_delta, dt, first, sigma,
                                                              frame.settings.rotation_period_s)
-        delta = self._accept(new_pose, frame.stamp_ns, dt, registered=not degenerate and not first)
-        self._keep_prior_image(small, small_deskewed, delta, dt, frame.settings)
+            predicted = self.pose @ self._predicted_delta(dt)
+            if not first and self._refuses(se2_inverse(predicted) @ new_pose):
+                # the initial guess (the priors' yaw) when it is plausible itself, else constant velocity
+                guess = self.pose @ guess_delta
+                new_pose = predicted if self._refuses(se2_inverse(predicted) @ guess, count=False) else guess
+                kept = "constant-velocity prediction" if new_pose is predicted else "priors' guess"
+                log.warning("frame %d (%d ns): registration far from the prediction, kept the %s", frame.index,
+                            frame.stamp_ns, kept)
+                per_turn_used = None
+                degenerate = refused = True
+                self.n_degenerate += 1
+        # a refused frame keeps the velocity it was predicted with (the last registered one) as known
+        delta = self._accept(new_pose, frame.stamp_ns, dt, registered=(refused or not degenerate) and not first)
+        if refused:  # its image is not trusted either: the next frame's priors start afresh
+            self._last_small = None
+        else:
+            self._keep_prior_image(small, small_deskewed, delta, dt, frame.settings)
         self._hold(_Slot(self.n_frames, int(frame.stamp_ns), new_pose.copy(), not degenerate, seen, time_turns,
                          points, per_turn_used, frame.settings.rotation_period_s, in_map=degenerate))
         self.n_frames += 1
@@ -343,10 +363,27 @@ class RadarOdometry:
             pose4 = self._registration.align_points_to_map(source, self._map, se2_to_se3(new_pose),
                                                            3.0 * sigma, sigma)
             new_pose = se3_to_se2(np.asarray(pose4))
-        if self._threshold is not None:
+        if self._threshold is not None and not self._refuses(se2_inverse(self.pose @ self._predicted_delta(dt))
+                                                             @ new_pose, count=False):
             deviation = np.linalg.inv(se2_to_se3(initial_guess)) @ se2_to_se3(new_pose)
             self._threshold._update_model_deviation(model_deviation=deviation)
         return new_pose, points, per_turn_used
+
+    def _refuses(self, jump: np.ndarray, count: bool = True) -> bool:
+        """Whether a registration ``jump`` (SE(2): the registered pose against the constant-velocity prediction)
+        is beyond ``max_yaw_jump_deg`` / ``max_translation_jump_m``; ``count`` keeps the tally of refusals in a
+        row (after ``max_refused_frames`` of them the next one is accepted)."""
+        c = self.config
+        if not self._velocity_known or (c.max_yaw_jump_deg is None and c.max_translation_jump_m is None):
+            return False
+        x, y, yaw = se2_params(jump)
+        far = ((c.max_yaw_jump_deg is not None and abs(np.rad2deg(yaw)) > c.max_yaw_jump_deg)
+               or (c.max_translation_jump_m is not None and np.hypot(x, y) > c.max_translation_jump_m))
+        refuse = far and self._refused_in_row < c.max_refused_frames
+        if count:
+            self._refused_in_row = self._refused_in_row + 1 if refuse else 0
+            self.n_refused += int(refuse)
+        return refuse
 
     def _keep_prior_image(self, small: np.ndarray | None, small_deskewed: np.ndarray | None, delta: np.ndarray,
                           dt: float, settings: RadarSettings) -> None:
