@@ -245,3 +245,12 @@ def test_registration_jumping_far_from_the_prediction_is_refused_and_counted(wor
     assert off.n_refused == 0
     assert abs(np.rad2deg(se2_params(relative_pose(true_rel[5], est_off[5]))[2])) > 30.0
 
+
+
+def test_refusals_in_a_row_end_after_max_refused_frames():
+    odo = RadarOdometry(OdometryConfig(max_yaw_jump_deg=5.0, max_translation_jump_m=20.0, max_refused_frames=3))
+    odo._velocity_known = True
+    far, near = se2(0.0, 0.0, np.deg2rad(30.0)), se2(5.0, 1.0, np.deg2rad(1.0))
+    assert not odo._refuses(near)
+    assert [odo._refuses(far) for _ in range(5)] == [True, True, True, False, True]  # the 4th is accepted
+    assert odo._refuses(se2(25.0, 0.0, 0.0), count=False) and not odo._refuses(near) and odo.n_refused == 4
