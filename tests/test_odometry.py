@@ -221,7 +221,7 @@ def test_simulated_loop_moves_as_far_as_the_ship_with_small_drift(small_sequence
     assert g.drift_pct < 5.0
 
 
-def _jumping_run(world, config: OdometryConfig, n: int = 8, jump_from: int = 5, jump_to: int | None = 6):
+def _jumping_run(world, config: OdometryConfig, n: int = 9, jump_from: int = 6, jump_to: int | None = 7):
     """A ship moving 15 m per turn straight on; the frames in [jump_from, jump_to) (to the end: None) are seen
     from a pose turned 40 deg more, as a registration lost in clutter would place them."""
     poses = ship_poses(n, yaw_deg=0.0)
@@ -237,19 +237,21 @@ def _jumping_run(world, config: OdometryConfig, n: int = 8, jump_from: int = 5, 
 def test_registration_jumping_far_from_the_prediction_is_refused_and_counted(world):
     odo, true_rel, est = _jumping_run(world, OdometryConfig(max_yaw_jump_deg=5.0, max_translation_jump_m=20.0))
     assert odo.n_refused == 1 and odo.n_degenerate == 1
-    err = se2_params(relative_pose(true_rel[5], est[5]))  # the refused frame keeps the constant-velocity pose
+    err = se2_params(relative_pose(true_rel[6], est[6]))  # the refused frame keeps the constant-velocity pose
     assert np.hypot(err[0], err[1]) < SETTINGS.resolution_m and abs(np.rad2deg(err[2])) < 1.0
     end = se2_params(relative_pose(true_rel[-1], est[-1]))  # and the frames after it register as before
     assert np.hypot(end[0], end[1]) < 2 * SETTINGS.resolution_m and abs(np.rad2deg(end[2])) < 1.0
     off, _, est_off = _jumping_run(world, OdometryConfig())  # default: no gate, the jump is followed
     assert off.n_refused == 0
-    assert abs(np.rad2deg(se2_params(relative_pose(true_rel[5], est_off[5]))[2])) > 30.0
+    assert abs(np.rad2deg(se2_params(relative_pose(true_rel[6], est_off[6]))[2])) > 30.0
+    early, _, _ = _jumping_run(world, OdometryConfig(max_yaw_jump_deg=5.0), jump_from=3, jump_to=4)
+    assert early.n_refused == 0  # before GATE_WARMUP_FRAMES registrations the gate refuses nothing
 
 
 
 def test_refusals_in_a_row_end_after_max_refused_frames():
     odo = RadarOdometry(OdometryConfig(max_yaw_jump_deg=5.0, max_translation_jump_m=20.0, max_refused_frames=3))
-    odo._velocity_known = True
+    odo._velocity_known, odo._n_registered = True, 5
     far, near = se2(0.0, 0.0, np.deg2rad(30.0)), se2(5.0, 1.0, np.deg2rad(1.0))
     assert not odo._refuses(near)
     assert [odo._refuses(far) for _ in range(5)] == [True, True, True, False, True]  # the 4th is accepted

@@ -82,7 +82,7 @@ class OdometryConfig(Section):
     """Against the constant-velocity prediction over one step: a ship's rate of turn changes by a few degrees
     per antenna turn at most; a registration (or a yaw prior) tens of degrees off is lost in clutter. Refused
     frames keep the prediction, stay out of the map and count as degenerate. Off by default;
-    ``configs/weather.yaml`` turns it on."""
+    ``configs/weather_gate.yaml`` turns it on."""
     max_translation_jump_m: float | None = Field(None, gt=0, description="A registration moving this much farther "
                                                  "than predicted is refused; None = never.")
     max_refused_frames: int = Field(4, ge=1, description="After this many refused frames in a row the next "

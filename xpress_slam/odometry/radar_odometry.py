@@ -49,6 +49,11 @@ log = logging.getLogger(__name__)
 PRIOR_DESKEW_ROUNDS = 2
 """Yaw/translation priors on the image deskewed by the predicted motion, then by the motion they found."""
 
+GATE_WARMUP_FRAMES = 5
+"""The motion gate (``max_yaw_jump_deg``, ``max_translation_jump_m``) refuses nothing before this many frames
+are registered: the first steps, without a motion model, may be far off, and a gate against their velocity
+would refuse every correction after them."""
+
 DESKEW_YAW_WINDOW_FRAMES = 1
 """A settling frame's rate of turn comes from its nearest neighbours only: a ship's rate of turn changes
 within seconds (helm, waves), while its speed holds over the wider translation window."""
@@ -156,6 +161,7 @@ class RadarOdometry:
         self.n_refused = 0
         """Frames whose registration jumped implausibly far from the prediction (counted as degenerate too)."""
         self._refused_in_row = 0
+        self._n_registered = 0
         self.n_missing = 0
         self._last_small: np.ndarray | None = None
         self._last_small_deskewed = False
@@ -305,6 +311,7 @@ class RadarOdometry:
                 self.n_degenerate += 1
         # a refused frame keeps the velocity it was predicted with (the last registered one) as known
         delta = self._accept(new_pose, frame.stamp_ns, dt, registered=(refused or not degenerate) and not first)
+        self._n_registered += int(not degenerate and not first)
         if refused:  # its image is not trusted either: the next frame's priors start afresh
             self._last_small = None
         else:
@@ -374,7 +381,8 @@ class RadarOdometry:
         is beyond ``max_yaw_jump_deg`` / ``max_translation_jump_m``; ``count`` keeps the tally of refusals in a
         row (after ``max_refused_frames`` of them the next one is accepted)."""
         c = self.config
-        if not self._velocity_known or (c.max_yaw_jump_deg is None and c.max_translation_jump_m is None):
+        if (not self._velocity_known or self._n_registered < GATE_WARMUP_FRAMES
+                or (c.max_yaw_jump_deg is None and c.max_translation_jump_m is None)):
             return False
         x, y, yaw = se2_params(jump)
         far = ((c.max_yaw_jump_deg is not None and abs(np.rad2deg(yaw)) > c.max_yaw_jump_deg)
