@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from xpress_slam.config import load_config
-from xpress_slam.geometry import se2, se2_params, transform_points
+from xpress_slam.geometry import se2, se2_inverse, se2_params, transform_points
 from xpress_slam.odometry import RadarOdometry
 from xpress_slam.odometry.deskew import deskew_image, deskew_points, motion_per_turn, se2_exp_many, se2_log
 from xpress_slam.radar.config import PointsConfig
@@ -121,16 +121,15 @@ def test_odometry_deskew_is_a_no_op_on_images_without_intra_scan_motion(small_se
     assert not np.allclose(moved[-1].points, steps[False][-1].points)
 
 
-def test_frames_without_intra_scan_motion_settle_at_once_with_the_points_registered(small_sequence):
+def test_turns_without_intra_scan_motion_keep_their_points_as_seen(small_sequence):
     cfg = load_config()
     odo = RadarOdometry(cfg.odometry, cfg.points)
     for i in range(4):
-        step = odo.register_frame(small_sequence[i])
-        settled = odo.settled()
-        assert [f.index for f in settled] == [i]
-        assert np.array_equal(settled[0].points, step.points) and np.array_equal(settled[0].pose, step.pose)
-        assert settled[0].motion_per_turn is None
-    assert odo.flush() == []
+        frame = small_sequence[i]
+        frame = replace(frame, settings=replace(frame.settings, intra_scan_motion=False))
+        step = odo.register_frame(frame)
+        seen = points_from_polar(*polar_image(frame, cfg.points), cfg.points)
+        assert step.motion_per_turn is None and np.array_equal(step.points, seen)
 
 
 @pytest.fixture(scope="module")
@@ -151,44 +150,21 @@ def motion_error(m: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     return float(np.hypot(d[0], d[1])), float(abs(np.rad2deg(d[2])))
 
 
-@pytest.mark.parametrize("lag", [1, 2])
-def test_deskewed_frames_settle_lag_frames_later_in_order(distorted, lag):
-    seq, _ = distorted
-    cfg = load_config(None, {"odometry": {"deskew_lag_frames": lag}})
-    odo = RadarOdometry(cfg.odometry, cfg.points)
-    seen = []
-    for i in range(len(seq)):
-        odo.register_frame(seq[i])
-        got = [f.index for f in odo.settled()]
-        assert got == ([i - lag] if i >= lag else [])
-        seen += got
-    odo.register_missing(int(seq.stamps_ns[-1]) + 2_500_000_000)  # a dropped turn is held too
-    seen += [f.index for f in odo.settled()]
-    rest = odo.flush()
-    assert [f.index for f in rest][-1] == len(seq) and rest[-1].points is None  # the missing one
-    assert seen + [f.index for f in rest] == list(range(len(seq) + 1))
-
-
-def test_settled_motion_is_centred_on_the_stamp_and_closer_to_the_truth(distorted):
-    """The motion a frame settles with (fitted over the frames on both sides) is nearer the true motion of
-    its turn than the motion since the previous frame, which lags half a turn behind the changing turn."""
+def test_motion_during_the_turn_is_estimated_closer_to_the_truth_than_the_step_before(distorted):
+    """The motion a turn is registered with (its pose and its twist solved together) is nearer the true
+    motion of its turn, centred on its stamp, than the motion since the previous turn, which lags half a
+    turn behind a changing rate of turn."""
     seq, true = distorted
     cfg = load_config()
-    assert cfg.odometry.deskew_lag_frames == 2
     odo = RadarOdometry(cfg.odometry, cfg.points)
-    causal, settled = {}, {}
-    for i in range(len(seq)):
-        step = odo.register_frame(seq[i])
-        causal[i] = step.motion_per_turn
-        settled.update({f.index: f for f in odo.settled()})
-    settled.update({f.index: f for f in odo.flush()})
-    inner = range(2, len(seq) - 2)
+    steps = [odo.register_frame(seq[i]) for i in range(len(seq))]
+    inner = [i for i in range(2, len(seq)) if not steps[i].degenerate and not steps[i - 1].degenerate]
+    assert len(inner) > 0.9 * (len(seq) - 2)
+    dt = np.diff(seq.stamps_ns) * 1e-9
+    causal = {i: motion_per_turn(se2_inverse(steps[i - 1].pose) @ steps[i].pose, dt[i - 1], seq.period_s) for i in inner}
     yaw_causal = np.mean([motion_error(causal[i], true[i])[1] for i in inner])
-    yaw_settled = np.mean([motion_error(settled[i].motion_per_turn, true[i])[1] for i in inner])
-    shift_causal = np.mean([motion_error(causal[i], true[i])[0] for i in inner])
-    shift_settled = np.mean([motion_error(settled[i].motion_per_turn, true[i])[0] for i in inner])
-    assert yaw_settled < 0.6 * yaw_causal
-    assert shift_settled < shift_causal
+    yaw_turn = np.mean([motion_error(steps[i].motion_per_turn, true[i])[1] for i in inner])
+    assert yaw_turn < 0.9 * yaw_causal
 
 
 def test_deskew_cuts_the_odometry_error_on_the_default_distorted_render(distorted_sequence_dir):
@@ -205,5 +181,6 @@ def test_deskew_cuts_the_odometry_error_on_the_default_distorted_render(distorte
         cfg = load_config(None, {"odometry": {"deskew": deskew}})
         result = run_odometry(seq, cfg, keep_points=True)
         ate[deskew] = evaluate_against_ground_truth(result.trajectory, seq.ground_truth, cfg.evaluation).ate_rmse_m
-        assert len(result.points) == len(seq) and all(len(p) for p in result.points)  # settled, every frame
+        if deskew:  # every turn registered (without deskew some are judged too far off and bridged)
+            assert len(result.points) == len(seq) and all(len(p) for p in result.points)
     assert ate[True] < 15.0 and ate[True] < 0.5 * ate[False]

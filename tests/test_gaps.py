@@ -61,11 +61,11 @@ def test_missing_frame_keeps_the_motion_model():
     from xpress_slam.odometry import RadarOdometry
 
     odo = RadarOdometry()
-    odo.last_stamp_ns, odo.velocity, odo._velocity_known = 0, np.array([5.0, 0.0, 0.01]), True
-    pose = odo.register_missing(2_000_000_000)
+    odo.last_stamp_ns, odo.velocity, odo.velocity_known = 0, np.array([5.0, 0.0, 0.01]), True
+    pose = odo.register_missing(2_000_000_000).pose
     assert pose[0, 2] == pytest.approx(10.0, rel=1e-3)
-    assert odo._velocity_known and odo.last_stamp_ns == 0 and np.allclose(odo.velocity, [5.0, 0.0, 0.01])
-    pose = odo.register_missing(4_000_000_000)  # the second missing frame: twice the step, from the last good one
+    assert odo.velocity_known and odo.last_stamp_ns == 0 and np.allclose(odo.velocity, [5.0, 0.0, 0.01])
+    pose = odo.register_missing(4_000_000_000).pose  # the second missing frame: twice the step, from the last good one
     assert pose[0, 2] == pytest.approx(20.0, rel=1e-3)
 
 

@@ -110,20 +110,23 @@ def test_frame_of_zeros_is_degenerate_and_keeps_constant_velocity(world, caplog)
             steps.append(odo.register_frame(RadarFrame(k * TURN_NS, image, SETTINGS, k)))
     assert [s.degenerate for s in steps] == [False, False, False, True, False]
     assert odo.n_degenerate == 1
-    assert any("constant-velocity" in r.message for r in caplog.records)
-    # the degenerate pose is the previous motion repeated
-    assert np.allclose(steps[3].delta, steps[2].delta, atol=1e-9)
-    assert np.hypot(*se2_params(steps[4].delta)[:2]) == pytest.approx(np.hypot(15.0, 1.0), abs=SETTINGS.resolution_m)
+    assert any("constant-velocity" in r.message and "flat image" in r.message for r in caplog.records)
+    assert steps[3].bridged.startswith("flat image") and len(steps[3].points) == 0
+    # the bridged pose is the previous motion repeated, and the next turn registers across the gap
+    delta = [relative_pose(a.pose, b.pose) for a, b in zip(steps, steps[1:])]
+    assert np.allclose(delta[2], delta[1], atol=1e-9)
+    assert np.hypot(*se2_params(relative_pose(steps[2].pose, steps[4].pose))[:2]) == pytest.approx(
+        2 * np.hypot(15.0, 1.0), abs=SETTINGS.resolution_m)
 
 
 def test_register_missing_predicts_and_counts(world):
     poses = ship_poses(4, yaw_deg=0.0)
     odo = RadarOdometry(OdometryConfig(), PointsConfig())
-    odo.register_frame(RadarFrame(0, render(*world, poses[0]), SETTINGS, 0))
+    s0 = odo.register_frame(RadarFrame(0, render(*world, poses[0]), SETTINGS, 0))
     s1 = odo.register_frame(RadarFrame(TURN_NS, render(*world, poses[1]), SETTINGS, 1))
-    predicted = odo.register_missing(2 * TURN_NS)
-    assert odo.n_missing == 1
-    assert np.allclose(predicted, s1.pose @ s1.delta, atol=1e-6)
+    predicted = odo.register_missing(2 * TURN_NS, 2)
+    assert odo.n_missing == 1 and predicted.bridged == "missing"
+    assert np.allclose(predicted.pose, s1.pose @ relative_pose(s0.pose, s1.pose), atol=1e-6)
     s3 = odo.register_frame(RadarFrame(3 * TURN_NS, render(*world, poses[3]), SETTINGS, 3))
     true3 = relative_pose(poses[0], poses[3])
     assert np.hypot(*(se2_params(s3.pose)[:2] - se2_params(true3)[:2])) < SETTINGS.resolution_m
@@ -163,7 +166,7 @@ def test_run_odometry_skips_a_corrupt_frame_and_keeps_its_slot(tmp_path, world):
     true_rel = Trajectory.from_matrices(truth.stamps_ns, relative_pose(truth.se2()[0], truth.se2()))
     err = np.hypot(result.trajectory.x - true_rel.x, result.trajectory.y - true_rel.y)
     assert err[-1] < 2 * SETTINGS.resolution_m
-    assert set(result.timings_ms) == {"points", "rotation", "icp", "total"}
+    assert set(result.timings_ms) == {"points", "priors", "registration", "total"}
     assert len(result.timings_ms["total"]) == 7
 
 
@@ -234,25 +237,25 @@ def _jumping_run(world, config: OdometryConfig, n: int = 9, jump_from: int = 6, 
     return odo, [relative_pose(poses[0], p) for p in poses], est
 
 
-def test_registration_jumping_far_from_the_prediction_is_refused_and_counted(world):
-    odo, true_rel, est = _jumping_run(world, OdometryConfig(max_yaw_jump_deg=5.0, max_translation_jump_m=20.0))
-    assert odo.n_refused == 1 and odo.n_degenerate == 1
-    err = se2_params(relative_pose(true_rel[6], est[6]))  # the refused frame keeps the constant-velocity pose
+def test_registration_jumping_far_from_the_prediction_is_bridged_and_counted(world):
+    odo, true_rel, est = _jumping_run(world, OdometryConfig())
+    assert odo.n_degenerate == 1 and odo.judge.bridged[0][0] == 6
+    assert odo.judge.bridged[0][2].startswith("far from the motion model")
+    err = se2_params(relative_pose(true_rel[6], est[6]))  # the bridged turn keeps the constant-velocity pose
     assert np.hypot(err[0], err[1]) < SETTINGS.resolution_m and abs(np.rad2deg(err[2])) < 1.0
-    end = se2_params(relative_pose(true_rel[-1], est[-1]))  # and the frames after it register as before
+    end = se2_params(relative_pose(true_rel[-1], est[-1]))  # and the turns after it register as before
     assert np.hypot(end[0], end[1]) < 2 * SETTINGS.resolution_m and abs(np.rad2deg(end[2])) < 1.0
-    off, _, est_off = _jumping_run(world, OdometryConfig())  # default: no gate, the jump is followed
-    assert off.n_refused == 0
-    assert abs(np.rad2deg(se2_params(relative_pose(true_rel[6], est_off[6]))[2])) > 30.0
-    early, _, _ = _jumping_run(world, OdometryConfig(max_yaw_jump_deg=5.0), jump_from=3, jump_to=4)
-    assert early.n_refused == 0  # before GATE_WARMUP_FRAMES registrations the gate refuses nothing
 
 
+def test_jumps_in_a_row_end_after_max_jumps_in_row():
+    from xpress_slam.odometry.turn_judge import MAX_JUMPS_IN_ROW, MIN_HISTORY_TURNS, TurnJudge
 
-def test_refusals_in_a_row_end_after_max_refused_frames():
-    odo = RadarOdometry(OdometryConfig(max_yaw_jump_deg=5.0, max_translation_jump_m=20.0, max_refused_frames=3))
-    odo._velocity_known, odo._n_registered = True, 5
+    judge = TurnJudge()
     far, near = se2(0.0, 0.0, np.deg2rad(30.0)), se2(5.0, 1.0, np.deg2rad(1.0))
-    assert not odo._refuses(near)
-    assert [odo._refuses(far) for _ in range(5)] == [True, True, True, False, True]  # the 4th is accepted
-    assert odo._refuses(se2(25.0, 0.0, 0.0), count=False) and not odo._refuses(near) and odo.n_refused == 4
+    for _ in range(MIN_HISTORY_TURNS):  # the motion model is judged by once it rests on a few good turns
+        assert judge.judge_registration(500, 400, near, np.eye(3), 1.0) is None
+    verdicts = [judge.judge_registration(500, 400, far, np.eye(3), 1.0) is not None for _ in range(5)]
+    assert verdicts == [True] * MAX_JUMPS_IN_ROW + [False, True]  # then the ship's own motion is believed
+    assert judge.judge_registration(500, 400, far, None, 1.0) is None  # no motion model: nothing to judge by
+    # across a gap of 3 turns the ship may be 3 times as far from the prediction
+    assert judge.judge_registration(500, 400, se2(60.0, 0.0, 0.0), np.eye(3), 3.0) is None

@@ -23,12 +23,11 @@ from .datasets.filtered import with_clutter_filter
 from .errors import XpressSlamError
 from .evaluation.loops import LoopEvaluation, evaluate_loops, is_wrong
 from .evaluation.trajectory import TrajectoryMetrics, evaluate_run
-from .frames import read_frame
 from .geometry import relative_pose
+from .checkpoint import dumps_state
 from .odometry import OdometryStep
 from .odometry.deskew import deskew_image
-from .odometry.pipeline import FrameLoopState, OdometryPipeline
-from .odometry.radar_odometry import SettledFrame
+from .odometry.pipeline import FrameLoopState, new_state, odometry_steps, restore_state
 from .types import RadarFrame, Sequence, Trajectory
 
 log = logging.getLogger(__name__)
@@ -105,6 +104,9 @@ class SlamResult:
     """The pipeline's state after the last frame of an interrupted run (``SlamPipeline.run(resume=...)``);
     None when the run was complete or stopped inside a frame."""
     resumed_from_frame: int | None = None
+    bridged: list[tuple[int, int, str]] = field(default_factory=list)
+    """(frame index, stamp ns, reason) of every turn whose pose is the odometry's prediction across it
+    ('missing': unreadable; the other reasons from ``odometry.turn_judge``)."""
     source: dict[str, Any] | None = None
     """Where the frames came from ({'path', 'format'}), set by the caller for metrics.json and ``--resume``."""
 
@@ -146,6 +148,7 @@ class SlamResult:
         out: dict[str, Any] = {
             "sequence": self.sequence_name, "n_frames": self.n_frames, "n_keyframes": self.n_keyframes,
             "n_skipped": self.n_skipped, "n_degenerate": self.n_degenerate,
+            "bridged_turns": [{"frame": i, "stamp_ns": t, "reason": r} for i, t, r in self.bridged if r != "missing"],
             "n_loop_candidates": len(self.candidates), "n_loops_accepted": len(self.accepted),
             "n_loops_in_graph": len(self.loops), "n_wrong_loops": self.n_wrong_loops,
             "loops_by_gate": self.gate_counts(),
@@ -225,21 +228,19 @@ class _SlamState(FrameLoopState):
     loops: list[LoopConstraint] = field(default_factory=list)
     """The accepted loops that went into the graph."""
     distances_m: np.ndarray | None = None
-    """Per frame settled so far: the odometry distance travelled (the keyframe spacing)."""
+    """Per frame: the odometry distance travelled (the keyframe spacing)."""
 
 
-class SlamPipeline(OdometryPipeline):
-    """Radar odometry + loop closure + pose graph over one sequence, built from the whole config: the
-    odometry's frame loop (``OdometryPipeline``) with the loop closure and the graph after each frame."""
+class SlamPipeline:
+    """Radar odometry + loop closure + pose graph over one sequence, built from the whole config."""
 
-    state_type = _SlamState
     run_kind = "a SLAM run"
 
     def __init__(self, config: XpressSlamConfig | None = None):
-        config = config or XpressSlamConfig()
-        super().__init__(config, prefetch=config.backend.prefetch_frames)
+        self.config = config or XpressSlamConfig()
         self.n_loops_so_far = 0
         """Loops in the graph so far during ``run`` (for a progress display)."""
+        self.resumed_from_frame: int | None = None
 
     def run(self, sequence: Sequence, progress: Callable[[int], None] | None = None,
             stop: Callable[[int], bool] | None = None, resume: bytes | None = None) -> SlamResult:
@@ -254,63 +255,72 @@ class SlamPipeline(OdometryPipeline):
         sequence = with_clutter_filter(sequence, self.config.clutter_filter)  # before any stage uses a frame
         if len(sequence) == 0:
             raise XpressSlamError(f"sequence {sequence.name!r} has no frames")
-        self._held: dict[int, RadarFrame | None] = {}  # registered, not settled: the loop closure waits for them
-        self._closure_closed = False
-        state, checkpoint = self.run_frames(sequence, progress, stop, resume)
-        self._add_loops(state, state.closure.finish() if state.closure is not None else [])  # still in the worker
+        state = self._start(sequence, resume)
+        started, checkpoint = time.perf_counter() - state.elapsed_s, None
+        try:
+            for i, frame, step in odometry_steps(sequence, state, self.config.backend.prefetch_frames):
+                state.record(i, step, frame is None)
+                self._add_to_graph(state, i)
+                if state.closure is not None:
+                    self._add_loops(state, self._close_loops(state, i, frame, step))
+                if progress is not None:
+                    progress(1)
+                if stop is not None and i + 1 < state.n_frames and stop(i):
+                    state.elapsed_s = time.perf_counter() - started
+                    checkpoint = dumps_state(state)
+                    break
+            if state.closure is not None:
+                self._add_loops(state, state.closure.finish())  # the verifications still in the worker
+        except KeyboardInterrupt:  # inside a frame: its state is half-updated, so no checkpoint
+            if state.closure is not None:
+                state.closure.close()
+        except BaseException:
+            if state.closure is not None:
+                state.closure.close()
+            raise
         optimization = self._optimize(state)
+        state.timings_s["total"] = time.perf_counter() - started
         result = self._result(sequence, state, optimization, checkpoint)
-        result.resumed_from_frame = self.resumed_from_frame
         self._evaluate(sequence, result)
         log.info("%s: %d frames at %.1f frames/s, %d keyframes, %d/%d loops accepted", sequence.name,
                  result.n_frames, result.frames_per_second, result.n_keyframes, len(result.accepted),
                  len(result.candidates))
         return result
 
-    # ------------------------------------------------------------------ the frame loop's SLAM steps
-    def _new_state(self, stamps: np.ndarray, **extra: Any) -> _SlamState:
-        cfg = self.config
-        closure = LoopClosure(cfg.backend, cfg.place_recognition) if cfg.backend.enabled else None
-        state = super()._new_state(stamps, closure=closure, graph=JournaledGraph(PoseGraph(cfg.backend.pose_graph)),
-                                   distances_m=np.zeros(len(stamps)))
-        state.timings_s["graph"] = 0.0
-        return state
-
-    def _restore(self, data: bytes, sequence: Sequence, stamps: np.ndarray) -> _SlamState:
-        state = super()._restore(data, sequence, stamps)
+    # ------------------------------------------------------------------ the frame loop's steps
+    def _start(self, sequence: Sequence, resume: bytes | None) -> _SlamState:
+        """A new state, or the checkpoint's."""
+        cfg, stamps = self.config, np.asarray(sequence.stamps_ns, np.int64)
+        self.resumed_from_frame = None
+        if resume is not None:
+            state = restore_state(resume, _SlamState, cfg, sequence, stamps, self.run_kind)
+            self.resumed_from_frame = state.next_index
+        else:
+            closure = LoopClosure(cfg.backend, cfg.place_recognition) if cfg.backend.enabled else None
+            state = new_state(_SlamState, cfg, stamps, False, closure=closure,
+                              graph=JournaledGraph(PoseGraph(cfg.backend.pose_graph)),
+                              distances_m=np.zeros(len(stamps)))
+            state.timings_s["graph"] = 0.0
         self.n_loops_so_far = len(state.loops)
         return state
 
-    def _after_frame(self, i: int, frame: RadarFrame | None, step: OdometryStep | None, state: _SlamState) -> None:
-        self._held[i] = frame  # until the odometry settles it
+    def _add_to_graph(self, state: _SlamState, i: int) -> None:
+        """Frame ``i``'s pose, its odometry edge and the distance travelled."""
+        t0, poses = time.perf_counter(), state.poses
+        state.graph.add_pose(poses[i])
+        if i:
+            state.distances_m[i] = state.distances_m[i - 1] + float(np.hypot(*(poses[i][:2, 2] - poses[i - 1][:2, 2])))
+            state.graph.add_odometry(i - 1, i, relative_pose(poses[i - 1], poses[i]))
+        state.timings_s["graph"] += time.perf_counter() - t0
 
-    def _settle(self, settled: list[SettledFrame], state: _SlamState) -> None:
-        """Each settled frame: its pose, odometry edge and the loops confirmed by now into the graph."""
-        for f in settled:
-            i, poses = f.index, state.poses
-            poses[i] = f.pose
-            t0 = time.perf_counter()
-            if i:
-                state.distances_m[i] = state.distances_m[i - 1] + float(np.hypot(*(poses[i][:2, 2] -
-                                                                                 poses[i - 1][:2, 2])))
-            state.graph.add_pose(poses[i])
-            if i:
-                state.graph.add_odometry(i - 1, i, relative_pose(poses[i - 1], poses[i]))
-            state.timings_s["graph"] += time.perf_counter() - t0
-            if i not in self._held and i < state.n_frames and f.points is not None:  # resumed: read it again
-                self._held[i] = read_frame(self._sequence, i)
-            frame = self._held.pop(i, None)
-            if state.closure is not None and not self._closure_closed:
-                self._add_loops(state, self._close_loops(f, frame, state))
-
-    def _close_loops(self, f: SettledFrame, frame: RadarFrame | None, state: _SlamState) -> list[LoopConstraint]:
+    def _close_loops(self, state: _SlamState, i: int, frame: RadarFrame | None,
+                     step: OdometryStep) -> list[LoopConstraint]:
         """The loop constraints confirmed by now (``LoopClosure.process``); a keyframe's place recognition
-        sees its turn deskewed as the odometry deskewed its points."""
-        closure, distance = state.closure, state.distances_m[f.index]
-        if frame is not None and f.motion_per_turn is not None and closure.is_keyframe(f.index, distance):
-            frame = replace(frame, image=deskew_image(frame.image, frame.settings, f.motion_per_turn))
-        points = np.zeros((0, 2)) if f.points is None else f.points
-        return closure.process(f.index, frame, state.poses[f.index], points, distance)
+        sees its turn deskewed as the odometry registered it."""
+        closure, distance = state.closure, state.distances_m[i]
+        if frame is not None and step.motion_per_turn is not None and closure.is_keyframe(i, distance):
+            frame = replace(frame, image=deskew_image(frame.image, frame.settings, step.motion_per_turn))
+        return closure.process(i, frame, step.pose, step.points, distance)
 
     def _add_loops(self, state: _SlamState, new_loops: list[LoopConstraint]) -> None:
         t0 = time.perf_counter()
@@ -322,18 +332,11 @@ class SlamPipeline(OdometryPipeline):
         self.n_loops_so_far = len(state.loops)
         state.timings_s["graph"] += time.perf_counter() - t0
 
-    def _abort(self, state: _SlamState) -> None:
-        """Stop the verification worker; the frames still held then go into the graph only."""
-        if state.closure is not None:
-            state.closure.close()
-            self._closure_closed = True
-
     # ------------------------------------------------------------------ after the loop
     def _optimize(self, state: _SlamState) -> OptimizationResult:
         t0 = time.perf_counter()
         optimization = state.graph.optimize()
         state.timings_s["optimization"] = time.perf_counter() - t0
-        state.timings_s["total"] = self.elapsed_s()
         optimization.poses = optimization.poses[:state.next_index]  # (interrupted: the frames done so far)
         return optimization
 
@@ -348,7 +351,8 @@ class SlamPipeline(OdometryPipeline):
             closure.candidates if closure else [], state.loops, state.graph.graph, optimization,
             _stage_timings(state), closure.n_keyframes if closure else 0, int(state.skipped[:n].sum()),
             int(state.degenerate[:n].sum()), keyframes=sorted(closure.keyframes) if closure else [],
-            interrupted=state.interrupted, checkpoint=checkpoint)
+            interrupted=state.interrupted, checkpoint=checkpoint, resumed_from_frame=self.resumed_from_frame,
+            bridged=list(state.odometry.judge.bridged))
         if state.interrupted:
             result.notes.append(f"interrupted after frame {n - 1} of {state.n_frames}")
         if closure is not None:

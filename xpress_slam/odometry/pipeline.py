@@ -1,13 +1,12 @@
 """The frame loop: radar odometry over a sequence's frames, as KISS-ICP's ``OdometryPipeline``.
 
-``OdometryPipeline(config).run(sequence)`` reads each frame (``frames.FrameReader``; an unreadable
-frame is logged once, gets the constant-velocity pose of ``RadarOdometry.register_missing`` and is
-counted as skipped), registers it, takes the frames the odometry settles (their final points), times
-the stages and calls ``progress(1)``. ``stop(i)``, asked
-after frame ``i`` (a Ctrl-C flag), ends the run at that frame boundary with a checkpoint that
-``run(resume=...)`` continues from, to the result the uninterrupted run gives; a KeyboardInterrupt
-inside a frame ends the run too, without a checkpoint. ``SlamPipeline`` builds on this loop: it adds
-its per-frame work in ``_after_frame`` and ``_settle`` and its state to ``FrameLoopState``.
+``odometry_steps`` is the one source every frame loop draws from: it reads each frame in order
+(``frames.FrameReader``; an unreadable frame is logged once and bridged by
+``RadarOdometry.register_missing``), registers it and yields ``(index, frame, step)`` with the turn's
+final pose and points. ``OdometryPipeline.run`` is its plain loop; ``SlamPipeline.run`` holds its own.
+``stop(i)``, asked after frame ``i`` (a Ctrl-C flag), ends a run at that frame boundary with a
+checkpoint that ``run(resume=...)`` continues from, to the result the uninterrupted run gives; a
+KeyboardInterrupt inside a frame ends the run too, without a checkpoint.
 """
 
 from __future__ import annotations
@@ -15,7 +14,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Iterator
 
 import numpy as np
 
@@ -24,14 +23,14 @@ from ..datasets.filtered import with_clutter_filter
 from ..errors import XpressSlamError
 from ..frames import FrameReader
 from ..types import RadarFrame, Sequence, Trajectory
-from .radar_odometry import OdometryStep, RadarOdometry, SettledFrame
+from .radar_odometry import OdometryStep, RadarOdometry
 
 if TYPE_CHECKING:
     from ..config import XpressSlamConfig
 
 log = logging.getLogger(__name__)
 
-STEP_TIMINGS = ("points", "rotation", "icp", "total")
+STEP_TIMINGS = ("points", "priors", "registration", "total")
 """The per-frame timings of ``OdometryStep.timings_ms`` an odometry run keeps."""
 
 
@@ -43,7 +42,7 @@ class OdometryResult:
     n_degenerate: int
     n_skipped: int
     timings_ms: dict[str, np.ndarray]
-    """Per registered frame: 'points', 'rotation', 'icp', 'total' (ms)."""
+    """Per registered frame: 'points', 'priors', 'registration', 'total' (ms)."""
     degenerate: np.ndarray
     """(N,) bool per frame stamp: a prediction because of too few points or a refused registration."""
     skipped: np.ndarray
@@ -58,15 +57,20 @@ class OdometryResult:
     """Stopped before the last frame (``stop``); every array ends at the last frame registered."""
     checkpoint: bytes | None = None
     """The run's state after the last frame of a run stopped by ``stop`` (for ``run(resume=...)``)."""
+    bridged: list[tuple[int, int, str]] = field(default_factory=list)
+    """(frame index, stamp ns, reason) of every turn whose pose is a prediction across it (unreadable turns:
+    'missing'; the others judged by ``odometry.turn_judge``)."""
 
     @property
     def n_frames(self) -> int:
         return len(self.trajectory)
 
-    def summary(self) -> dict[str, float | int]:
+    def summary(self) -> dict[str, Any]:
         """JSON-ready counts and median timings."""
-        out: dict[str, float | int] = {"n_frames": self.n_frames, "n_degenerate": self.n_degenerate,
-                                       "n_skipped": self.n_skipped, "interrupted": self.interrupted,
+        out: dict[str, Any] = {"n_frames": self.n_frames, "n_degenerate": self.n_degenerate,
+                               "n_skipped": self.n_skipped, "interrupted": self.interrupted,
+                               "bridged_turns": [{"frame": i, "stamp_ns": t, "reason": r} for i, t, r in self.bridged
+                                                 if r != "missing"],
                                        "mean_points": float(np.mean(self.n_points)) if len(self.n_points) else 0.0}
         for k, v in self.timings_ms.items():
             out[f"median_{k}_ms"] = float(np.median(v)) if len(v) else float("nan")
@@ -102,11 +106,69 @@ class FrameLoopState:
     def interrupted(self) -> bool:
         return self.next_index < self.n_frames
 
+    def record(self, i: int, step: OdometryStep, skipped: bool) -> None:
+        """Frame ``i``'s step into the run's arrays."""
+        self.poses[i], self.degenerate[i], self.skipped[i] = step.pose, step.degenerate and not skipped, skipped
+        self.n_points[i], self.yaw_prior_rad[i] = step.n_points, step.yaw_prior_rad
+        if not skipped:
+            for k, times in self.step_timings_ms.items():
+                times.append(step.timings_ms.get(k, 0.0))
+        if self.points is not None:
+            self.points.append(step.points)
+        self.next_index = i + 1
+
+
+def new_state(state_type: type[FrameLoopState], config: Any, stamps: np.ndarray, keep_points: bool,
+              **extra: Any) -> FrameLoopState:
+    """A run's state before its first frame."""
+    n = len(stamps)
+    return state_type(config, stamps, RadarOdometry(config.odometry, config.points), np.zeros((n, 3, 3)),
+                      np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, np.int64), np.full(n, np.nan),
+                      {k: [] for k in STEP_TIMINGS}, [] if keep_points else None, {"read": 0.0, "odometry": 0.0},
+                      **extra)
+
+
+def restore_state(data: bytes, state_type: type[FrameLoopState], config: Any, sequence: Sequence,
+                  stamps: np.ndarray, run_kind: str) -> FrameLoopState:
+    """The state of a checkpoint, checked to be of this kind of run, sequence and config."""
+    try:
+        state = loads_state(data)
+    except ValueError as exc:
+        raise XpressSlamError(f"cannot resume: {exc}") from None
+    if type(state) is not state_type:
+        raise XpressSlamError(f"cannot resume: the checkpoint is not of {run_kind}")
+    if len(state.stamps_ns) != len(stamps) or not np.array_equal(state.stamps_ns, stamps):
+        raise XpressSlamError(f"cannot resume: the checkpoint is of other frames than those of {sequence.name!r} "
+                              f"({len(state.stamps_ns)} frames then, {len(stamps)} now)")
+    if state.config != config:
+        raise XpressSlamError("cannot resume: the checkpoint was made with another config (resume with the run "
+                              "folder's config.yaml)")
+    log.info("%s: resuming at frame %d of %d", sequence.name, state.next_index, state.n_frames)
+    return state
+
+
+def odometry_steps(sequence: Sequence, state: FrameLoopState,
+                   prefetch: bool = False) -> Iterator[tuple[int, RadarFrame | None, OdometryStep]]:
+    """Each frame from ``state.next_index`` on, read and registered: (index, frame or None, final step);
+    the time spent reading and registering is added to ``state.timings_s``."""
+    odometry, timings = state.odometry, state.timings_s
+    with FrameReader(sequence, state.next_index, prefetch) as reader:
+        for i in range(state.next_index, state.n_frames):
+            t0 = time.perf_counter()
+            frame = reader.read(i)
+            t1 = time.perf_counter()
+            if frame is None:
+                step = odometry.register_missing(int(state.stamps_ns[i]), i)
+            else:
+                step = odometry.register_frame(frame)
+            timings["read"] += t1 - t0
+            timings["odometry"] += time.perf_counter() - t1
+            yield i, frame, step
+
 
 class OdometryPipeline:
-    """Radar odometry over every frame of a sequence (the frame loop ``SlamPipeline`` builds on)."""
+    """Radar odometry over every frame of a sequence."""
 
-    state_type: type[FrameLoopState] = FrameLoopState
     run_kind = "an odometry run"
 
     def __init__(self, config: XpressSlamConfig | None = None, keep_points: bool = False, prefetch: bool = False):
@@ -124,115 +186,27 @@ class OdometryPipeline:
     def run(self, sequence: Sequence, progress: Callable[[int], None] | None = None,
             stop: Callable[[int], bool] | None = None, resume: bytes | None = None) -> OdometryResult:
         """Register every frame of ``sequence`` (or, with ``resume``, those after the checkpoint's)."""
-        state, checkpoint = self.run_frames(sequence, progress, stop, resume)
+        sequence = with_clutter_filter(sequence, self.config.clutter_filter)  # before any stage sees a frame
+        stamps = np.asarray(sequence.stamps_ns, np.int64)
+        state = (restore_state(resume, FrameLoopState, self.config, sequence, stamps, self.run_kind) if resume
+                 else new_state(FrameLoopState, self.config, stamps, self.keep_points))
+        self.resumed_from_frame = state.next_index if resume is not None else None
+        started = time.perf_counter() - state.elapsed_s
+        checkpoint = None
+        try:
+            for i, frame, step in odometry_steps(sequence, state, self.prefetch):
+                state.record(i, step, frame is None)
+                if progress is not None:
+                    progress(1)
+                if stop is not None and i + 1 < state.n_frames and stop(i):
+                    state.elapsed_s = time.perf_counter() - started
+                    checkpoint = dumps_state(state)
+                    break
+        except KeyboardInterrupt:  # inside a frame: its state is half-updated, so no checkpoint
+            pass
         result = odometry_result(state)
         result.checkpoint = checkpoint
         return result
-
-    # ------------------------------------------------------------------ the frame loop
-    def run_frames(self, sequence: Sequence, progress: Callable[[int], None] | None = None,
-                   stop: Callable[[int], bool] | None = None,
-                   resume: bytes | None = None) -> tuple[FrameLoopState, bytes | None]:
-        """The loop over the frames: the state at its end, and a checkpoint when ``stop`` ended it."""
-        sequence = with_clutter_filter(sequence, self.config.clutter_filter)  # before any stage sees a frame
-        stamps = np.asarray(sequence.stamps_ns, np.int64)
-        state = self._restore(resume, sequence, stamps) if resume is not None else self._new_state(stamps)
-        self.resumed_from_frame = state.next_index if resume is not None else None
-        if resume is not None:
-            log.info("%s: resuming at frame %d of %d", sequence.name, state.next_index, state.n_frames)
-        self._sequence = sequence
-        self._started_s = time.perf_counter() - state.elapsed_s
-        checkpoint = None
-        with FrameReader(sequence, state.next_index, self.prefetch) as reader:
-            try:
-                checkpoint = self._loop(reader, state, progress, stop)
-            except KeyboardInterrupt:  # inside a frame: its state is half-updated, so no checkpoint
-                self._abort(state)
-            except BaseException:
-                self._abort(state)
-                raise
-        self._settle(state.odometry.flush(), state)  # the frames still held (after an interrupt too)
-        return state, checkpoint
-
-    def elapsed_s(self) -> float:
-        """Seconds since the run started (its earlier part included when it was resumed)."""
-        return time.perf_counter() - self._started_s
-
-    def _loop(self, reader: FrameReader, state: FrameLoopState, progress: Callable[[int], None] | None,
-              stop: Callable[[int], bool] | None) -> bytes | None:
-        n = state.n_frames
-        for i in range(state.next_index, n):
-            t0 = time.perf_counter()
-            frame = reader.read(i)
-            t1 = time.perf_counter()
-            step = self._register(i, frame, state)
-            state.timings_s["read"] += t1 - t0
-            state.timings_s["odometry"] += time.perf_counter() - t1
-            self._after_frame(i, frame, step, state)
-            self._settle(state.odometry.settled(), state)
-            if progress is not None:
-                progress(1)
-            state.next_index = i + 1
-            if stop is not None and i + 1 < n and stop(i):
-                state.elapsed_s = self.elapsed_s()
-                return dumps_state(state)
-        return None
-
-    def _register(self, i: int, frame: RadarFrame | None, state: FrameLoopState) -> OdometryStep | None:
-        """Frame ``i`` through the odometry (None: it could not be read, its pose is predicted)."""
-        if state.points is not None:
-            state.points.append(np.zeros((0, 2)))  # its final points when the odometry settles it
-        if frame is None:
-            state.poses[i] = state.odometry.register_missing(int(state.stamps_ns[i]))
-            state.skipped[i] = True
-            return None
-        step = state.odometry.register_frame(frame)
-        state.poses[i], state.degenerate[i] = step.pose, step.degenerate
-        state.n_points[i], state.yaw_prior_rad[i] = len(step.points), step.yaw_prior_rad
-        for k, times in state.step_timings_ms.items():
-            times.append(step.timings_ms[k])
-        return step
-
-    def _settle(self, settled: list[SettledFrame], state: FrameLoopState) -> None:
-        """Frames whose points are final (``RadarOdometry.settled``: a deskewed frame some frames after its
-        registration): their points kept when asked for."""
-        for f in settled:
-            if state.points is not None and f.index < len(state.points):
-                state.points[f.index] = np.zeros((0, 2)) if f.points is None else f.points
-
-    # ------------------------------------------------------------------ what a subclass adds
-    def _new_state(self, stamps: np.ndarray, **extra: Any) -> FrameLoopState:
-        n = len(stamps)
-        return self.state_type(
-            self.config, stamps, RadarOdometry(self.config.odometry, self.config.points), np.zeros((n, 3, 3)),
-            np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, np.int64), np.full(n, np.nan),
-            {k: [] for k in STEP_TIMINGS}, [] if self.keep_points else None,
-            {"read": 0.0, "odometry": 0.0}, **extra)
-
-    def _after_frame(self, i: int, frame: RadarFrame | None, step: OdometryStep | None,
-                     state: FrameLoopState) -> None:
-        """The work after frame ``i``'s registration, before the frames it settled (none here; the SLAM
-        pipeline holds the frame for its loop closure)."""
-
-    def _abort(self, state: FrameLoopState) -> None:
-        """Clean-up when the loop ends by an exception (none here; the SLAM pipeline stops its workers)."""
-
-    # ------------------------------------------------------------------ checkpoints
-    def _restore(self, data: bytes, sequence: Sequence, stamps: np.ndarray) -> FrameLoopState:
-        """The state of a checkpoint, checked to be of this kind of run, sequence and config."""
-        try:
-            state = loads_state(data)
-        except ValueError as exc:
-            raise XpressSlamError(f"cannot resume: {exc}") from None
-        if type(state) is not self.state_type:
-            raise XpressSlamError(f"cannot resume: the checkpoint is not of {self.run_kind}")
-        if len(state.stamps_ns) != len(stamps) or not np.array_equal(state.stamps_ns, stamps):
-            raise XpressSlamError(f"cannot resume: the checkpoint is of other frames than those of {sequence.name!r} "
-                                  f"({len(state.stamps_ns)} frames then, {len(stamps)} now)")
-        if state.config != self.config:
-            raise XpressSlamError("cannot resume: the checkpoint was made with another config (resume with the run "
-                                  "folder's config.yaml)")
-        return state
 
 
 def odometry_result(state: FrameLoopState) -> OdometryResult:
@@ -242,13 +216,13 @@ def odometry_result(state: FrameLoopState) -> OdometryResult:
         log.warning("odometry interrupted after %d frames", n)
     odo = state.odometry
     if odo.n_degenerate or odo.n_missing:
-        log.warning("odometry: %d degenerate and %d skipped frames of %d", odo.n_degenerate, odo.n_missing, n)
+        log.warning("odometry: %d turns bridged and %d unreadable of %d", odo.n_degenerate, odo.n_missing, n)
     return OdometryResult(
         Trajectory.from_matrices(state.stamps_ns[:n], state.poses[:n], frame="odom"),
         int(state.degenerate[:n].sum()), int(state.skipped[:n].sum()),
         {k: np.asarray(v) for k, v in state.step_timings_ms.items()}, state.degenerate[:n], state.skipped[:n],
         state.n_points[:n], state.yaw_prior_rad[:n], state.points[:n] if state.points is not None else None,
-        state.interrupted)
+        state.interrupted, bridged=list(odo.judge.bridged))
 
 
 def check_usable_frames(name: str, n_frames: int, n_skipped: int, n_degenerate: int, max_share: float,
