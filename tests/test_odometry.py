@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -259,3 +260,37 @@ def test_jumps_in_a_row_end_after_max_jumps_in_row():
     assert judge.judge_registration(500, 400, far, None, 1.0) is None  # no motion model: nothing to judge by
     # across a gap of 3 turns the ship may be 3 times as far from the prediction
     assert judge.judge_registration(500, 400, se2(60.0, 0.0, 0.0), np.eye(3), 3.0) is None
+
+
+class _WithBadTurn:
+    """A sequence whose turn ``index`` shows ``image`` instead of the scene."""
+
+    def __init__(self, sequence, index: int, image_of):
+        self._sequence, self.index, self.image_of = sequence, index, image_of
+
+    def __getattr__(self, name):
+        return getattr(self._sequence, name)
+
+    def __len__(self) -> int:
+        return len(self._sequence)
+
+    def __getitem__(self, i: int):
+        frame = self._sequence[i]
+        return replace(frame, image=self.image_of(frame.image)) if i % len(self) == self.index else frame
+
+
+@pytest.mark.parametrize("kind", ["white", "noise"])
+def test_one_bad_turn_is_bridged_named_and_costs_no_accuracy(small_sequence, kind):
+    """A white (saturated) or noise turn in mid-sequence is bridged like a missing one: named with its reason,
+    never the next turn's prior, and the trajectory stays as good as the clean run's (issue: 641-2404 m)."""
+    from xpress_slam.evaluation.trajectory import evaluate_against_ground_truth
+
+    cfg = load_config()
+    images = {"white": lambda im: np.full_like(im, 255),
+              "noise": lambda im: np.random.default_rng(0).integers(0, 256, im.shape, dtype=np.uint8)}
+    clean = run_odometry(small_sequence, cfg)
+    bad = run_odometry(_WithBadTurn(small_sequence, 40, images[kind]), cfg)
+    assert [i for i, _, _ in bad.bridged] == [40] and bad.degenerate[40] and bad.n_degenerate == 1
+    truth = small_sequence.ground_truth
+    ate = [evaluate_against_ground_truth(r.trajectory, truth, cfg.evaluation).ate_rmse_m for r in (clean, bad)]
+    assert ate[1] <= 1.1 * ate[0]

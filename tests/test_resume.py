@@ -52,10 +52,10 @@ def test_resumed_run_equals_the_uninterrupted_one(full_and_resumed):
         [(c.query_frame, c.match_frame) for c in resumed.candidates]
 
 
-def test_resume_while_deskewed_frames_are_held_equals_the_uninterrupted_run(distorted_sequence):
-    """Deskewed turns wait two frames for their final points; a checkpoint taken while they wait holds them."""
+def test_resume_on_turns_with_intra_scan_motion_equals_the_uninterrupted_run(distorted_sequence):
+    """Each turn's motion during the antenna's turn is part of the odometry's state a checkpoint holds."""
     cfg = XpressSlamConfig()
-    assert distorted_sequence.settings.intra_scan_motion and cfg.odometry.deskew_lag_frames == 2
+    assert distorted_sequence.settings.intra_scan_motion
     full = SlamPipeline(cfg).run(distorted_sequence)
     part = SlamPipeline(cfg).run(distorted_sequence, stop=lambda i: i == 6)
     resumed = SlamPipeline(cfg).run(distorted_sequence, resume=part.checkpoint)

@@ -66,6 +66,14 @@ MOVED_KEYS = {
 """Keys that have moved (by dotted path, a section moves with its fields): a file naming the old one is an error
 naming the new one."""
 REMOVED_KEYS = {
+    **{f"odometry.{k}": ("the odometry estimates each turn's motion during the antenna's turn from its points; "
+                        "there is no separate deskew stage to set (docs/odometry.md)")
+       for k in ("deskew_iterations", "deskew_lag_frames", "deskew_prior")},
+    **{f"odometry.{k}": ("every turn is judged before it is believed (odometry/turn_judge.py, "
+                        "MAX_YAW_JUMP_DEG / MAX_TRANSLATION_JUMP_M / MAX_JUMPS_IN_ROW); nothing to turn on")
+       for k in ("max_yaw_jump_deg", "max_translation_jump_m", "max_refused_frames")},
+    "odometry.source_voxel_m": "the registered points are subsampled at the image resolution",
+    "odometry.fixed_threshold_m": "the kernel's scale always follows KISS-ICP's adaptive threshold",
     "place_recognition.xpress.brute_force_max": "a benchmark knob, now BRUTE_FORCE_MAX in place_recognition.database",
     "place_recognition.xpress.rebuild_fraction": "a benchmark knob, now REBUILD_FRACTION in place_recognition.database",
 }

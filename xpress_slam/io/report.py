@@ -209,6 +209,7 @@ def write_slam_report(run_dir: str | Path, result: Any, config: Any = None,
         title = f"session {result.sequence_name} of the multi-session map {' + '.join(session['sessions'])}"
         verdict = f"{session_verdict(session, enu)} Alone, {verdict}"
         descriptions = session_file_descriptions(session["frame"], enu)
+    tables += bridged_table(result.summary()["bridged_turns"])
     tally = reason_tally(result.candidates)
     if tally:
         tables.append({"title": "Loop decisions by reason", "header": ["decision", "reason", "candidates"],
@@ -289,6 +290,7 @@ def write_multisession_report(run_dir: str | Path, result: Any, config: Any = No
     tables = [{"title": "Sessions", "header": [h for _, h in MULTISESSION_COLUMNS],
                "rows": session_table_rows(result.session_rows(), link=True),
                "note": f"{MULTISESSION_NOTE}; each session's own files (and report) in its sub-folder"}]
+    tables += bridged_table(result.summary()["bridged_turns"])
     tally = reason_tally(result.candidates)
     if tally:
         tables.append({"title": "Inter-session loop decisions by reason",
@@ -298,6 +300,16 @@ def write_multisession_report(run_dir: str | Path, result: Any, config: Any = No
     return render_report(run_dir / "report.html", f"multi-session map: {' + '.join(result.names)}",
                          multisession_verdict(result), tables, [run_dir / "sessions.png"],
                          subtitle=f"{len(result.names)} sessions", config_text=_config_text(config))
+
+
+def bridged_table(bridged: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The table of the turns the odometry did not believe (``bridged_turns`` of metrics.json), if any."""
+    if not bridged:
+        return []
+    return [{"title": "Turns bridged by the odometry", "header": ["frame", "stamp (ns)", "reason"],
+             "rows": [(str(b["frame"]), str(b["stamp_ns"]), b["reason"]) for b in bridged],
+             "note": "each pose is the constant-velocity prediction from the last good turn; the turn stayed out "
+                     "of the map and was not the next turn's prior"}]
 
 
 def odometry_verdict(metrics: Any, n_frames: int) -> str:
@@ -320,7 +332,8 @@ def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict
             rows += [(f"{label}: ATE RMSE, {m.alignment} (m)", fmt(m.ate_rmse_m)),
                      (f"{label}: drift (%)", fmt(m.drift_pct)),
                      (f"{label}: drift (deg/100 m)", fmt(m.drift_deg_per_100m, 3))]
-    tables = [{"title": "Summary", "header": ["quantity", "value"], "rows": rows}]
+    tables = [{"title": "Summary", "header": ["quantity", "value"], "rows": rows},
+              *bridged_table(summary.get("bridged_turns") or [])]
     return render_report(run_dir / "report.html", f"odometry run: {sequence_name}",
                          odometry_verdict(metrics, int(summary.get("n_frames") or 0)), tables,
                          [run_dir / "trajectory.png", run_dir / "error_over_distance.png"],

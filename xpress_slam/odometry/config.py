@@ -21,17 +21,11 @@ class OdometryConfig(Section):
     voxel_size_m: float | None = Field(None, gt=0, description="Map voxel; None = 4 x the image resolution (13 m "
                                        "on MOANA Island).")
     """About the azimuth spacing of points at mid range."""
-    source_voxel_m: float | None = Field(None, gt=0, description="Subsampling of the registered points; None = "
-                                         "the image resolution.")
-    """KISS-ICP's 1.5 x voxel keeps a few dozen of a radar frame's few hundred edges and loses the precision."""
     map_point_spacing_m: float | None = Field(None, gt=0, description="Subsampling of the points added to the "
                                               "map; None = the image resolution.")
     max_points_per_voxel: int = Field(8, ge=1, description="Map points kept per voxel.")
     map_max_distance_m: float | None = Field(None, gt=0, description="Map points farther from the ship are "
                                              "dropped; None = the radar's max range.")
-    fixed_threshold_m: float | None = Field(None, gt=0, description="Fixed ICP kernel sigma (correspondences "
-                                            "within 3 sigma); None = adaptive.")
-    """None = KISS-ICP's adaptive threshold."""
     initial_threshold_m: float | None = Field(None, gt=0, description="Adaptive threshold before enough motion "
                                               "is seen; None = 3 x the resolution.")
     min_motion_m: float = Field(1.0, ge=0, description="Adaptive threshold: deviations below this are ignored.")
@@ -59,35 +53,11 @@ class OdometryConfig(Section):
     translation_min_response: float = Field(0.05, ge=0, description="Phase-correlation peak needed to use it "
                                             "before a motion model exists.")
     """As the first step's translation guess."""
-    deskew: bool = Field(True, description="Move each point to the vessel pose at the frame's stamp "
-                         "(intra-scan motion).")
+    deskew: bool = Field(True, description="Place each point at the pose its spoke was swept from (motion "
+                         "during the turn).")
     """Under the constant-velocity motion: the antenna sweeps each bearing at another moment of its
     2.5 s turn, while the ship moves 15-20 m; nothing changes on images whose radar settings say
     they have no intra-scan motion."""
-    deskew_iterations: int = Field(1, ge=1, le=5, description="Deskew-and-register rounds (1 = deskew by the "
-                                   "prediction, as KISS-ICP).")
-    """1 = deskew by the constant-velocity prediction, then register (KISS-ICP); each further round
-    deskews again by the motion just registered and registers again."""
-    deskew_lag_frames: int = Field(2, ge=0, le=5, description="Frames a deskewed frame waits for its final "
-                                   "points (0 = at once).")
-    """The map's and the loop closure's points of a deskewed frame are deskewed once more, this many frames
-    later, by the motion fitted over the frames on both sides (centred on its stamp); 0 = at once, by the
-    motion since the previous frame, which lags half a turn behind a changing rate of turn."""
-    deskew_prior: bool = Field(True, description="Deskew the downsampled images of the yaw and translation priors "
-                               "too.")
-    """By the constant-velocity prediction: a turn of the ship during the antenna's turn shears the
-    image by up to a degree, which biases their cross-correlation."""
-    max_yaw_jump_deg: float | None = Field(None, gt=0, description="A registration turning this much more than "
-                                           "predicted is refused; None = never.")
-    """Against the constant-velocity prediction over one step: a ship's rate of turn changes by a few degrees
-    per antenna turn at most; a registration (or a yaw prior) tens of degrees off is lost in clutter. Refused
-    frames keep the prediction, stay out of the map and count as degenerate. Off by default;
-    ``configs/weather_gate.yaml`` turns it on."""
-    max_translation_jump_m: float | None = Field(None, gt=0, description="A registration moving this much farther "
-                                                 "than predicted is refused; None = never.")
-    max_refused_frames: int = Field(4, ge=1, description="After this many refused frames in a row the next "
-                                    "registration is accepted.")
-    """The prediction drifts while frames are refused; a longer stretch would refuse the true motion too."""
     min_points: int = Field(30, ge=3, description="Fewer points: the frame is degenerate (constant-velocity "
                             "prediction).")
     max_threads: int = Field(1, ge=0, description="KISS-ICP registration threads (0 = all cores).")

@@ -33,19 +33,6 @@ CORRESPONDENCE_SIGMAS = 3.0
 
 MIN_CORRESPONDENCES = 10
 
-NORMAL_NEIGHBOURS = 6
-"""A point's normal comes from the principal axes of it and its nearest neighbours in the same turn."""
-
-MIN_LINEARITY = 0.7
-"""A point is line-like (a coastline) when 1 - smallest / largest principal variance exceeds this; others
-(a buoy, a vessel, a corner) keep point-to-point."""
-
-ALONG_LINE_WEIGHT = 0.05
-"""A line-like point's information along its line, relative to across it: it may slide along the coast
-(point-to-line) but not freely, so a straight coast alone still leaves the along-track motion weakly held."""
-"""Fewer matched points: the iteration keeps the prior's answer (nothing to register against)."""
-
-
 @dataclass(frozen=True)
 class MotionPrior:
     """What the turn is expected to be before its points are seen, with the weight of that belief."""
@@ -110,37 +97,6 @@ def robust_weight(residual2_m2: np.ndarray, sigma_m: float) -> np.ndarray:
     return sigma_m / np.square(sigma_m + residual2_m2)
 
 
-@dataclass
-class OrientedPoints:
-    """A turn's points with, per point, the directions of its information: ``normal`` (N, 2) unit normals
-    in the vessel frame and ``along`` (N,) the square root of the weight along the line (1: point-to-point)."""
-
-    normal: np.ndarray
-    along: np.ndarray
-
-
-def oriented_points(points: np.ndarray, max_neighbour_m: float) -> OrientedPoints:
-    """Normals of a turn's points from their nearest neighbours (within ``max_neighbour_m``) in the turn."""
-    points = np.asarray(points, float).reshape(-1, 2)
-    n = len(points)
-    normal, along = np.tile([1.0, 0.0], (n, 1)), np.ones(n)
-    if n <= NORMAL_NEIGHBOURS:
-        return OrientedPoints(normal, along)
-    dist, idx = cKDTree(points).query(points, k=NORMAL_NEIGHBOURS + 1, workers=1)
-    near = points[np.minimum(idx, n - 1)]
-    ok = (dist <= max_neighbour_m)
-    counts = ok.sum(axis=1)
-    weights = ok / np.maximum(counts, 1)[:, None]
-    mean = np.einsum("nk,nkd->nd", weights, near)
-    d = near - mean[:, None, :]
-    cov = np.einsum("nk,nki,nkj->nij", weights, d, d)
-    eigval, eigvec = np.linalg.eigh(cov)  # ascending: the normal is the first eigenvector
-    linear = (counts >= 3) & (1.0 - eigval[:, 0] / np.maximum(eigval[:, 1], 1e-12) > MIN_LINEARITY)
-    normal[linear] = eigvec[linear, :, 0]
-    along[linear] = np.sqrt(ALONG_LINE_WEIGHT)
-    return OrientedPoints(normal, along)
-
-
 def points_at_stamp(points: np.ndarray, time_turns: np.ndarray, twist: np.ndarray) -> np.ndarray:
     """(N, 2) points seen ``time_turns`` after the stamp, moved to the vessel frame at the stamp."""
     c, s, t = se2_exp_many(np.asarray(time_turns, float)[:, None] * np.asarray(twist, float)[None, :])
@@ -171,21 +127,6 @@ def _jacobians(points: np.ndarray, time_turns: np.ndarray, twist: np.ndarray,
     return world, jac
 
 
-def _whitened(r: np.ndarray, jac: np.ndarray, twist: np.ndarray, time_turns: np.ndarray, pose: np.ndarray,
-              normal: np.ndarray, along: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Residuals (n, 2) and Jacobians (n, 2, 6) in each point's (normal, tangent) frame in the world, the
-    tangent row scaled by ``along``."""
-    theta = pose_yaw(pose) + time_turns * twist[2]
-    c, s = np.cos(theta), np.sin(theta)
-    nx, ny = c * normal[:, 0] - s * normal[:, 1], s * normal[:, 0] + c * normal[:, 1]
-    basis = np.stack([np.stack([nx, ny], -1), along[:, None] * np.stack([-ny, nx], -1)], axis=1)  # (n, 2, 2)
-    return np.einsum("nij,nj->ni", basis, r), np.einsum("nij,njk->nik", basis, jac)
-
-
-def pose_yaw(pose: np.ndarray) -> float:
-    return float(np.arctan2(pose[1, 0], pose[0, 0]))
-
-
 def _prior_terms(prior: MotionPrior, pose: np.ndarray, twist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(6, 6) information and (6,) gradient of the motion prior at (pose, twist)."""
     h, g = np.zeros((6, 6)), np.zeros(6)
@@ -205,43 +146,55 @@ def _prior_terms(prior: MotionPrior, pose: np.ndarray, twist: np.ndarray) -> tup
 
 def register_turn(points: np.ndarray, time_turns: np.ndarray, target: MapIndex, prior: MotionPrior,
                   sigma_m: float, max_iterations: int = 50, tolerance: float = 1e-4,
-                  oriented: OrientedPoints | None = None, start: np.ndarray | None = None) -> TurnEstimate:
+                  start: np.ndarray | None = None) -> TurnEstimate:
     """The pose at the stamp and the twist over the turn of ``points`` (N, 2, vessel frame, each seen
-    ``time_turns`` after the stamp) against the map ``target``, from the prior's guess; with ``oriented``
-    a line-like point's residual counts mostly across its line (point-to-line), else point-to-point;
+    ``time_turns`` after the stamp) against the map ``target``, point-to-point, from the prior's guess;
     ``start`` (3x3) starts the iterations at another pose than the prior's."""
     points = np.asarray(points, float).reshape(-1, 2)
     time_turns = np.asarray(time_turns, float).reshape(-1)
     pose = np.array(prior.pose if start is None else start, float)
     twist = np.array(prior.twist, float)
-    max_distance = CORRESPONDENCE_SIGMAS * sigma_m
-    info_data = np.zeros((6, 6))
-    n_matched, residual, iterations = 0, float("nan"), 0
+    iterations = 0
     for iterations in range(1, max_iterations + 1):
-        world, jac = _jacobians(points, time_turns, twist, pose)
-        found, matched = target.nearest(world, max_distance)
+        fit = data_terms(points, time_turns, target, pose, twist, sigma_m)
         h, g = _prior_terms(prior, pose, twist)
-        n_matched = int(found.sum())
-        if n_matched >= MIN_CORRESPONDENCES:
-            r, jf = world[found] - matched, jac[found]
-            if oriented is not None:  # rows across and along each point's line, the latter down-weighted
-                r, jf = _whitened(r, jf, twist, time_turns[found], pose, oriented.normal[found],
-                                  oriented.along[found])
-            r2 = np.einsum("ij,ij->i", r, r)
-            w = robust_weight(r2, sigma_m)
-            jf = jf.reshape(-1, 6)  # (2n, 6): the two rows of each point
-            wf = np.repeat(w, 2)
-            info_data = jf.T @ (wf[:, None] * jf)
-            h = h + info_data
-            g = g + jf.T @ (wf * r.reshape(-1))
-            residual = float(np.sqrt(np.sum(w * r2) / np.sum(w) if np.sum(w) > 0 else np.nan))
-        delta = -np.linalg.solve(h, g)
+        delta = -np.linalg.solve(h + fit.information, g + fit.gradient)
         pose = pose @ se2_exp(delta[:3])
         twist = twist + delta[3:]
         if np.linalg.norm(delta) < tolerance:  # KISS-ICP's rule, on the whole update (m and rad)
             break
-    return TurnEstimate(pose, twist, points_at_stamp(points, time_turns, twist), n_matched, residual, info_data,
-                        iterations)
+    fit = data_terms(points, time_turns, target, pose, twist, sigma_m)  # the matches at the solution
+    return TurnEstimate(pose, twist, points_at_stamp(points, time_turns, twist), fit.n_matched, fit.residual_m,
+                        fit.information, iterations)
+
+
+@dataclass
+class DataTerms:
+    """The points' part of the registration's linear system at one (pose, twist)."""
+
+    information: np.ndarray
+    """(6, 6) Gauss-Newton information (1/m^2 in the kernel's units)."""
+    gradient: np.ndarray
+    n_matched: int
+    residual_m: float
+    """Robust RMS distance of the matched points to their map points."""
+
+
+def data_terms(points: np.ndarray, time_turns: np.ndarray, target: MapIndex, pose: np.ndarray, twist: np.ndarray,
+               sigma_m: float) -> DataTerms:
+    """The points' matches against the map at (pose, twist) and their linear system (nothing below
+    ``MIN_CORRESPONDENCES`` matches: no information)."""
+    world, jac = _jacobians(points, time_turns, twist, pose)
+    found, matched = target.nearest(world, CORRESPONDENCE_SIGMAS * sigma_m)
+    n_matched = int(found.sum())
+    if n_matched < MIN_CORRESPONDENCES:
+        return DataTerms(np.zeros((6, 6)), np.zeros(6), n_matched, float("nan"))
+    r, jf = world[found] - matched, jac[found].reshape(-1, 6)  # (2n, 6): the two rows of each point
+    r2 = np.einsum("ij,ij->i", r, r)
+    w = robust_weight(r2, sigma_m)
+    wf = np.repeat(w, 2)
+    residual = float(np.sqrt(np.sum(w * r2) / np.sum(w))) if np.sum(w) > 0 else float("nan")
+    return DataTerms(jf.T @ (wf[:, None] * jf), jf.T @ (wf * r.reshape(-1)), n_matched, residual)
 
 
 def twist_between(previous_pose: np.ndarray, pose: np.ndarray, turns: float) -> np.ndarray:

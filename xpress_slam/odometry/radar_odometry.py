@@ -6,14 +6,16 @@ Its parts, each in its own module:
 * ``radar.points``: the image -> 2-D points (the leading edges of echoes) with their bearings;
 * ``priors.ImagePriors``: the initial guess of the motion since the previous turn (polar yaw and phase
   correlation on downsampled images);
-* ``continuous.register_turn``: the turn's pose at its stamp and its motion during the antenna's turn,
-  solved together against the local map (continuous time: each point at its own spoke's pose);
+* registration in two stages: KISS-ICP's (C++) of the points placed by the guessed motion during the
+  turn, then ``continuous.register_turn``, which refines the turn's pose at its stamp and its motion
+  during the antenna's turn together against the local map (continuous time: each point at its own
+  spoke's pose); the points enter the map where the refined motion puts them;
 * ``turn_judge.TurnJudge``: a blank, saturated or noise turn, one with too few points, too little
   overlap with the map or a pose the ship cannot reach is bridged like a missing turn.
 
 From KISS-ICP: the voxel map (``VoxelHashMap``, points added at their pose, far ones dropped), the
-adaptive threshold (the kernel's scale follows the deviation of the registrations from the
-prediction) and the Geman-McClure kernel. Sizes from the radar's geometry (MOANA Island: 3.25 m/px):
+rigid registration, the adaptive threshold (the kernel's scale follows the deviation of the
+registrations from the prediction) and the Geman-McClure kernel, which the refinement uses too. Sizes from the radar's geometry (MOANA Island: 3.25 m/px):
 the map voxel is 4 px (13 m), about the spacing of 0.35 deg azimuth bins at 2 km; the kernel's scale
 starts at 3 px and never drops below one pixel.
 """
@@ -32,11 +34,11 @@ from kiss_icp.voxelization import voxel_down_sample
 
 from ..geometry import points_to_3d, se2, se2_inverse, se2_params, se2_to_se3, se3_to_se2
 from ..radar.config import PointsConfig
-from ..radar.points import points_from_polar, polar_image
+from ..radar.points import points_from_polar, polar_image, voxel_subsample_index
 from ..radar.polar import range_mask
 from ..types import RadarFrame, RadarSettings
 from .config import OdometryConfig
-from .continuous import (MapIndex, MotionPrior, TurnEstimate, oriented_points, points_at_stamp, register_turn,
+from .continuous import (MapIndex, MotionPrior, TurnEstimate, data_terms, points_at_stamp, register_turn,
                          twist_between)
 from .deskew import se2_exp
 from .priors import ImagePriors, PriorGuess
@@ -54,11 +56,9 @@ TWIST_PRIOR_SIGMA = (3.0, 3.0, np.deg2rad(0.5))
 stamp and this one: the ship's speed and rate of turn change by that much within a turn."""
 
 
-POINT_TO_LINE = False
-HYBRID = True
 REFINE_ITERATIONS = 10
-NORMAL_RADIUS_PX = 4.0
-"""A point's neighbours for its normal lie within this many pixels (the edge spacing along a coast)."""
+"""Gauss-Newton iterations of the continuous-time refinement after KISS-ICP's rigid registration (it starts
+near the optimum; the points' correspondences are searched again at each)."""
 
 
 @dataclass
@@ -134,7 +134,7 @@ class RadarOdometry:
         self.n_frames = 0
         self._first: tuple[np.ndarray, np.ndarray] | None = None
         """The first turn's points and spoke times, kept until the second gives the motion to place them."""
-        self._registration = Registration(self.config.max_num_iterations, self.config.convergence_criterion, 1)
+        self._registration = self._new_registration()
         self._map: VoxelHashMap | None = None
         self._map_params: dict[str, float] = {}
         self._threshold: _RecordedThreshold | None = None
@@ -191,6 +191,10 @@ class RadarOdometry:
                             None, guess.yaw_rad, len(seen), estimate.n_matched, estimate.information, timings)
 
     # ------------------------------------------------------------------ the parts of a turn
+    def _new_registration(self) -> Registration:
+        c = self.config
+        return Registration(c.max_num_iterations, c.convergence_criterion, c.max_threads)
+
     def _setup(self, settings: RadarSettings) -> None:
         c, res = self.config, settings.resolution_m
         self._settings = settings
@@ -231,18 +235,25 @@ class RadarOdometry:
                             np.array(TWIST_PRIOR_SIGMA))
         sigma = self._sigma()
         target = MapIndex(self._map.point_cloud()[:, :2])
-        oriented = (oriented_points(seen, NORMAL_RADIUS_PX * settings.resolution_m) if POINT_TO_LINE else None)
-        rigid = None
-        if HYBRID:  # KISS-ICP's registration of the points placed by the guessed motion, then both refined
-            placed = voxel_down_sample(points_to_3d(points_at_stamp(seen, time_turns, prior.twist)),
-                                       settings.resolution_m)
-            rigid = se3_to_se2(np.asarray(self._registration.align_points_to_map(
-                placed, self._map, se2_to_se3(start), 3.0 * sigma, sigma)))
-        estimate = register_turn(seen, time_turns, target, prior, sigma,
-                                 REFINE_ITERATIONS if HYBRID else self.config.max_num_iterations,
-                                 self.config.convergence_criterion, oriented, rigid)
+        # KISS-ICP's registration of the points placed by the guessed motion, then pose and motion refined
+        placed = points_at_stamp(seen, time_turns, prior.twist)
+        keep = voxel_subsample_index(placed, settings.resolution_m)
+        rigid = se3_to_se2(np.asarray(self._registration.align_points_to_map(
+            points_to_3d(placed[keep]), self._map, se2_to_se3(start), 3.0 * sigma, sigma)))
+        if not np.any(time_turns):  # no motion during the turn to estimate: KISS-ICP's answer stands
+            return self._rigid_estimate(rigid, prior, placed, keep, target, sigma, start)
+        estimate = register_turn(seen[keep], time_turns[keep], target, prior, sigma, REFINE_ITERATIONS,
+                                 self.config.convergence_criterion, rigid)
+        estimate.points = points_at_stamp(seen, time_turns, estimate.twist)
         self._threshold.update(np.linalg.inv(se2_to_se3(start)) @ se2_to_se3(estimate.pose))
         return estimate
+
+    def _rigid_estimate(self, pose: np.ndarray, prior: MotionPrior, placed: np.ndarray, keep: np.ndarray,
+                        target: MapIndex, sigma: float, start: np.ndarray) -> TurnEstimate:
+        """The turn as KISS-ICP registered it (no motion during the turn), with its matches and information."""
+        self._threshold.update(np.linalg.inv(se2_to_se3(start)) @ se2_to_se3(pose))
+        fit = data_terms(placed[keep], np.zeros(len(keep)), target, pose, prior.twist, sigma)
+        return TurnEstimate(pose, prior.twist, placed, fit.n_matched, fit.residual_m, fit.information, 0)
 
     def _accept(self, estimate: TurnEstimate, guess: PriorGuess, frame: RadarFrame, dt: float,
                 per_turn: np.ndarray | None) -> None:
@@ -279,12 +290,14 @@ class RadarOdometry:
     def __getstate__(self) -> dict:
         """Picklable state: the KISS-ICP voxel map as its points (rebuilt on loading)."""
         state = dict(self.__dict__)
+        state["_registration"] = None
         if self._map is not None:
             state["_map"] = self._map.point_cloud().copy()
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        self._registration = self._new_registration()
         if state["_map"] is not None:
             points = state["_map"]
             self._map = VoxelHashMap(**self._map_params)
