@@ -120,7 +120,7 @@ def bench_memory(args: argparse.Namespace) -> None:
         "from pathlib import Path\n"
         "from xpress_slam.config import load_config\n"
         "from xpress_slam.executor import pin_threads\n"
-        "from xpress_slam.cli.slam import slam_task\n"
+        "from xpress_slam.runs.tasks import slam_task\n"
         "pin_threads(1)\n"
         "over = {'backend': {'verification_workers': 0}}\n"
         "n = int(sys.argv[2])\n"

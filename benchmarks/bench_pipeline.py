@@ -28,7 +28,7 @@ from machine import describe_machine as machine  # noqa: E402
 
 def bench_pipeline(sequence_dir: Path | None, n_frames: int | None) -> None:
     from xpress_slam import SlamPipeline, load_config, open_sequence
-    from xpress_slam.cli.slam import DEMO_CACHE_VERSION
+    from xpress_slam.runs.demo_cache import DEMO_CACHE_VERSION
     from xpress_slam.simulation import simulate_to_folder
 
     if sequence_dir is None:

@@ -9,7 +9,7 @@ import shutil
 import pytest
 import yaml
 
-from xpress_slam.cli import slam as slam_cli
+from xpress_slam.runs import demo_cache as slam_cli
 from xpress_slam.cli.app import main
 
 FAST = {"backend": {"candidates": {"recent_window_frames": 30}}}
@@ -70,7 +70,7 @@ def test_demo_reuses_complete_cache(small_sequence_dir, tmp_path, monkeypatch, c
     cfg.write_text(yaml.safe_dump({**FAST, "dataset": {"max_frames": 20}}))
     code = main(["demo", "--out", str(tmp_path / "out"), "--config", str(cfg)])
     assert code == 0
-    assert "using the simulated sequence" in capsys.readouterr().out
+    assert "using the simulated sequence" in capsys.readouterr().err
     assert (tmp_path / "out" / "demo" / "run" / "latest" / "metrics.json").is_file()
 
 

@@ -119,7 +119,7 @@ def test_cluster_count_window_follows_the_count(relative, fallback, query_count,
 
 def test_pr_eval_experiments_and_sweep_tasks_read_through_the_front_end(small_sequence_dir, monkeypatch):
     """``run_experiment`` (the plain pr-eval and every ``--sweep`` task) opens the window, then the front-end."""
-    import xpress_slam.cli.pr_eval as pr_eval
+    import xpress_slam.runs.pr_evaluation as pr_eval
     from xpress_slam.config import load_config
 
     seen = []

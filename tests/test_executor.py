@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from xpress_slam.cli.app import main
-from xpress_slam.cli.slam import TIMING_COLUMNS
+from xpress_slam.runs.tasks import TIMING_COLUMNS
 from xpress_slam.executor import Executor, Task
 from xpress_slam.sweep import load_grid
 

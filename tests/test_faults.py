@@ -321,13 +321,13 @@ def test_interrupted_odometry_keeps_its_frames(tiny_dir, tmp_path, monkeypatch):
     """Ctrl-C (the stop flag) after frame 4: the trajectory of frames 0..4, marked interrupted, exit 130."""
     from contextlib import contextmanager
 
-    import xpress_slam.cli.odometry as odometry_cli
+    import xpress_slam.cli.app as cli_app
 
     @contextmanager
     def stop_at_frame_4():
         yield lambda i=None: i == 4
 
-    monkeypatch.setattr(odometry_cli, "graceful_interrupt", stop_at_frame_4)
+    monkeypatch.setattr(cli_app, "graceful_interrupt", stop_at_frame_4)
     out = tmp_path / "out"
     assert main(["odometry", str(tiny_dir), "--out", str(out)]) == 130
     run = out / tiny_dir.name / "odometry" / "latest"

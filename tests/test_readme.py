@@ -62,7 +62,7 @@ def test_readme_config_example_is_valid(tmp_path):
 
 
 def test_runnable_readme_blocks_run_in_order(small_sequence_dir, tmp_path):
-    from xpress_slam.cli.slam import DEMO_CACHE_VERSION
+    from xpress_slam.runs.demo_cache import DEMO_CACHE_VERSION
 
     cwd = tmp_path / "work"
     cwd.mkdir()

@@ -15,7 +15,6 @@ import signal
 import sys
 import threading
 from contextlib import contextmanager
-from pathlib import Path
 from typing import Iterator
 
 import typer
@@ -139,12 +138,12 @@ def frame_overrides(frames: int | None, jump: int) -> dict | None:
     return {"dataset": {"max_frames": jump + frames}} if frames else None
 
 
-def open_window(path: Path, dataset_config, format: str | None, jump: int = 0):
-    """Open a sequence and start it at frame ``jump`` (the reader already stops at --jump + --frames)."""
-    from ..datasets.registry import open_sequence
-    from ..datasets.window import frame_window
+def cli_monitor():
+    """The ``runs.Monitor`` of the CLI: rich progress bars, Ctrl-C as a stop request after the current
+    frame, the task progress bar that reports each failed task as it fails."""
+    from ..runs import Monitor
 
-    return frame_window(open_sequence(path, dataset_config, format), jump)
+    return Monitor(progress_bar, graceful_interrupt, run_tasks)
 
 
 def run_tasks(executor, tasks: list, description: str) -> list:

@@ -1,68 +1,26 @@
-"""``xpress-slam run A B [C ...]`` (one multi-session map; called by ``run``) and ``xpress-slam localize``."""
+"""``xpress-slam run A B [C ...]`` (one multi-session map; its table, called by ``run``) and
+``xpress-slam localize``: parsing and printing around ``xpress_slam.runs``."""
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
-import numpy as np
 import typer
 from rich.table import Table
 
-from ..config import XpressSlamConfig, load_config
-from ..errors import XpressSlamError
+from .. import runs
+from ..config import load_config
 from ..io.report import fmt
-from ..pipeline import SlamPipeline
-from .app import app, console, frame_overrides, open_window, progress_bar
+from ..multisession.core import MultiSessionResult
+from .app import app, cli_monitor, console, frame_overrides
 from .options import DEFAULT_OUT, ConfigOption, FormatOption, FramesOption, JumpOption, OutOption
 
-log = logging.getLogger(__name__)
+
+def print_multi_session(run: runs.MultiSessionRun) -> None:
+    console.print(multisession_table(run.result, run.run_dir))
 
 
-def _run_session(path: Path, cfg: XpressSlamConfig, format: str | None, jump: int):
-    """One session alone (odometry, its own loops and graph) and its keyframes for inter-session matching."""
-    from ..multisession.core import session_keyframes
-
-    seq = open_window(path, cfg.dataset, format, jump)
-    with progress_bar(f"slam {seq.name}", len(seq)) as advance:
-        result = SlamPipeline(cfg).run(seq, progress=advance)
-    if result.interrupted:
-        raise KeyboardInterrupt
-    with progress_bar(f"keyframes {seq.name}", len(result.keyframe_points), "keyframes/s") as advance:
-        kf = session_keyframes(result, seq, cfg, advance)
-    return seq, result, kf
-
-
-def run_multi_session(paths: list[Path], cfg: XpressSlamConfig, out: Path, format: str | None = None,
-                      jump: int = 0) -> Path:
-    """Each sequence alone, then the inter-session loops and the joint graph; writes the run folder."""
-    from ..io.multisession_results import write_multisession_run
-    from ..io.run_folder import RunFolder
-    from ..multisession.core import MultiSessionMapper
-
-    names = [Path(p).name for p in paths]
-    if len(set(names)) < len(names):
-        raise XpressSlamError(f"the sessions need distinct folder names (got {', '.join(names)})")
-    folder = RunFolder.create(out, "+".join(names), "run")
-    try:
-        seqs, results, kfs = [], [], []
-        for p in paths:
-            seq, result, kf = _run_session(Path(p), cfg, format, jump)
-            seqs.append(seq)
-            results.append(result)
-            kfs.append(kf)
-        total = sum(len(kfs[q]) * q for q in range(1, len(kfs)))
-        with progress_bar("inter-session loops", total, "queries/s") as advance:
-            ms = MultiSessionMapper(cfg).run(results, kfs, seqs, progress=advance)
-        run_dir = write_multisession_run(out, ms, cfg, folder)
-    except BaseException:
-        folder.abandon()
-        raise
-    console.print(multisession_table(ms, run_dir))
-    return run_dir
-
-
-def multisession_table(ms, run_dir: Path | None = None) -> Table:
+def multisession_table(ms: MultiSessionResult, run_dir: Path | None = None) -> Table:
     table = Table(title=f"multi-session map of {len(ms.sessions)} sessions", header_style="bold")
     cols = ("session", "frames", "keyframes", "anchored", "inter-session loops", "intra loops", "ATE alone (m)",
             "ATE in map (m)")
@@ -79,17 +37,12 @@ def multisession_table(ms, run_dir: Path | None = None) -> Table:
     return table
 
 
-def localization_errors(loc, sequence, alignment: np.ndarray | None, origin, cfg: XpressSlamConfig):
-    """(ENU trajectory, GPS reference, per-frame error m with NaN where GPS is missing) or Nones."""
-    from ..evaluation.trajectory import gps_reference, position_errors
-
-    gps = getattr(sequence, "gps", None)
-    if alignment is None or gps is None or len(gps) < 2 or not len(loc.trajectory):
-        return None, None, None
-    enu = loc.trajectory.transformed(alignment)
-    enu.frame = "enu"
-    ref = gps_reference(gps, origin, enu.stamps_ns, cfg.evaluation)
-    return enu, ref, position_errors(enu, ref)
+LOCALIZATION_ROWS = (("first fix after keyframes", "first_fix_keyframe"), ("first fix after (s)", "first_fix_s"),
+                     ("fixes", "n_fixes"), ("loops to the map accepted", "accepted"),
+                     ("error RMSE (m)", "error_rmse_m"), ("error median (m)", "error_median_m"),
+                     ("error max (m)", "error_max_m"), ("error to the map, median (m)", "map_error_median_m"),
+                     ("error to the map, max (m)", "map_error_max_m"))
+"""The rows of the relocalisation table: (label, key of ``LocalizationResult.summary()``)."""
 
 
 @app.command("localize")
@@ -110,32 +63,13 @@ def localize_cmd(
 
     Example: xpress-slam localize results/island_expedition+single_island/run/latest data/single_island_day2
     """
-    from ..io.multisession_results import read_map, write_localization_run
-    from ..multisession.core import judge
-    from ..multisession.localize import errors_to_map, localize
-
-    cfg = load_config(config, frame_overrides(frames, jump))
-    map_kf, alignment, origin = read_map(map_dir)
-    seq, result, kf = _run_session(dataset_dir, cfg, format, jump)
-    loc = localize(map_kf, kf, result.odometry, cfg)
-    if result.ground_truth is not None and map_kf.true_poses is not None:  # simulator: judge the loops
-        truth = result.ground_truth.se2()
-        for c in loc.candidates:
-            judge(c, map_kf.true_poses[c.match_keyframe], truth[c.query_frame], cfg)
-        loc.map_errors_m = errors_to_map(loc.trajectory, result.ground_truth, map_kf)
-    enu, ref, err = localization_errors(loc, seq, alignment, origin, cfg)
-    loc.errors_m = err
-    run_dir = write_localization_run(out, loc, cfg, map_dir, enu, ref)
-    s = loc.summary()
-    table = Table(title=f"relocalisation of {seq.name}", header_style="bold")
+    run = runs.localize(map_dir, dataset_dir, load_config(config, frame_overrides(frames, jump)), out, format, jump,
+                        cli_monitor())
+    s = run.result.summary()
+    table = Table(title=f"relocalisation of {run.sequence_name}", header_style="bold")
     table.add_column("quantity")
     table.add_column("value", justify="right")
-    for label, key in (("first fix after keyframes", "first_fix_keyframe"), ("first fix after (s)", "first_fix_s"),
-                       ("fixes", "n_fixes"), ("loops to the map accepted", "accepted"),
-                       ("error RMSE (m)", "error_rmse_m"), ("error median (m)", "error_median_m"),
-                       ("error max (m)", "error_max_m"), ("error to the map, median (m)", "map_error_median_m"),
-                       ("error to the map, max (m)", "map_error_max_m")):
+    for label, key in LOCALIZATION_ROWS:
         table.add_row(label, fmt(s[key]))
-    table.caption = f"results in {run_dir}"
+    table.caption = f"results in {run.run_dir}"
     console.print(table)
-

@@ -8,17 +8,16 @@ from typing import Optional
 import typer
 from rich.table import Table
 
+from .. import runs
 from ..config import load_config
-from ..datasets.filtered import with_clutter_filter
 from ..datasets.registry import open_sequence
-from ..io.report import fmt
 from ..errors import DataError
-from ..evaluation.trajectory import EvaluationError, default_origin, evaluate_run, evaluate_trajectory
-from ..io.results import write_json, write_odometry_run
-from ..io.run_folder import RunFolder
+from ..evaluation.trajectory import EvaluationError, default_origin, evaluate_trajectory
+from ..io.report import fmt
+from ..io.results import write_json
 from ..io.trajectory_files import read_tum
-from ..odometry import OdometryPipeline, OdometryResult, check_usable_frames
-from .app import RunInterrupted, app, console, frame_overrides, graceful_interrupt, open_window, progress_bar
+from ..odometry import OdometryResult
+from .app import RunInterrupted, app, cli_monitor, console, frame_overrides
 from .options import (DEFAULT_OUT, ConfigOption, DatasetArgument, FormatOption, FramesOption, JumpOption,
                       OutOption)
 
@@ -55,34 +54,14 @@ def odometry_cmd(
 
     Example: xpress-slam odometry data/single_island --out results
     """
-    cfg = load_config(config, frame_overrides(frames, jump))
-    seq = with_clutter_filter(open_window(dataset_dir, cfg.dataset, format, jump), cfg.clutter_filter)
-    folder = RunFolder.create(out, seq.name, "odometry")
-    try:
-        result = _run_odometry(seq, cfg)
-        ev = evaluate_run({"odometry": result.trajectory}, seq.gps, seq.geodetic_origin, seq.ground_truth,
-                          cfg.evaluation)
-        for note in ev.notes:
-            console.print(f"[yellow]{note}[/]")
-        metrics, gt_metrics = ev.gps.get("odometry"), ev.truth.get("odometry")
-        run_dir = write_odometry_run(out, seq, result, cfg, metrics, gt_metrics, ev.geodetic_origin, folder)
-    except BaseException:
-        folder.abandon()
-        raise
-    console.print(_odometry_table(seq.name, result, metrics, gt_metrics))
-    console.print(f"results in [bold]{run_dir}[/]")
-    if result.interrupted:
-        raise RunInterrupted(f"{result.n_frames} of {len(seq)} frames done, results in {run_dir}")
-
-
-def _run_odometry(seq, cfg) -> OdometryResult:
-    """The odometry with a progress bar, stopped after the current frame by Ctrl-C; an error when too
-    many frames were unusable."""
-    with progress_bar(f"odometry {seq.name}", len(seq)) as advance, graceful_interrupt() as stop:
-        result = OdometryPipeline(cfg).run(seq, progress=advance, stop=stop)
-    check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
-                        cfg.odometry.max_unusable_share, complete=not result.interrupted)
-    return result
+    run = runs.odometry(dataset_dir, load_config(config, frame_overrides(frames, jump)), out, format, jump,
+                        cli_monitor())
+    for note in run.notes:
+        console.print(f"[yellow]{note}[/]")
+    console.print(_odometry_table(run.sequence_name, run.result, run.metrics, run.truth_metrics))
+    console.print(f"results in [bold]{run.run_dir}[/]")
+    if run.result.interrupted:
+        raise RunInterrupted(f"{run.result.n_frames} of {run.sequence_frames} frames done, results in {run.run_dir}")
 
 
 def _odometry_table(name: str, result: OdometryResult, metrics, gt_metrics) -> Table:

@@ -1,105 +1,22 @@
-"""``xpress-slam run`` (the full SLAM pipeline on one sequence), ``demo`` and ``batch``."""
+"""``xpress-slam run`` (the full SLAM pipeline on one sequence), ``demo`` and ``batch``: parsing and
+printing around ``xpress_slam.runs``."""
 
 from __future__ import annotations
 
-import logging
-import os
 from pathlib import Path
 from typing import Any, Optional
 
 import typer
 from rich.table import Table
 
-from ..config import XpressSlamConfig, load_config
-from ..datasets.registry import guess_format
-from ..errors import ConfigError, XpressSlamError
-from ..executor import (DEFAULT_TASK_MEMORY_BYTES, TASK_THREADS_ENV, Executor, Task, TaskOutcome, parse_memory,
-                        worker_threads)
-from ..io.report import fmt, slam_summary_rows, write_batch_report
-from ..io.run_folder import CHECKPOINT_FILE, RunFolder, create_run_dir, write_atomically
-from ..io.slam_results import write_slam_run
-from ..io.tables import write_table
-from ..odometry import check_usable_frames
-from ..pipeline import SlamPipeline, SlamResult
-from .app import (RunInterrupted, app, console, err_console, frame_overrides, graceful_interrupt, open_window,
-                  progress_bar, run_tasks)
+from .. import runs
+from ..config import load_config
+from ..errors import XpressSlamError
+from ..io.report import fmt, slam_summary_rows
+from ..pipeline import SlamResult
+from .app import RunInterrupted, app, cli_monitor, console, err_console, frame_overrides
 from .options import (DEFAULT_OUT, ConfigOption, FormatOption, FramesOption, JumpOption, OutOption,
                       RootArgument, SchedulerOption, TaskMemoryOption, WorkersOption)
-
-log = logging.getLogger(__name__)
-
-
-def run_one(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str | None = None,
-            jump: int = 0, resume_dir: Path | None = None) -> tuple[SlamResult, Path]:
-    """Open (from frame ``jump``), make the run folder (checked before any computation), run with a progress bar (frames/s, loops so far),
-    write it.
-
-    Ctrl-C stops after the current frame: what is done and a checkpoint go into the run folder
-    (``metrics.json``: ``interrupted``), then ``RunInterrupted`` says how to resume. ``resume_dir``
-    continues such a run in its own folder.
-    """
-    seq = open_window(dataset_dir, cfg.dataset, format, jump)
-    if resume_dir is not None:
-        folder = RunFolder.reopen(resume_dir)
-        checkpoint = read_checkpoint(resume_dir)
-    else:
-        folder, checkpoint = RunFolder.create(out, seq.name, "run"), None
-    try:
-        with progress_bar(f"slam {seq.name}", len(seq)) as advance, graceful_interrupt() as stop:
-            if checkpoint is not None:
-                advance(int(checkpoint[1]))
-            pipeline = SlamPipeline(cfg)
-            result = pipeline.run(seq, progress=lambda n=1: advance(n, loops=pipeline.n_loops_so_far), stop=stop,
-                                  resume=checkpoint[0] if checkpoint is not None else None)
-        result.source = {"path": str(Path(dataset_dir).resolve()), "format": format}
-        check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
-                            cfg.odometry.max_unusable_share, complete=not result.interrupted)
-        run_dir = write_slam_run(out, result, cfg, folder)
-    except BaseException:
-        if resume_dir is None:
-            folder.abandon()
-        else:
-            folder.discard_staging()
-        raise
-    if result.checkpoint is not None:
-        write_atomically(run_dir / CHECKPOINT_FILE, result.checkpoint)
-    elif not result.interrupted:
-        folder.remove_file(CHECKPOINT_FILE)
-    if result.interrupted:
-        how = (f"; continue with: xpress-slam run --resume {run_dir}" if result.checkpoint is not None
-               else " (stopped inside a frame: no checkpoint)")
-        console.print(result_table(result, run_dir))
-        raise RunInterrupted(f"{result.n_frames} of {len(seq)} frames done, results in {run_dir}{how}")
-    return result, run_dir
-
-
-def read_checkpoint(run_dir: Path) -> tuple[bytes, int]:
-    """(checkpoint bytes, frames done) of an interrupted run folder; XpressSlamError if there is none."""
-    import json
-
-    path = Path(run_dir) / CHECKPOINT_FILE
-    if not path.is_file():
-        raise XpressSlamError(f"{run_dir}: no {CHECKPOINT_FILE} (not an interrupted run, or it was completed)")
-    metrics = Path(run_dir) / "metrics.json"
-    done = json.loads(metrics.read_text()).get("n_frames", 0) if metrics.is_file() else 0
-    return path.read_bytes(), int(done)
-
-
-def resume_settings(run_dir: Path) -> tuple[Path, XpressSlamConfig, str | None]:
-    """The sequence folder, effective config and reader of an interrupted run (from its run folder)."""
-    import json
-
-    run_dir = Path(run_dir)
-    metrics, config = run_dir / "metrics.json", run_dir / "config.yaml"
-    if not metrics.is_file() or not config.is_file():
-        raise XpressSlamError(f"{run_dir}: not a run folder (no metrics.json and config.yaml)")
-    data = json.loads(metrics.read_text())
-    if not data.get("interrupted"):
-        raise XpressSlamError(f"{run_dir}: the run was not interrupted; nothing to resume")
-    source = data.get("source") or {}
-    if not source.get("path"):
-        raise XpressSlamError(f"{run_dir}/metrics.json: no source sequence recorded; cannot resume")
-    return Path(source["path"]), load_config(config), source.get("format")
 
 
 def result_table(result: SlamResult, run_dir: Path | None = None) -> Table:
@@ -148,72 +65,32 @@ def run_cmd(
     if dataset_dirs and len(dataset_dirs) > 1:
         if resume is not None:
             raise XpressSlamError("--resume continues a single-session run; give one DATASET_DIR or none")
-        from .multisession import run_multi_session
+        from .multisession import print_multi_session
 
-        run_multi_session(dataset_dirs, load_config(config, frame_overrides(frames, jump)), out, format, jump)
+        print_multi_session(runs.multi_session(dataset_dirs, load_config(config, frame_overrides(frames, jump)), out,
+                                               format, jump, cli_monitor()))
         return
     dataset_dir = dataset_dirs[0] if dataset_dirs else None
     if resume is not None:
         if dataset_dir is not None or config is not None or frames is not None or jump:
             raise XpressSlamError("--resume takes the sequence, config and frames of the interrupted run; "
                                   "give no DATASET_DIR, --config, --frames or --jump with it")
-        dataset_dir, cfg, format = resume_settings(resume)
-        result, run_dir = run_one(dataset_dir, cfg, out, format, resume_dir=resume.resolve())
-    else:
-        if dataset_dir is None:
-            raise XpressSlamError("give a sequence folder (DATASET_DIR) or --resume RUN_DIR")
-        cfg = load_config(config, frame_overrides(frames, jump))
-        result, run_dir = run_one(dataset_dir, cfg, out, format, jump)
-    console.print(result_table(result, run_dir))
+        print_slam_run(runs.resume(resume, out, cli_monitor()))
+        return
+    if dataset_dir is None:
+        raise XpressSlamError("give a sequence folder (DATASET_DIR) or --resume RUN_DIR")
+    print_slam_run(runs.slam(dataset_dir, load_config(config, frame_overrides(frames, jump)), out, format, jump,
+                             cli_monitor()))
 
 
-DEMO_CACHE_VERSION = 3
-"""Bumped when simulated sequences change (2: radar_meta.yaml declares the pulse length; 3: the demo
-route is a hairpin out to open water); an older cached demo sequence is simulated again."""
-
-
-CACHE_ENV = "XPRESS_SLAM_CACHE"
-"""Environment variable naming the folder of the demo's simulated sequences (default: the user cache
-folder, ``$XDG_CACHE_HOME/xpress_slam`` or ``.cache/xpress_slam`` in the home folder)."""
-
-
-def cache_root() -> Path:
-    import os
-
-    if os.environ.get(CACHE_ENV):
-        return Path(os.environ[CACHE_ENV])
-    base = Path(os.environ["XDG_CACHE_HOME"]) if os.environ.get("XDG_CACHE_HOME") else Path.home() / ".cache"
-    return base / "xpress_slam"
-
-
-def demo_cache_dir(seed: int, n_frames: int | None) -> Path:
-    suffix = f"-{n_frames}" if n_frames else ""
-    return cache_root() / f"demo-{seed}{suffix}"
-
-
-def ensure_demo_sequence(cache: Path, seed: int, n_frames: int | None) -> Path:
-    """Simulate the default scenario into ``cache/<scenario>`` unless a complete copy is already there.
-
-    A ``.complete`` marker is written only after the simulation finished, so an interrupted one is
-    simulated again from scratch.
-    """
-    import shutil
-
-    from ..simulation import DEFAULT_SCENARIO, SCENARIOS, simulate_to_folder
-
-    folder = cache / DEFAULT_SCENARIO
-    marker = cache / ".complete"
-    if marker.is_file() and folder.is_dir() and f"cache={DEMO_CACHE_VERSION}" in marker.read_text().split():
-        console.print(f"using the simulated sequence in {folder}")
-        return folder
-    if folder.exists():
-        shutil.rmtree(folder)  # an interrupted simulation of ours
-    cache.mkdir(parents=True, exist_ok=True)
-    total = n_frames or SCENARIOS[DEFAULT_SCENARIO].n_frames
-    with progress_bar(f"simulating {DEFAULT_SCENARIO}", total) as advance:
-        folder = Path(simulate_to_folder(DEFAULT_SCENARIO, folder, seed=seed, n_frames=n_frames, progress=advance))
-    marker.write_text(f"{DEFAULT_SCENARIO} seed={seed} frames={n_frames} cache={DEMO_CACHE_VERSION}\n")
-    return folder
+def print_slam_run(run: runs.SlamRun) -> None:
+    """The results table; for an interrupted run, RunInterrupted saying where it is and how to resume."""
+    console.print(result_table(run.result, run.run_dir))
+    if run.interrupted:
+        how = (f"; continue with: xpress-slam run --resume {run.run_dir}" if run.result.checkpoint is not None
+               else " (stopped inside a frame: no checkpoint)")
+        raise RunInterrupted(f"{run.result.n_frames} of {run.sequence_frames} frames done, results in "
+                             f"{run.run_dir}{how}")
 
 
 @app.command("demo")
@@ -228,91 +105,7 @@ def demo_cmd(
 
     Example: xpress-slam demo --out results
     """
-    folder = ensure_demo_sequence(demo_cache_dir(seed, frames), seed, frames)
-    cfg = load_config(config)
-    result, run_dir = run_one(folder, cfg, out)
-    console.print(result_table(result, run_dir))
-
-
-def find_sequences(root: Path) -> list[Path]:
-    """Sub-folders of ``root`` (one level) that a reader recognises, sorted by name."""
-    if not root.is_dir():
-        raise XpressSlamError(f"{root}: not a folder")
-    found = []
-    for p in sorted(root.iterdir()):
-        if not p.is_dir() or p.name.startswith("."):
-            continue
-        try:
-            guess_format(p)
-        except XpressSlamError:
-            continue
-        found.append(p)
-    return found
-
-
-def summary_row(result: SlamResult, run_dir: Path) -> dict[str, Any]:
-    """The headline numbers of one run: a row of the batch and sweep tables."""
-    mo, mc = result.metrics_odometry, result.metrics_optimized
-    return {
-        "sequence": result.sequence_name, "status": "ok", "frames": result.n_frames,
-        "skipped": result.n_skipped, "degenerate": result.n_degenerate,
-        "fps": result.frames_per_second, "loops_accepted": len(result.accepted),
-        "candidates": len(result.candidates), "wrong_loops": result.n_wrong_loops,
-        "loop_recall": result.loop_recall,
-        "ate_odometry_m": mo.ate_rmse_m if mo else None, "ate_loop_closed_m": mc.ate_rmse_m if mc else None,
-        "ate_reduction_pct": result.ate_reduction_pct,
-        "drift_odometry_pct": mo.drift_pct if mo else None, "drift_loop_closed_pct": mc.drift_pct if mc else None,
-        "run_dir": str(run_dir), "error": "",
-    }
-
-
-TIMING_COLUMNS = ("fps", "run_dir")
-"""Summary columns that depend on when and where a task ran (the rest is the same whatever the parallelism)."""
-
-
-def task_config(cfg: XpressSlamConfig) -> XpressSlamConfig:
-    """The config a task runs with: on a Dask worker its own cores only - KISS-ICP's threads capped and the
-    loop verification in the task's process (the same loops: results are taken in keyframe order)."""
-    threads = worker_threads()
-    if threads is None:
-        return cfg
-    cfg = cfg.model_copy(deep=True)
-    cfg.backend.verification_workers = 0  # (a worker process may not start processes of its own)
-    if threads > 0:
-        cap = cfg.odometry.max_threads
-        cfg.odometry.max_threads = threads if cap == 0 else min(cap, threads)
-    return cfg
-
-
-def slam_task(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str | None = None,
-              jump: int = 0) -> dict[str, Any]:
-    """One task of ``batch`` and ``sweep``: the SLAM pipeline on one sequence folder (from frame ``jump``),
-    its run folder written under ``out``; returns only the summary row. A sequence whose frames are
-    mostly unusable fails as a task."""
-    cfg = task_config(cfg)
-    seq = open_window(dataset_dir, cfg.dataset, format, jump)
-    result = SlamPipeline(cfg).run(seq)
-    check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
-                        cfg.odometry.max_unusable_share, complete=True)
-    run_dir = write_slam_run(out, result, cfg)
-    return summary_row(result, run_dir)
-
-
-def outcome_row(outcome: TaskOutcome, **labels: Any) -> dict[str, Any]:
-    """A task's summary row, or the row of a failed / cancelled one (its status and error)."""
-    if outcome.ok:
-        return {**labels, **outcome.value}
-    return {**labels, "sequence": outcome.task.labels.get("sequence", outcome.task.key),
-            "status": outcome.status, "error": outcome.error}
-
-
-def make_executor(workers: int | None, scheduler: str | None, task_memory: str | None) -> Executor:
-    """The executor of --workers / --scheduler / --task-memory (and XPRESS_SLAM_TASK_THREADS)."""
-    memory = parse_memory(task_memory) if task_memory is not None else DEFAULT_TASK_MEMORY_BYTES
-    threads = os.environ.get(TASK_THREADS_ENV, "1")
-    if not threads.isdigit():
-        raise ConfigError(f"{TASK_THREADS_ENV}={threads!r}: give a number of cores (0 = not pinned)")
-    return Executor(workers=workers, scheduler=scheduler, threads_per_task=int(threads), task_memory_bytes=memory)
+    print_slam_run(runs.demo(out, seed, frames, config, cli_monitor()))
 
 
 def summary_table(title: str, rows: list[dict[str, Any]]) -> Table:
@@ -331,13 +124,6 @@ def summary_table(title: str, rows: list[dict[str, Any]]) -> Table:
                       fmt(100 * recall, 1) if ok and recall is not None else "",
                       cell("ate_odometry_m"), cell("ate_loop_closed_m"), cell("ate_reduction_pct", 1))
     return table
-
-
-def write_batch_summary(batch_dir: Path, rows: list[dict[str, Any]], title: str = "batch") -> dict[str, Path]:
-    """The batch folder's files from the final summary rows: summary.csv/.md/.json and report.html."""
-    paths = write_table(batch_dir / "summary", rows)
-    write_batch_report(batch_dir, rows, title=title)
-    return paths
 
 
 @app.command("batch")
@@ -366,26 +152,20 @@ def batch_cmd(
       xpress-slam batch data --scheduler tcp://head-node:8786    # an existing Dask cluster
     """
     cfg = load_config(config, frame_overrides(frames, jump))
-    sequences = find_sequences(root)
-    if not sequences:
-        raise XpressSlamError(f"{root}: no sequence folders found")
-    tasks = [Task(p.name, slam_task, (p.resolve(), cfg, out.resolve(), format, jump), {"sequence": p.name})
-             for p in sequences]
-    with make_executor(workers, scheduler, task_memory) as executor:  # the cluster is up (or reached) first
-        batch_dir = create_run_dir(out, "batch", kind="batch")
-        outcomes = run_tasks(executor, tasks, f"batch {root}")
-    rows = [outcome_row(o) for o in outcomes]
-    # the summary rows are final here: every writer of the batch folder takes them from this point
-    paths = write_batch_summary(batch_dir, rows, title=f"batch: {root.name}")
-
-    table = summary_table(f"batch: {root}", rows)
-    table.caption = f"summary: {paths['csv']}, {paths['md']} and {batch_dir / 'report.html'}"
+    run = runs.batch(root, cfg, out, format, jump, runs.make_executor(workers, scheduler, task_memory), cli_monitor())
+    table = summary_table(f"batch: {root}", run.rows)
+    table.caption = f"summary: {run.files['csv']}, {run.files['md']} and {run.folder / 'report.html'}"
     console.print(table)
-    if executor.interrupted:
-        done = sum(o.ok for o in outcomes)
-        err_console.print(f"[bold red]interrupted:[/] {done} finished sequence(s) kept, the rest cancelled")
+    exit_on_failures(run, "sequence(s)")
+
+
+def exit_on_failures(run: runs.BatchRun | runs.SweepRun, what: str) -> None:
+    """Exit code 130 when Ctrl-C cancelled tasks, 1 when a task failed (both said in one line)."""
+    if run.interrupted:
+        done = sum(o.ok for o in run.outcomes)
+        err_console.print(f"[bold red]interrupted:[/] {done} finished {what} kept, the rest cancelled")
         raise typer.Exit(130)
-    failed = [o.task.key for o in outcomes if o.status == "failed"]
-    if failed:
-        err_console.print(f"[bold red]{len(failed)} of {len(outcomes)} sequences failed:[/] {', '.join(failed)}")
+    if run.failed:
+        err_console.print(f"[bold red]{len(run.failed)} of {len(run.outcomes)} {what} failed:[/] "
+                          f"{', '.join(run.failed)}")
         raise typer.Exit(1)

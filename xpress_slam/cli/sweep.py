@@ -2,25 +2,18 @@
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 from rich.table import Table
 
-from ..config import load_config
-from ..config_base import deep_merge
-from ..errors import XpressSlamError
-from ..executor import Task
-from ..io.run_folder import create_run_dir
-from ..io.tables import write_table
-from ..sweep import load_grid, setting_table
+from .. import runs
 from ..io.report import fmt
-from .app import app, console, err_console, frame_overrides, run_tasks
+from .app import app, cli_monitor, console, frame_overrides
 from .options import (DEFAULT_OUT, FormatOption, FramesOption, JumpOption, OutOption, RootArgument,
                       SchedulerOption, TaskMemoryOption, WorkersOption)
-from .slam import find_sequences, make_executor, outcome_row, slam_task
+from .slam import exit_on_failures
 
 
 @app.command("sweep")
@@ -46,51 +39,13 @@ def sweep_cmd(
 
       xpress-slam sweep configs/sweep_kernels_grid.yaml data/ --scheduler tcp://head-node:8786
     """
-    grid = load_grid(grid_file)
-    overrides = frame_overrides(frames, jump)
-    load_config(config, overrides)  # the base config is valid before anything runs
-    sequences = find_sequences(root)
-    if not sequences:
-        raise XpressSlamError(f"{root}: no sequence folders found")
-    settings = grid.settings()
-    configs = [load_config(config, deep_merge(overrides or {}, s.overrides())) for s in settings]
-    with make_executor(workers, scheduler, task_memory) as executor:  # the cluster is up (or reached) first
-        sweep_dir = create_run_dir(out, "sweep", kind="sweep")
-        shutil.copyfile(grid_file, sweep_dir / "grid.yaml")
-        tasks = _sweep_tasks(sweep_dir, settings, configs, sequences, format, jump)
-        console.print(f"{len(settings)} settings x {len(sequences)} sequences = {len(tasks)} runs")
-        outcomes = run_tasks(executor, tasks, f"sweep {grid_file.name}")
-    rows = [outcome_row(o, setting=o.task.labels["setting"],
-                        **settings[k // len(sequences)].values) for k, o in enumerate(outcomes)]
-    names = [p.name for p in sequences]
-    per_setting = setting_table(settings, names, rows)
-    run_paths = write_table(sweep_dir / "runs", rows)
-    paths = write_table(sweep_dir / "settings", per_setting)
-    from ..plotting.sweep import plot_sweep
-
-    png = plot_sweep(sweep_dir / "sweep.png", [s.label for s in settings], names, rows,
-                     title=f"sweep {grid_file.name} over {root.name}")
-    table = _settings_table(f"sweep {grid_file.name}: {len(names)} sequences under {root}", per_setting)
-    table.caption = f"means over the sequences that ran; per setting: {paths['md']}; every run: {run_paths['md']}; " \
-                    f"plot: {png}"
+    run = runs.sweep(grid_file, root, config, out, format, jump, frame_overrides(frames, jump),
+                     runs.make_executor(workers, scheduler, task_memory), cli_monitor())
+    table = _settings_table(f"sweep {grid_file.name}: {len(run.sequences)} sequences under {root}", run.per_setting)
+    table.caption = (f"means over the sequences that ran; per setting: {run.files['settings']['md']}; "
+                     f"every run: {run.files['runs']['md']}; plot: {run.plot}")
     console.print(table)
-    if executor.interrupted:
-        err_console.print(f"[bold red]interrupted:[/] {sum(o.ok for o in outcomes)} finished run(s) kept")
-        raise typer.Exit(130)
-    failed = [o for o in outcomes if o.status == "failed"]
-    if failed:
-        err_console.print(f"[bold red]{len(failed)} of {len(outcomes)} runs failed")
-        raise typer.Exit(1)
-
-
-def _sweep_tasks(sweep_dir: Path, settings: list, configs: list, sequences: list[Path], format: str | None,
-                 jump: int) -> list[Task]:
-    """One task per (setting, sequence), each making its run folder below its setting's folder."""
-    for s in settings:
-        (sweep_dir / "runs" / s.folder).mkdir(parents=True)
-    return [Task(f"{s.folder}/{p.name}", slam_task, (p.resolve(), cfg, (sweep_dir / "runs" / s.folder).resolve(),
-                                                      format, jump), {"sequence": p.name, "setting": s.label})
-            for s, cfg in zip(settings, configs) for p in sequences]
+    exit_on_failures(run, "run(s)")
 
 
 def _settings_table(title: str, per_setting: list[dict]) -> Table:
