@@ -14,7 +14,7 @@ from ..datasets.registry import open_sequence
 from ..errors import DataError
 from ..evaluation.trajectory import EvaluationError, default_origin, evaluate_trajectory
 from ..io.report import fmt
-from ..io.results import write_json
+from ..io.tables import write_json
 from ..io.trajectory_files import read_tum
 from ..odometry import OdometryResult
 from .app import RunInterrupted, app, cli_monitor, console, frame_overrides

@@ -30,15 +30,21 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .report import write_multisession_report, write_slam_report
-from .results import write_effective_config, write_json, write_trajectory
+from .results import write_effective_config, write_trajectory
 from .run_folder import RunFolder, output_errors
-from .slam_results import write_g2o, write_loops_csv, write_slam_files
-from .tables import csv_cell
+from .slam_results import write_g2o, write_slam_files
+from .tables import csv_cell, write_json
+
+if TYPE_CHECKING:
+    from ..config import XpressSlamConfig
+    from ..multisession.core import MultiSessionResult, SessionKeyframes
+    from ..multisession.localize import LocalizationResult
+    from ..types import Trajectory
 
 MAP_FILE = "map.npz"
 INTER_LOOP_FIELDS = ["query_session", "match_session", "query_frame", "match_frame", "rank", "descriptor_score",
@@ -55,7 +61,7 @@ def write_rows_csv(path: Path, rows: list[dict[str, Any]], fields: list[str]) ->
     return path
 
 
-def map_arrays(result: Any) -> dict[str, np.ndarray]:
+def map_arrays(result: MultiSessionResult) -> dict[str, np.ndarray]:
     """The anchored sessions' keyframes as one keyframe set in the common frame (``map.npz``)."""
     from ..multisession.core import SessionKeyframes
 
@@ -85,7 +91,7 @@ def map_arrays(result: Any) -> dict[str, np.ndarray]:
     return out
 
 
-def read_map(run_dir: str | Path) -> tuple[Any, np.ndarray | None, tuple[float, float] | None]:
+def read_map(run_dir: str | Path) -> tuple[SessionKeyframes, np.ndarray | None, tuple[float, float] | None]:
     """(map keyframes, common frame -> ENU 3x3 or None, geodetic origin or None) of a run folder."""
     from ..errors import XpressSlamError
     from ..multisession.core import SessionKeyframes
@@ -105,7 +111,8 @@ def read_map(run_dir: str | Path) -> tuple[Any, np.ndarray | None, tuple[float, 
             None if not np.isfinite(origin).all() else (float(origin[0]), float(origin[1])))
 
 
-def write_session_folder(sub: Path, result: Any, k: int, summary: dict[str, Any], config: Any) -> Path:
+def write_session_folder(sub: Path, result: MultiSessionResult, k: int, summary: dict[str, Any],
+                         config: XpressSlamConfig) -> Path:
     """Session ``k``'s sub-folder: what a run alone writes (``write_slam_files``, no graph.g2o), its poses as
     ``MultiSessionResult.run_poses`` gives them; metrics.json = its single-session summary plus the
     ``multi_session`` entry (its row of the map's metrics.json, the same numbers); report.html last."""
@@ -122,7 +129,8 @@ def write_session_folder(sub: Path, result: Any, k: int, summary: dict[str, Any]
     return sub
 
 
-def write_multisession_run(out_root: str | Path, result: Any, config: Any, folder: RunFolder | None = None) -> Path:
+def write_multisession_run(out_root: str | Path, result: MultiSessionResult, config: XpressSlamConfig,
+                           folder: RunFolder | None = None) -> Path:
     """Write a ``MultiSessionResult`` (see the module docstring); staged, then renamed in together."""
     from ..plotting.multisession import plot_sessions
 
@@ -155,8 +163,8 @@ def write_multisession_run(out_root: str | Path, result: Any, config: Any, folde
     return folder.commit()
 
 
-def write_localization_run(out_root: str | Path, result: Any, config: Any, map_dir: Path,
-                           enu: Any | None, reference: Any | None) -> Path:
+def write_localization_run(out_root: str | Path, result: LocalizationResult, config: XpressSlamConfig, map_dir: Path,
+                           enu: Trajectory | None, reference: Trajectory | None) -> Path:
     """A relocalisation: ``localized.tum`` (map frame), ``localized_enu.tum``, ``errors.csv`` (per
     frame: time, error), ``candidates.csv``, ``localization_error.png``, ``metrics.json``."""
     from ..plotting.multisession import plot_localization_error

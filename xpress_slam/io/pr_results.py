@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..place_recognition.experiment import MethodRun
-from .results import write_json
+from .tables import write_json
 
 TABLE_COLUMNS = [("method", "Method"), ("time_ms", "Time (ms)"), ("auc", "AUC"), ("f1", "F1"), ("roc", "ROC"),
                  ("recall_at_1", "Recall@1"), ("describe_ms", "Describe (ms)"), ("n_queries", "Queries"),

@@ -14,9 +14,16 @@ import os
 import re
 from collections import Counter
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
 from .tables import NOT_AVAILABLE, fmt
+
+if TYPE_CHECKING:
+    from ..backend.loop_closure import MatchCandidate
+    from ..config import XpressSlamConfig
+    from ..evaluation.trajectory import TrajectoryMetrics
+    from ..multisession.core import MultiSessionResult
+    from ..pipeline import SlamResult
 
 FILE_DESCRIPTIONS = {
     "odometry": "odometry-only poses (frame 'odom': first pose = origin)",
@@ -63,13 +70,13 @@ def reason_kind(reason: str) -> str:
     return " ".join(words).strip(" ,") or reason.strip() or "(no reason)"
 
 
-def reason_tally(candidates: Iterable[Any]) -> list[tuple[str, str, int]]:
+def reason_tally(candidates: Iterable[MatchCandidate]) -> list[tuple[str, str, int]]:
     """(decision, reason kind, count) over loop candidates, most frequent first."""
     counts = Counter((c.result.decision, reason_kind(c.result.reason)) for c in candidates)
     return [(d, r, n) for (d, r), n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))]
 
 
-def slam_verdict(result: Any) -> str:
+def slam_verdict(result: SlamResult) -> str:
     """One sentence on what loop closure did in a SLAM run."""
     n_acc, n_cand = len(result.accepted), len(result.candidates)
     mo, mc = result.metrics_odometry, result.metrics_optimized
@@ -98,7 +105,7 @@ def slam_verdict(result: Any) -> str:
     return f"loop closure {verb} the ATE from {before:.2f} to {after:.2f} m with {loops}{tail}."
 
 
-def slam_summary_rows(result: Any) -> list[tuple[str, str, str]]:
+def slam_summary_rows(result: SlamResult) -> list[tuple[str, str, str]]:
     """(quantity, odometry only, loop-closed) with one value per cell: the CLI table and the report."""
     mo, mc = result.metrics_odometry, result.metrics_optimized
     rows: list[tuple[str, str, str]] = []
@@ -182,7 +189,7 @@ def render_report(path: str | Path, title: str, verdict: str, tables: Sequence[d
     return path
 
 
-def _config_text(config: Any) -> str:
+def _config_text(config: XpressSlamConfig | None) -> str:
     if config is None:
         return ""
     from ..config import config_to_yaml
@@ -193,7 +200,7 @@ def _config_text(config: Any) -> str:
 SLAM_FIGURES = ("trajectories.png", "map.png", "error_over_distance.png", "loop_candidates.png")
 
 
-def write_slam_report(run_dir: str | Path, result: Any, config: Any = None,
+def write_slam_report(run_dir: str | Path, result: SlamResult, config: XpressSlamConfig | None = None,
                       session: dict[str, Any] | None = None) -> Path:
     """``report.html`` of a SLAM run folder (written after every other file of the run); with ``session``
     (the ``multi_session`` entry of its metrics.json: a row of ``MultiSessionResult.session_rows`` and the
@@ -272,7 +279,7 @@ def session_file_descriptions(frame: str, enu: bool) -> dict[str, str]:
     return out
 
 
-def multisession_verdict(result: Any) -> str:
+def multisession_verdict(result: MultiSessionResult) -> str:
     """One sentence on a multi-session map: sessions placed, inter-session loops accepted and wrong."""
     placed = sum(bool(a) for a in result.anchored)
     wrong = result.n_wrong
@@ -283,7 +290,8 @@ def multisession_verdict(result: Any) -> str:
     return text + (f"; unanchored: {', '.join(unanchored)}." if unanchored else ".")
 
 
-def write_multisession_report(run_dir: str | Path, result: Any, config: Any = None) -> Path:
+def write_multisession_report(run_dir: str | Path, result: MultiSessionResult,
+                              config: XpressSlamConfig | None = None) -> Path:
     """``report.html`` of a multi-session run folder (a ``MultiSessionResult``; written last)."""
     run_dir = Path(run_dir)
     tables = [{"title": "Sessions", "header": [h for _, h in MULTISESSION_COLUMNS],
@@ -300,7 +308,7 @@ def write_multisession_report(run_dir: str | Path, result: Any, config: Any = No
                          subtitle=f"{len(result.names)} sessions", config_text=_config_text(config))
 
 
-def odometry_verdict(metrics: Any, n_frames: int) -> str:
+def odometry_verdict(metrics: TrajectoryMetrics | None, n_frames: int) -> str:
     """One sentence on an odometry run against GPS."""
     if metrics is None:
         return f"{n_frames} frames of odometry; no GPS, so the drift is not known."
@@ -309,8 +317,9 @@ def odometry_verdict(metrics: Any, n_frames: int) -> str:
             f"alignment, {metrics.n_frames_used} of {n_frames} frames with GPS).")
 
 
-def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict[str, Any], metrics: Any = None,
-                          ground_truth_metrics: Any = None, config: Any = None) -> Path:
+def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict[str, Any],
+                          metrics: TrajectoryMetrics | None = None, ground_truth_metrics: TrajectoryMetrics | None = None,
+                          config: XpressSlamConfig | None = None) -> Path:
     """``report.html`` of an odometry run folder."""
     run_dir = Path(run_dir)
     rows = [("frames", str(summary.get("n_frames"))), ("frames degenerate", str(summary.get("n_degenerate"))),

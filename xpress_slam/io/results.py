@@ -20,18 +20,21 @@ functions for its odometry / optimised trajectories (``write_trajectory``, ``wri
 
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..config import save_config
 from ..config_base import Section
 from ..types import Sequence, Trajectory
-from .run_folder import RunFolder, write_atomically
+from .run_folder import RunFolder
+from .tables import write_json
 from .trajectory_files import write_kitti, write_tum
+
+if TYPE_CHECKING:
+    from ..evaluation.trajectory import TrajectoryMetrics
+    from ..odometry import OdometryResult
 
 
 def write_trajectory(run_dir: str | Path, name: str, traj: Trajectory,
@@ -59,27 +62,6 @@ def common_stamps(*trajectories: Trajectory | None) -> np.ndarray:
     for s in present[1:]:
         out = np.intersect1d(out, s)
     return out
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return None if not math.isfinite(float(value)) else float(value)
-    if isinstance(value, Path):
-        return str(value)
-    return value
-
-
-def write_json(path: str | Path, data: dict[str, Any]) -> Path:
-    """JSON with NaN/inf as null and numpy values as plain numbers."""
-    return write_atomically(path, json.dumps(_jsonable(data), indent=2) + "\n")
 
 
 def write_effective_config(run_dir: str | Path, config: Section) -> Path:
@@ -110,8 +92,8 @@ def write_evaluation(run_dir: str | Path, metrics: dict[str, Any], title: str = 
     return paths
 
 
-def write_odometry_run(out_root: str | Path, sequence: Sequence, result: Any, config: Section,
-                       metrics: Any | None = None, ground_truth_metrics: Any | None = None,
+def write_odometry_run(out_root: str | Path, sequence: Sequence, result: OdometryResult, config: Section,
+                       metrics: TrajectoryMetrics | None = None, ground_truth_metrics: TrajectoryMetrics | None = None,
                        origin: tuple[float, float] | None = None, folder: RunFolder | None = None) -> Path:
     """Write an odometry run (``OdometryResult`` + optional ``TrajectoryMetrics``) into ``folder`` (default:
     a new run folder under ``out_root/<sequence>/odometry/``), staged and renamed in together."""

@@ -32,13 +32,20 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import Any, Iterable
+from typing import TYPE_CHECKING, Iterable
 
 import numpy as np
 
-from .results import common_stamps, write_effective_config, write_json, write_trajectory
+from .results import common_stamps, write_effective_config, write_trajectory
 from .run_folder import RunFolder
-from .tables import csv_cell
+from .tables import csv_cell, write_json
+
+if TYPE_CHECKING:
+    from ..backend.loop_closure import MatchCandidate
+    from ..backend.pose_graph import PoseGraph
+    from ..config import XpressSlamConfig
+    from ..pipeline import RunPoses, SlamResult
+    from ..types import Trajectory
 
 LOOP_FIELDS = ["query_frame", "match_frame", "query_stamp_ns", "match_stamp_ns", "rank", "source", "descriptor_score",
                "decision", "gate", "reason", "hypothesis", "inlier_ratio", "rmse_m", "yaw_guess_deg", "yaw_peak_ratio",
@@ -48,7 +55,7 @@ LOOP_FIELDS = ["query_frame", "match_frame", "query_stamp_ns", "match_stamp_ns",
                "true_error_m", "true_error_deg", "wrong"]
 
 
-def write_loops_csv(path: str | Path, candidates: Iterable[Any]) -> Path:
+def write_loops_csv(path: str | Path, candidates: Iterable[MatchCandidate]) -> Path:
     """loops.csv: one row per ``LoopCandidate`` (``to_row()``), header ``LOOP_FIELDS``."""
     path = Path(path)
     with path.open("w", newline="") as fh:
@@ -60,14 +67,14 @@ def write_loops_csv(path: str | Path, candidates: Iterable[Any]) -> Path:
     return path
 
 
-def write_g2o(path: str | Path, graph: Any, poses: np.ndarray | None = None) -> Path:
+def write_g2o(path: str | Path, graph: PoseGraph, poses: np.ndarray | None = None) -> Path:
     """The pose graph as a g2o file (``PoseGraph.to_g2o``), vertices at ``poses`` if given."""
     path = Path(path)
     path.write_text(graph.to_g2o(poses))
     return path
 
 
-def write_slam_run(out_root: str | Path, result: Any, config: Any, folder: RunFolder | None = None) -> Path:
+def write_slam_run(out_root: str | Path, result: SlamResult, config: XpressSlamConfig, folder: RunFolder | None = None) -> Path:
     """Write a ``SlamResult`` into ``folder`` (default: a new run folder under ``out_root/<sequence>/run/``);
     the files are staged and renamed in together, then ``latest`` moves. Returns the run folder.
 
@@ -86,7 +93,8 @@ def write_slam_run(out_root: str | Path, result: Any, config: Any, folder: RunFo
     return folder.commit()
 
 
-def write_slam_files(run_dir: Path, result: Any, poses: Any, config: Any, graph: bool = True) -> dict[str, Path]:
+def write_slam_files(run_dir: Path, result: SlamResult, poses: RunPoses, config: XpressSlamConfig,
+                     graph: bool = True) -> dict[str, Path]:
     """Every file of a SLAM run folder but metrics.json and report.html, the trajectories as ``poses``
     (a ``RunPoses``) gives them: a run alone in its own frame, or a session of a multi-session map in the
     common frame (``graph=False``: the map's one graph.g2o is written beside the sessions).
@@ -113,7 +121,8 @@ def write_slam_files(run_dir: Path, result: Any, poses: Any, config: Any, graph:
     return files
 
 
-def _write_figures_and_tracks(run_dir: Path, result: Any, poses: Any, kitti: Any, files: dict[str, Path]) -> Any:
+def _write_figures_and_tracks(run_dir: Path, result: SlamResult, poses: RunPoses, kitti: np.ndarray,
+                              files: dict[str, Path]) -> Trajectory:
     """The plots and, in ENU, the ENU poses and the tracks (GeoJSON, GPX), named into ``files``; returns
     the loop-closed track the map is placed by (in ENU when the frame is tied to the earth)."""
     from ..plotting.slam import plot_loop_candidates, plot_slam_trajectories
@@ -154,7 +163,7 @@ def _write_figures_and_tracks(run_dir: Path, result: Any, poses: Any, kitti: Any
     return opt_enu
 
 
-def write_map_files(run_dir: Path, result: Any, poses: np.ndarray, track: Any,
+def write_map_files(run_dir: Path, result: SlamResult, poses: np.ndarray, track: Trajectory,
                     origin: tuple[float, float] | None) -> dict[str, Path]:
     """``map.ply`` (the keyframes' points placed by the loop-closed poses), ``map.png`` and, in a
     georeferenced frame (GPS), ``map.tif``. The cell size is the radar's pixel size."""

@@ -4,15 +4,37 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
-from .results import write_json
+from .run_folder import write_atomically
 
 NOT_AVAILABLE = "n/a"
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return None if not math.isfinite(float(value)) else float(value)
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def write_json(path: str | Path, data: dict[str, Any]) -> Path:
+    """JSON with NaN/inf as null and numpy values as plain numbers."""
+    return write_atomically(path, json.dumps(_jsonable(data), indent=2) + "\n")
 
 
 def fmt(value: Any, digits: int = 2) -> str:

@@ -12,7 +12,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
 
 from ..evaluation.place_recognition import PrCurves, PrMetrics
-from ..io.report import fmt
+from ..io.tables import fmt
 from ..place_recognition.xpress import XpressDescriptor
 from .figure import save_figure
 

@@ -16,9 +16,8 @@ from ..evaluation.trajectory import default_origin, gps_at_stamps
 from ..executor import Executor, Task
 from ..io.pr_results import SWEEP_COLUMNS, TABLE_COLUMNS, write_curves, write_queries
 from ..io.report import write_pr_report
-from ..io.results import write_json
 from ..io.run_folder import RunFolder
-from ..io.tables import write_table
+from ..io.tables import write_json, write_table
 from ..multisession.config import inter_session_place_recognition
 from ..place_recognition import DISPLAY_NAMES, METHODS, make_place_recognizer
 from ..place_recognition.base import PlaceRecognizer
