@@ -58,8 +58,6 @@ def test_dump_config_reads_back_an_overridden_config(tmp_path):
 
 @pytest.mark.parametrize("old, new", [
     ("place_recognition.evaluation.revisit_radius_m", "evaluation.place_recognition.revisit_radius_m"),
-    ("place_recognition.evaluation.sweep_clutter_k", "experiment.pr_sweep.clutter_k"),
-    ("place_recognition.evaluation.sweep_descriptor_sizes", "experiment.pr_sweep.descriptor_sizes"),
 ])
 def test_a_user_file_naming_a_moved_key_gets_one_error_with_the_new_key_and_the_line(tmp_path, old, new):
     *sections, leaf = old.split(".")
@@ -76,14 +74,14 @@ def test_a_user_file_naming_a_moved_key_gets_one_error_with_the_new_key_and_the_
         load_config(None, yaml.safe_load(text))
     # and written where it now lives, the value is taken
     *new_sections, new_leaf = new.split(".")
-    moved = {new_leaf: [1.0] if "sweep" in old else 1.0}
+    moved = {new_leaf: 1.0}
     for name in reversed(new_sections):
         moved = {name: moved}
     cfg = load_config(None, moved)
     node = cfg
     for name in new.split("."):
         node = getattr(node, name)
-    assert node in ([1], [1.0], 1.0)
+    assert node == 1.0
 
 
 def test_every_moved_key_names_a_field_that_exists():
@@ -91,11 +89,28 @@ def test_every_moved_key_names_a_field_that_exists():
     assert all(new in fields for new in MOVED_KEYS.values())
 
 
+def test_every_removed_key_is_gone_and_its_constant_exists():
+    """A removed setting is no field any more, and the constant its message names is there, documented."""
+    import importlib
+    import re
+
+    from xpress_slam.config import REMOVED_KEYS
+
+    fields = dict(_fields(XpressSlamConfig))
+    for key, where in REMOVED_KEYS.items():
+        assert key not in fields and not any(f.startswith(key + ".") for f in fields), key
+        m = re.fullmatch(r"the constant (\w+) in (xpress_slam[\w.]+)", where)
+        if m is not None:
+            module = importlib.import_module(m.group(2))
+            assert hasattr(module, m.group(1)), where
+
+
 def test_a_removed_benchmark_knob_says_where_it_went(tmp_path):
     path = tmp_path / "old.yaml"
     path.write_text("place_recognition:\n  xpress:\n    brute_force_max: 0\n")
-    with pytest.raises(ConfigError, match=r"old.yaml:3: place_recognition.xpress.brute_force_max is no longer a "
-                                          r"config field .*BRUTE_FORCE_MAX"):
+    with pytest.raises(ConfigError, match=r"old.yaml:3: place_recognition.xpress.brute_force_max was removed from the "
+                                          r"config: it is now the constant BRUTE_FORCE_MAX in "
+                                          r"xpress_slam.place_recognition.database"):
         load_config(path)
 
 

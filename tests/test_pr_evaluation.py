@@ -156,7 +156,7 @@ def test_cli_writes_the_tables_curves_and_figure(tmp_path):
     md = (run / "results.md").read_text()
     assert "| XPRESS |" in md and "Recall@1" in md
     for name in ("pr_curve.png", "roc_curve.png", "xpress_frame_30.png", "sweep.md", "queries_xpress.csv",
-                 "config.yaml", "curves.json"):
+                 "config.yaml", "curves.json", "sweep_grid.yaml"):
         assert (run / name).is_file(), name
     sweep = json.loads((run / "sweep.json").read_text())["rows"]
     assert {r["parameter"] for r in sweep} == {"revisit_radius_m", "descriptor_size", "cluster_count_tolerance"}
@@ -200,7 +200,7 @@ def test_recent_window_uses_the_stricter_of_frames_and_seconds():
 
 
 def test_sweep_grid_builds_one_xpress_per_extra_value_with_that_setting():
-    from xpress_slam.place_recognition.config import PrSweepConfig
+    from xpress_slam.place_recognition.experiment import PrSweepConfig
     from xpress_slam.place_recognition.experiment import sweep_recognizers
 
     cfg = PlaceRecognitionConfig()
@@ -213,3 +213,26 @@ def test_sweep_grid_builds_one_xpress_per_extra_value_with_that_setting():
     # every variant differs from the default in its one field only
     assert recs["xpress[hist=image]"].config.clutter_k == cfg.xpress.clutter_k
     assert recs["xpress"].config == cfg.xpress
+
+
+def test_the_ablation_grid_is_a_file_of_its_own_and_the_old_config_keys_say_so(tmp_path):
+    """pr-eval --sweep-grid FILE: the lists it names replace the paper's, the rest stay; a bad value names
+    the file and line; the SLAM config's old ``experiment.pr_sweep`` says where the grid went."""
+    from xpress_slam.config import load_config
+    from xpress_slam.errors import ConfigError
+    from xpress_slam.place_recognition.experiment import PrSweepConfig
+    from xpress_slam.runs.pr_evaluation import load_pr_sweep
+
+    grid = tmp_path / "grid.yaml"
+    grid.write_text("# extra rows\nbinary_thresholds: [64]\n")
+    sweep = load_pr_sweep(grid)
+    assert sweep.binary_thresholds == [64] and sweep.descriptor_sizes == PrSweepConfig().descriptor_sizes
+    grid.write_text("binary_thresholds: [64]\npolar_histograms: [square]\n")
+    with pytest.raises(ConfigError, match=r"grid.yaml:2: invalid ablation grid: polar_histograms"):
+        load_pr_sweep(grid)
+    old = tmp_path / "old.yaml"
+    old.write_text("experiment:\n  pr_sweep:\n    clutter_k: [0]\n")
+    with pytest.raises(ConfigError, match=r"old.yaml:3: experiment.pr_sweep.clutter_k was removed from the config: "
+                                          r"it is now a file of its own, the pr-eval ablation grid: pr-eval "
+                                          r"--sweep-grid FILE"):
+        load_config(old)

@@ -24,7 +24,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
 SETUP = "python3 -m venv .venv && .venv/bin/pip install -e . && "
-TEST_COMMAND = "python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && .venv/bin/python -m pytest -n 2 -q"
+TEST_COMMAND = "python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && .venv/bin/python -m pytest -n 2 -q --durations=15"
 MAX_LINES = 250
 
 
@@ -92,10 +92,6 @@ def test_runnable_readme_blocks_run_in_order(small_sequence_dir, tmp_path):
         assert proc.returncode == 0, f"README python block {k + 1} failed:\n{code}\n{proc.stderr[-3000:]}"
 
 
-PAGES_OF_OTHER_BRANCHES = {"loop_closure.md", "intra_scan_motion.md", "weather.md", "reliability.md", "scale_out.md"}
-"""Docs pages written on branches merged after this one; their links are checked once they exist."""
-
-
 @pytest.mark.parametrize("page", [README, *sorted((REPO / "docs").glob("*.md"))], ids=lambda p: p.name)
 def test_relative_links_resolve(page):
     text = page.read_text()
@@ -104,6 +100,6 @@ def test_relative_links_resolve(page):
         if re.match(r"[a-z]+://", target):
             continue
         path = (page.parent / target).resolve()
-        if not path.exists() and path.name not in PAGES_OF_OTHER_BRANCHES:
+        if not path.exists():
             missing.append(target)
     assert missing == []

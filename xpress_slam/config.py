@@ -21,15 +21,8 @@ from .errors import ConfigError
 from .evaluation.config import EvaluationConfig
 from .multisession.config import MultiSessionConfig
 from .odometry.config import OdometryConfig
-from .place_recognition.config import PlaceRecognitionConfig, PrSweepConfig
+from .place_recognition.config import PlaceRecognitionConfig
 from .radar.config import ClutterFilterConfig, PointsConfig
-
-
-class ExperimentConfig(Section):
-    """Knobs of the experiment commands, not of a SLAM run."""
-
-    pr_sweep: PrSweepConfig = Field(default_factory=PrSweepConfig,
-                                    description="pr-eval --sweep: the XPRESS ablation grid (paper Table III).")
 
 
 class XpressSlamConfig(Section):
@@ -53,23 +46,55 @@ class XpressSlamConfig(Section):
                                          description="Metrics against GPS and ground truth.")
     multi_session: MultiSessionConfig = Field(default_factory=MultiSessionConfig,
                                               description="Joining sessions and relocalising in a map.")
-    experiment: ExperimentConfig = Field(default_factory=ExperimentConfig,
-                                         description="Experiment knobs (pr-eval --sweep), not used by SLAM.")
 
 
 MOVED_KEYS = {
     "place_recognition.evaluation": "evaluation.place_recognition",
     "points.invert_intensity": "dataset.inverted",
-    **{f"place_recognition.evaluation.sweep_{name}": f"experiment.pr_sweep.{name}"
-       for name in PrSweepConfig.model_fields},
 }
 """Keys that have moved (by dotted path, a section moves with its fields): a file naming the old one is an error
 naming the new one."""
+
+
+def constant(name: str, module: str) -> str:
+    """Where a removed setting went: ``the constant NAME in xpress_slam.module``."""
+    return f"the constant {name} in xpress_slam.{module}"
+
+
+PR_SWEEP_GRID = ("a file of its own, the pr-eval ablation grid: pr-eval --sweep-grid FILE "
+                 "(configs/pr_sensitivity.yaml)")
 REMOVED_KEYS = {
-    "place_recognition.xpress.brute_force_max": "a benchmark knob, now BRUTE_FORCE_MAX in place_recognition.database",
-    "place_recognition.xpress.rebuild_fraction": "a benchmark knob, now REBUILD_FRACTION in place_recognition.database",
+    "place_recognition.xpress.brute_force_max": constant("BRUTE_FORCE_MAX", "place_recognition.database"),
+    "place_recognition.xpress.rebuild_fraction": constant("REBUILD_FRACTION", "place_recognition.database"),
+    "clutter_filter.n_azimuth": constant("POLAR_AZIMUTHS", "radar.clutter"),
+    "clutter_filter.range_bin_px": constant("POLAR_RANGE_BIN_PX", "radar.clutter"),
+    "clutter_filter.cell_m": constant("CELL_M", "radar.clutter"),
+    "clutter_filter.cell_azimuth_deg": constant("CELL_AZIMUTH_DEG", "radar.clutter"),
+    "clutter_filter.train_m": constant("TRAIN_M", "radar.clutter"),
+    "clutter_filter.guard_m": constant("GUARD_M", "radar.clutter"),
+    "clutter_filter.train_azimuth_deg": constant("TRAIN_AZIMUTH_DEG", "radar.clutter"),
+    "clutter_filter.spread_k": constant("SPREAD_K", "radar.clutter"),
+    "clutter_filter.hold_db": constant("HOLD_DB", "radar.clutter"),
+    "clutter_filter.gap_m": constant("GAP_M", "radar.clutter"),
+    "clutter_filter.carry_m": constant("CARRY_M", "radar.clutter"),
+    "clutter_filter.rise_db": constant("RISE_DB", "radar.clutter"),
+    "clutter_filter.quiet_db": constant("QUIET_DB", "radar.clutter"),
+    "clutter_filter.min_intensity": constant("MIN_INTENSITY", "radar.clutter"),
+    "clutter_filter.scan_tolerance_m": constant("SCAN_TOLERANCE_M", "datasets.filtered"),
+    "clutter_filter.scan_component_share": constant("SCAN_COMPONENT_SHARE", "datasets.filtered"),
+    "clutter_filter.scan_max_gap_turns": constant("SCAN_MAX_GAP_TURNS", "datasets.filtered"),
+    "clutter_filter.scan_downsample": constant("SCAN_DOWNSAMPLE", "datasets.filtered"),
+    "experiment": PR_SWEEP_GRID,
+    "place_recognition.evaluation.sweep_descriptor_sizes": PR_SWEEP_GRID,
+    "place_recognition.evaluation.sweep_cluster_tolerances": PR_SWEEP_GRID,
+    "place_recognition.evaluation.sweep_revisit_radii_m": PR_SWEEP_GRID,
+    "place_recognition.evaluation.sweep_min_cluster_sizes_px": PR_SWEEP_GRID,
+    "place_recognition.evaluation.sweep_binary_thresholds": PR_SWEEP_GRID,
+    "place_recognition.evaluation.sweep_clutter_k": PR_SWEEP_GRID,
+    "place_recognition.evaluation.sweep_polar_histograms": PR_SWEEP_GRID,
 }
-"""Keys that are no longer config fields, and where the setting went."""
+"""Keys that are no longer config fields, and where each went (a value no user needs to change is a named
+constant beside the code that uses it): a file naming one is an error saying so, with the file and line."""
 
 
 def _leaf_paths(data: dict[str, Any], prefix: tuple[str, ...] = ()) -> Iterator[tuple[str, ...]]:
@@ -86,7 +111,7 @@ def moved_key_problem(path: tuple[str, ...]) -> str | None:
     for n in range(len(path), 0, -1):
         old = ".".join(path[:n])
         if old in REMOVED_KEYS:
-            return f"{'.'.join(path)} is no longer a config field ({REMOVED_KEYS[old]})"
+            return f"{'.'.join(path)} was removed from the config: it is now {REMOVED_KEYS[old]}"
         if old in MOVED_KEYS:
             new = ".".join([MOVED_KEYS[old], *path[n:]])
             return f"{'.'.join(path)} has moved: write it as {new} (docs/configuration.md)"

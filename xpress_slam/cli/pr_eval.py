@@ -32,6 +32,8 @@ def pr_eval_cmd(
     config: ConfigOption = None,
     format: FormatOption = None,
     sweep: bool = typer.Option(False, "--sweep", help="Also run the ablation grid (paper Table III)."),
+    sweep_grid: Optional[Path] = typer.Option(None, "--sweep-grid", help="YAML file of the ablation grid's value "
+                                              "lists (implies --sweep; e.g. configs/pr_sensitivity.yaml)."),
     figure_frame: Optional[int] = typer.Option(None, "--figure-frame", help="Write the Fig. 4-like plot of this frame."),
     frames: FramesOption = None, jump: JumpOption = 0,
     radius: Optional[float] = typer.Option(None, "--radius", help="Revisit radius in metres (default: config, 100)."),
@@ -41,7 +43,7 @@ def pr_eval_cmd(
 
     Writes report.html, results.md/.csv/.json (paper Tables I/II), pr_curve.png, roc_curve.png, curves.json,
     queries_<method>.csv and config.yaml into <out>/<sequence>/pr-eval/<time>/; --sweep adds
-    sweep.md/.csv/.json (Table III). A metric that is undefined on the queries (ROC-AUC when every query
+    sweep.md/.csv/.json (Table III) and its grid, sweep_grid.yaml. A metric that is undefined on the queries (ROC-AUC when every query
     has a revisit) shows as n/a. With --sweep the listed methods and each swept parameter's
     XPRESS variants are separate tasks, run in parallel as in `batch` (--workers, --scheduler). Examples:
 
@@ -53,14 +55,16 @@ def pr_eval_cmd(
     if radius is not None:
         overrides = {**(overrides or {}), "evaluation": {"place_recognition": {"revisit_radius_m": radius}}}
     names = runs.pr_evaluation.method_names(methods)
-    executor = runs.make_executor(workers, scheduler, task_memory) if sweep else None
-    run = runs.pr_eval(dataset, db, names, load_config(config, overrides), out, format, sweep, figure_frame, frames,
-                       jump, executor, cli_monitor())
+    cfg = load_config(config, overrides)
+    grid = runs.pr_evaluation.load_pr_sweep(sweep_grid) if sweep_grid is not None else (
+        runs.pr_evaluation.PrSweepConfig() if sweep else None)
+    executor = runs.make_executor(workers, scheduler, task_memory) if grid is not None else None
+    run = runs.pr_eval(dataset, db, names, cfg, out, format, grid, figure_frame, frames, jump, executor, cli_monitor())
     console.print(_results_table(run.title, run.rows))
     if run.rows:
         console.print(f"queries: {run.rows[0]['n_queries']}, with a revisit: {run.rows[0]['n_with_revisit']}, "
                       f"skipped frames: {run.experiment.skipped_frames}")
-    if sweep:
+    if grid is not None:
         console.print(markdown_table(run.sweep_rows, SWEEP_COLUMNS), markup=False, highlight=False)
     console.print(f"results in [bold]{run.run_dir}[/] (open report.html)")
 

@@ -22,12 +22,24 @@ from typing import Any
 import cv2
 import numpy as np
 
-from ..radar.clutter import ClutterFilter, scan_correlate, turn_alignment, upscale_alignment
+from ..radar.clutter import MIN_INTENSITY, ClutterFilter, scan_correlate, turn_alignment, upscale_alignment
 from ..errors import FrameReadError
 from ..radar.config import ClutterFilterConfig
 from ..types import RadarFrame
 
 log = logging.getLogger(__name__)
+
+# Scan-to-scan correlation: values chosen on the simulator's weather scenarios (docs/weather.md), not settings
+SCAN_TOLERANCE_M = 16.0
+"""How far a neighbouring turn's echo may lie and still confirm one (registration error, shear)."""
+SCAN_COMPONENT_SHARE = 0.5
+"""A connected echo this much confirmed is kept whole (1: pixel by pixel): the single-frame
+detector misses a few pixels of a land face from one turn to the next."""
+SCAN_MAX_GAP_TURNS = 1.5
+"""A neighbour further than this many antenna turns in time is none (a dropped turn leaves no
+neighbour on that side; with none on either, the single-frame result)."""
+SCAN_DOWNSAMPLE = 4
+"""Downsampling of the images the turns' ego-motion is registered on."""
 
 CACHED_TURNS = 4
 """Single-frame results kept (reading in order computes each frame's once for its two neighbours)."""
@@ -82,7 +94,7 @@ class ClutterFilteredSequence:
         """Boolean mask of the pixels of frame ``index`` the front-end keeps (detections confirmed by a
         neighbouring turn, and the pixels too dark to judge)."""
         with self._lock:
-            return self.confirmed(index) | (self._turn(index).frame.image < self.config.min_intensity)
+            return self.confirmed(index) | (self._turn(index).frame.image < MIN_INTENSITY)
 
     def confirmed(self, index: int) -> np.ndarray:
         """The detections of frame ``index`` after the scan-to-scan correlation (if configured)."""
@@ -100,13 +112,13 @@ class ClutterFilteredSequence:
             other = self._neighbour(index, side)
             if other is None:
                 continue
-            k = cfg.scan_downsample
+            k = SCAN_DOWNSAMPLE
             affine = upscale_alignment(turn_alignment(other.small, turn.small), k) if k > 1 else \
                 turn_alignment(other.small, turn.small)
             neighbours.append((other.detections, affine))
-        tolerance_px = cfg.scan_tolerance_m / turn.frame.settings.resolution_m
+        tolerance_px = SCAN_TOLERANCE_M / turn.frame.settings.resolution_m
         return scan_correlate(turn.detections, neighbours, tolerance_px, require_all=cfg.scan_neighbours == "both",
-                              component_share=cfg.scan_component_share)
+                              component_share=SCAN_COMPONENT_SHARE)
 
     def _neighbour(self, index: int, side: int) -> _Turn | None:
         j = index + side
@@ -119,7 +131,7 @@ class ClutterFilteredSequence:
             log.debug("frame %d: neighbour %d unreadable (%s)", index, j, exc)
             return None
         period_ns = turn.frame.settings.rotation_period_s * 1e9
-        if abs(other.frame.stamp_ns - turn.frame.stamp_ns) > self.config.scan_max_gap_turns * period_ns:
+        if abs(other.frame.stamp_ns - turn.frame.stamp_ns) > SCAN_MAX_GAP_TURNS * period_ns:
             log.debug("frame %d: turn %d is %.1f turns away, no neighbour on that side", index, j,
                       abs(other.frame.stamp_ns - turn.frame.stamp_ns) / period_ns)
             return None
@@ -133,7 +145,7 @@ class ClutterFilteredSequence:
         frame = self.sequence[index]
         s = frame.settings
         det = self.filter.detections(frame.image, s.resolution_m, s.min_range_m)
-        k = self.config.scan_downsample
+        k = SCAN_DOWNSAMPLE
         echoes = np.where(det, frame.image, 0).astype(np.float32)
         small = echoes if k <= 1 else cv2.resize(echoes, (echoes.shape[1] // k, echoes.shape[0] // k),
                                                  interpolation=cv2.INTER_AREA)

@@ -135,22 +135,3 @@ class PlaceRecognitionConfig(Section):
                                             description="Scan Context and its ring key (ringkey, scancontext).")
     referee: RefereeConfig = Field(default_factory=RefereeConfig, description="ReFeree.")
     radvlad: RadVladConfig = Field(default_factory=RadVladConfig, description="RadVLAD and FFT-RadVLAD.")
-
-
-class PrSweepConfig(Section):
-    """The values ``pr-eval --sweep`` tries (the XPRESS ablation, paper Table III); an empty list adds no rows."""
-
-    descriptor_sizes: list[int] = Field(default_factory=lambda: [10, 20, 100],
-                                        description="xpress.descriptor_size values.")
-    cluster_tolerances: list[int] = Field(default_factory=lambda: [1, 10, 100],
-                                          description="xpress.cluster_count_tolerance values.")
-    revisit_radii_m: list[float] = Field(default_factory=lambda: [10.0, 50.0, 200.0],
-                                         description="Revisit radii (ringkey, referee, xpress).")
-    min_cluster_sizes_px: list[int] = Field(default_factory=list, description="xpress.min_cluster_size_px values "
-                                            "(not in the paper).")
-    binary_thresholds: list[int] = Field(default_factory=list, description="xpress.binary_threshold values "
-                                         "(not in the paper).")
-    clutter_k: list[float] = Field(default_factory=list, description="xpress.clutter_k values (0 = the paper's "
-                                   "fixed threshold).")
-    polar_histograms: list[Literal["curve", "image"]] = Field(default_factory=list,
-                                                              description="xpress.polar_histogram values.")

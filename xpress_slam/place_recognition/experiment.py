@@ -13,16 +13,18 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Literal
 
 import numpy as np
+from pydantic import Field
 
+from ..config_base import Section
 from ..evaluation.config import PrEvaluationConfig
 from ..evaluation.place_recognition import PrCurves, PrMetrics, match_is_correct, pr_metrics, revisit_ground_truth
 from ..frames import readable_frames
 from ..types import Sequence
 from .base import PlaceRecognizer
-from .config import PlaceRecognitionConfig, PrSweepConfig
+from .config import PlaceRecognitionConfig
 from .xpress import XpressDescriptor, XpressRecognizer
 
 log = logging.getLogger(__name__)
@@ -235,6 +237,28 @@ def evaluate(exp: PrExperiment, radius_m: float) -> dict[str, tuple[PrMetrics, P
         correct = match_is_correct(qxy, mxy, radius_m)
         out[name] = pr_metrics(run.scores, correct, has)
     return out
+
+
+class PrSweepConfig(Section):
+    """The values ``pr-eval --sweep`` tries (the XPRESS ablation, paper Table III); an empty list adds no rows.
+
+    An experiment's settings, not a SLAM run's: ``pr-eval --sweep-grid FILE`` reads them from a file of
+    their own (``configs/pr_sensitivity.yaml``)."""
+
+    descriptor_sizes: list[int] = Field(default_factory=lambda: [10, 20, 100],
+                                        description="xpress.descriptor_size values.")
+    cluster_tolerances: list[int] = Field(default_factory=lambda: [1, 10, 100],
+                                          description="xpress.cluster_count_tolerance values.")
+    revisit_radii_m: list[float] = Field(default_factory=lambda: [10.0, 50.0, 200.0],
+                                         description="Revisit radii (ringkey, referee, xpress).")
+    min_cluster_sizes_px: list[int] = Field(default_factory=list, description="xpress.min_cluster_size_px values "
+                                            "(not in the paper).")
+    binary_thresholds: list[int] = Field(default_factory=list, description="xpress.binary_threshold values "
+                                         "(not in the paper).")
+    clutter_k: list[float] = Field(default_factory=list, description="xpress.clutter_k values (0 = the paper's "
+                                   "fixed threshold).")
+    polar_histograms: list[Literal["curve", "image"]] = Field(default_factory=list,
+                                                              description="xpress.polar_histogram values.")
 
 
 SWEEP_GRID = (("descriptor_size", "N", "descriptor_sizes"),

@@ -35,6 +35,40 @@ from .config import ClutterFilterConfig
 from .polar import cartesian_to_polar, polar_to_cartesian
 from .rotation import azimuth_spectrum, rotation_from_spectra
 
+# The front-end's detector: values chosen on the simulator's weather scenarios (docs/weather.md), not settings
+POLAR_AZIMUTHS = 720
+"""Azimuth bins of the front-end's polar image (0.5 deg: a third of the X-band beam)."""
+POLAR_RANGE_BIN_PX = 2.0
+"""Range bin of that polar image in image pixels."""
+CELL_M = 10.0
+"""Range length of the smoothing of the cell under test (about a resolution cell)."""
+CELL_AZIMUTH_DEG = 1.0
+"""Azimuth width of that smoothing (about the beam)."""
+TRAIN_M = 150.0
+"""Range depth of the leading training window."""
+GUARD_M = 30.0
+"""Range gap between the cell and its training window: more than the pulse length, so the
+echo's own ramp is not its background."""
+TRAIN_AZIMUTH_DEG = 2.0
+"""Azimuth width of the training window."""
+SPREAD_K = 0.0
+"""Training level = window mean + this many standard deviations (log); 0 = the mean alone.
+A higher level for spiky clutter (K-distributed sea, speckled rain), off by default."""
+HOLD_DB = 3.0
+"""An echo continues outward while this far (dB) above the level in front of its start."""
+GAP_M = 30.0
+"""Dips in an echo shorter than this do not end it (speckle, a ridge's back slope)."""
+CARRY_M = 300.0
+"""Behind an echo, a new one may start from its level for this far (an island's body after a
+dark valley)."""
+RISE_DB = 7.0
+"""Mean rise (dB) an echo needs over the level in front of it, else it is clutter."""
+QUIET_DB = 2.0
+"""Echoes over a training level below this (dB) skip the compactness test: clear water has
+no clutter to mistake them for (a buoy, a small boat)."""
+MIN_INTENSITY = 1
+"""Pixels below this display count are left as they are (noise: nothing to judge)."""
+
 CLUTTER_AZIMUTHS = 128
 """Azimuth samples of a Cartesian image the clutter statistics are taken over."""
 CLUTTER_RANGE_BINS = 256
@@ -119,26 +153,26 @@ def _forward_fill_start(start: np.ndarray, stop: np.ndarray, value: np.ndarray) 
 def compact_echo_mask(polar: np.ndarray, range_bin_m: float, cfg: ClutterFilterConfig) -> np.ndarray:
     """Boolean (n_azimuth, n_range) mask of the compact strong returns of a uint8 polar image.
 
-    Start: the cell under test (a box of ``cell_m`` x ``cell_azimuth_deg``) reaches the mean of its
-    leading training window (``train_m`` deep, ``guard_m`` in front of it, ``train_azimuth_deg``
-    wide) plus ``margin_db``. Hold: outward from a start while the cell stays ``hold_db`` above the
-    start's training level (and at ``min_intensity``). Circular in azimuth.
+    Start: the cell under test (a box of ``CELL_M`` x ``CELL_AZIMUTH_DEG``) reaches the mean of its
+    leading training window (``TRAIN_M`` deep, ``GUARD_M`` in front of it, ``TRAIN_AZIMUTH_DEG``
+    wide) plus ``cfg.margin_db``. Hold: outward from a start while the cell stays ``HOLD_DB`` above the
+    start's training level (and at ``MIN_INTENSITY``). Circular in azimuth.
     """
     n_az, n_r = polar.shape
     az_per_deg = n_az / 360.0
-    cell_r = max(1, int(round(cfg.cell_m / range_bin_m)))
-    cell_a = max(1, int(round(cfg.cell_azimuth_deg * az_per_deg)))
-    train_r = max(1, int(round(cfg.train_m / range_bin_m)))
-    train_a = max(1, int(round(cfg.train_azimuth_deg * az_per_deg)))
-    guard = int(round(cfg.guard_m / range_bin_m))
+    cell_r = max(1, int(round(CELL_M / range_bin_m)))
+    cell_a = max(1, int(round(CELL_AZIMUTH_DEG * az_per_deg)))
+    train_r = max(1, int(round(TRAIN_M / range_bin_m)))
+    train_a = max(1, int(round(TRAIN_AZIMUTH_DEG * az_per_deg)))
+    guard = int(round(GUARD_M / range_bin_m))
     pad = max(cell_a, train_a)
     img = cv2.copyMakeBorder(polar.astype(np.float32), pad, pad, 0, 0, cv2.BORDER_WRAP)
     cut = slice(pad, pad + n_az)
     cell = cv2.blur(img, (cell_r, cell_a), borderType=cv2.BORDER_REPLICATE)[cut]
     mean = cv2.blur(img, (train_r, train_a), borderType=cv2.BORDER_REPLICATE)[cut]
-    if cfg.spread_k > 0:  # spiky clutter (K-distributed sea, speckled rain) spreads more: a higher level
+    if SPREAD_K > 0:  # spiky clutter (K-distributed sea, speckled rain) spreads more: a higher level
         sq = cv2.blur(img * img, (train_r, train_a), borderType=cv2.BORDER_REPLICATE)[cut]
-        mean += np.float32(cfg.spread_k) * np.sqrt(np.maximum(sq - mean * mean, 0.0))
+        mean += np.float32(SPREAD_K) * np.sqrt(np.maximum(sq - mean * mean, 0.0))
     # the training window of column j spans [j - guard - train_r, j - guard): centre j - guard - train_r / 2
     shift = guard + (train_r + 1) // 2
     level = np.zeros_like(mean)
@@ -149,12 +183,12 @@ def compact_echo_mask(polar: np.ndarray, range_bin_m: float, cfg: ClutterFilterC
         # then held outward and, on 'quiet' water in front, skipped the compactness test)
         level[:, :shift] = level[:, shift:shift + 1]
     counts = np.float32(cfg.counts_per_db)
-    visible = cell >= np.float32(cfg.min_intensity)
-    margin, hold_db = np.float32(cfg.margin_db) * counts, np.float32(cfg.hold_db) * counts
-    quiet = np.float32(cfg.quiet_db) * counts
+    visible = cell >= np.float32(MIN_INTENSITY)
+    margin, hold_db = np.float32(cfg.margin_db) * counts, np.float32(HOLD_DB) * counts
+    quiet = np.float32(QUIET_DB) * counts
     start = visible & (cell >= level + margin)
-    inside, _ = _hold(start, visible, cell, level, hold_db, int(round(cfg.gap_m / range_bin_m)))
-    carry = int(round(cfg.carry_m / range_bin_m))
+    inside, _ = _hold(start, visible, cell, level, hold_db, int(round(GAP_M / range_bin_m)))
+    carry = int(round(CARRY_M / range_bin_m))
     if carry > 0 and inside.any():
         # behind an echo (an island's body after a dark valley) the level in front of the echo's start
         # still applies for carry_m: the training window there lies on the echo itself
@@ -167,9 +201,9 @@ def compact_echo_mask(polar: np.ndarray, range_bin_m: float, cfg: ClutterFilterC
         near = (last_in >= 0) & (col - last_in <= carry)
         level = np.where(near, np.minimum(level, carried), level)  # restarts hold to the carried level too
         start = visible & (cell >= level + margin)
-    inside, start_level = _hold(start, visible, cell, level, hold_db, int(round(cfg.gap_m / range_bin_m)))
+    inside, start_level = _hold(start, visible, cell, level, hold_db, int(round(GAP_M / range_bin_m)))
     return _keep_compact(inside, cell, start_level, int(round(cfg.min_extent_m / range_bin_m)),
-                         np.float32(cfg.rise_db) * counts, quiet)
+                         np.float32(RISE_DB) * counts, quiet)
 
 
 def _hold(start: np.ndarray, visible: np.ndarray, cell: np.ndarray, level: np.ndarray, hold: np.float32,
@@ -303,36 +337,36 @@ class ClutterFilter:
 
     def keep_mask(self, image: np.ndarray, resolution_m: float, min_range_m: float = 0.0) -> np.ndarray:
         """Boolean mask (image shape) of the pixels the front-end keeps: its detections (``detections``)
-        and the pixels too dark to judge (below ``min_intensity``)."""
+        and the pixels too dark to judge (below ``MIN_INTENSITY``)."""
         image = _as_uint8(image)
-        return self.detections(image, resolution_m, min_range_m) | (image < self.config.min_intensity)
+        return self.detections(image, resolution_m, min_range_m) | (image < MIN_INTENSITY)
 
     def detections(self, image: np.ndarray, resolution_m: float, min_range_m: float = 0.0) -> np.ndarray:
         """Boolean mask (image shape) of the compact echoes of one turn (``compact_echo_mask``).
 
         Inside the blind zone (``min_range_m``) the image is dark by construction, not quiet: the
-        mean of the first ``train_m`` beyond it (over the training window's azimuth width) stands in
+        mean of the first ``TRAIN_M`` beyond it (over the training window's azimuth width) stands in
         for it, so the clutter round the ship is judged against itself (one speckled bin at the
         blind edge standing in left a dark training window on many bearings).
         """
         image = _as_uint8(image)
         size = image.shape[0]
         max_range = size / 2.0 * resolution_m * np.sqrt(2.0)
-        n_range = int(np.ceil(size / 2.0 * np.sqrt(2.0) / self.config.range_bin_px))
-        polar = cartesian_to_polar(image, resolution_m, n_azimuth=self.config.n_azimuth, n_range=n_range,
+        n_range = int(np.ceil(size / 2.0 * np.sqrt(2.0) / POLAR_RANGE_BIN_PX))
+        polar = cartesian_to_polar(image, resolution_m, n_azimuth=POLAR_AZIMUTHS, n_range=n_range,
                                    max_range_m=max_range)
         blind = min(int(np.ceil(min_range_m / (max_range / n_range))), n_range - 1)
         if blind > 0:
-            depth = max(1, int(round(self.config.train_m / (max_range / n_range))))
+            depth = max(1, int(round(TRAIN_M / (max_range / n_range))))
             ahead = polar[:, blind:blind + depth].astype(np.float32).mean(axis=1, keepdims=True)
-            width = max(1, int(round(self.config.train_azimuth_deg * self.config.n_azimuth / 360.0)))
+            width = max(1, int(round(TRAIN_AZIMUTH_DEG * POLAR_AZIMUTHS / 360.0)))
             ahead = cv2.blur(cv2.copyMakeBorder(ahead, width, width, 0, 0, cv2.BORDER_WRAP), (1, width))[width:-width]
             polar[:, :blind] = np.clip(np.rint(ahead), 0, 255).astype(polar.dtype)
         mask = compact_echo_mask(polar, max_range / n_range, self.config)
         mask[:, :blind] = False
         mask = mask.astype(np.uint8) * np.uint8(255)
         cart = polar_to_cartesian(mask, resolution_m, size, max_range)
-        return (cart > 0) & (image >= self.config.min_intensity)
+        return (cart > 0) & (image >= MIN_INTENSITY)
 
     def __call__(self, image: np.ndarray, resolution_m: float, min_range_m: float = 0.0) -> np.ndarray:
         """The image with the pixels outside ``keep_mask`` set to 0 (a new array)."""

@@ -67,7 +67,7 @@ class ClutterFilterConfig(Section):
     An echo starts where a cell (smoothed over about a resolution cell) rises ``margin_db`` above the
     mean of the cells in front of it (a leading-window log-CA-CFAR over range and azimuth: the land
     face's water, or the rain or sea around it); it then continues outward while it stays
-    ``hold_db`` above that level (an island's body behind its face). Rain and sea clutter rise
+    ``radar.clutter.HOLD_DB`` above that level (an island's body behind its face). Rain and sea clutter rise
     gently and fill their own training window, so they never start an echo. Intensities are
     display counts; ``counts_per_db`` converts (a log display of 25 dB over 255 counts: 10.2).
     """
@@ -75,36 +75,12 @@ class ClutterFilterConfig(Section):
     enabled: bool = Field(False, description="Pass every frame through the front-end (configs/weather.yaml "
                           "turns it on).")
     """Off by default: in clear weather it costs a little (docs/weather.md)."""
-    n_azimuth: int = Field(720, ge=64, description="Azimuth bins of its polar image (0.5 deg: a third of the "
-                           "X-band beam).")
-    range_bin_px: float = Field(2.0, gt=0, description="Range bin of that polar image in image pixels.")
     margin_db: float = Field(7.0, gt=0, description="Rise over the leading-window mean that starts an echo.")
-    spread_k: float = Field(0.0, ge=0, description="Training level = window mean + this many standard deviations "
-                            "(log).")
-    """Spiky clutter raises its own threshold."""
-    quiet_db: float = Field(2.0, ge=0, description="Echoes over a training level below this skip the compactness "
-                            "test.")
-    """Clear water: no clutter to mistake them for (a buoy, a small boat)."""
-    hold_db: float = Field(3.0, ge=0, description="An echo continues while this far above the level in front of "
-                           "its start.")
-    train_m: float = Field(150.0, gt=0, description="Range depth of the leading training window.")
-    guard_m: float = Field(30.0, ge=0, description="Range gap between the cell and its training window.")
-    """More than the pulse length, so the echo's own ramp is not its background."""
-    train_azimuth_deg: float = Field(2.0, gt=0, description="Azimuth width of the training window.")
-    gap_m: float = Field(30.0, ge=0, description="Dips in an echo shorter than this do not end it.")
-    """Speckle, a ridge's back slope."""
-    rise_db: float = Field(7.0, ge=0, description="Mean rise an echo needs over the level in front (else clutter).")
-    carry_m: float = Field(300.0, ge=0, description="Behind an echo, a new one may start from its level for this "
-                           "far.")
-    """An island's body after a dark valley."""
     min_extent_m: float = Field(40.0, ge=0, description="Echoes shorter than this in range are dropped (sea "
                                 "spikes).")
     """Sea spikes last about a pulse length, a land face and a vessel's hull longer (a lone buoy in
     clutter is lost with them)."""
-    cell_m: float = Field(10.0, gt=0, description="Range length of the smoothing of the cell under test.")
-    cell_azimuth_deg: float = Field(1.0, gt=0, description="Azimuth width of that smoothing (about the beam).")
     counts_per_db: float = Field(10.2, gt=0, description="Display counts per dB of echo power.")
-    min_intensity: int = Field(1, ge=0, le=255, description="Pixels below this are left as they are (noise).")
     scan_correlation: bool = Field(False, description="Keep an echo only where a neighbouring turn saw one "
                                    "too (needs a sequence).")
     """Scan-to-scan correlation: sea spikes and speckle decorrelate from one turn to the next, land
@@ -115,13 +91,3 @@ class ClutterFilterConfig(Section):
         "either", description="Which neighbouring turns must confirm: either, both, or previous (causal).")
     """either: the previous or the next turn (offline; a dropped turn on one side costs nothing);
     both: the two of them (stricter); previous: the previous turn only (online use)."""
-    scan_tolerance_m: float = Field(16.0, ge=0, description="How far a neighbour's echo may lie and still "
-                                    "confirm (registration, shear).")
-    scan_component_share: float = Field(0.5, ge=0, le=1, description="A connected echo this much confirmed is "
-                                        "kept whole (1: pixel by pixel).")
-    """The single-frame detector misses a few pixels of a land face from one turn to the next."""
-    scan_max_gap_turns: float = Field(1.5, gt=0, description="A neighbour further than this many antenna "
-                                      "turns in time is none.")
-    """A dropped turn leaves no neighbour on that side; with none on either, the single-frame result."""
-    scan_downsample: int = Field(4, ge=1, description="Downsampling of the images the turns' ego-motion is "
-                                 "registered on.")

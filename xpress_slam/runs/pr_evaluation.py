@@ -10,7 +10,10 @@ from typing import Iterable
 import numpy as np
 
 from ..config import XpressSlamConfig, save_config
+from ..config_base import read_yaml_mapping
 from ..datasets.filtered import with_clutter_filter
+from pydantic import ValidationError
+
 from ..errors import ConfigError, DataError, XpressSlamError
 from ..evaluation.trajectory import default_origin, gps_at_stamps
 from ..executor import Executor, Task
@@ -21,7 +24,7 @@ from ..io.tables import write_json, write_table
 from ..multisession.config import inter_session_place_recognition
 from ..place_recognition import DISPLAY_NAMES, METHODS, make_place_recognizer
 from ..place_recognition.base import PlaceRecognizer
-from ..place_recognition.experiment import (SWEEP_GRID, PrExperiment, evaluate, run_inter_session,
+from ..place_recognition.experiment import (SWEEP_GRID, PrExperiment, PrSweepConfig, evaluate, run_inter_session,
                                             run_intra_session, summary_rows, sweep_rows, sweep_variants)
 from ..place_recognition.xpress import XpressRecognizer
 from ..types import Sequence
@@ -47,11 +50,12 @@ class PrEvalRun:
 
 def pr_eval(dataset: str | Path, db: str | Path | None = None, methods: Iterable[str] | str = DEFAULT_METHODS,
             config: ConfigLike = None, out: str | Path = DEFAULT_OUT, format: str | None = None,
-            sweep: bool = False, figure_frame: int | None = None, frames: int | None = None, jump: int = 0,
+            sweep: PrSweepConfig | None = None, figure_frame: int | None = None, frames: int | None = None, jump: int = 0,
             executor: Executor | None = None, monitor: Monitor = QUIET) -> PrEvalRun:
     """Top-1 per query, PR/ROC AUC, F1 and Recall@1 of ``methods`` on ``dataset`` (against ``db`` if
-    given), from frame ``jump``, ``frames`` of them (None: all); ``sweep`` adds the ablation grid
-    (paper Table III) as tasks on ``executor``; ``figure_frame`` adds the XPRESS figure of that frame.
+    given), from frame ``jump``, ``frames`` of them (None: all); ``sweep`` adds its ablation grid
+    (``PrSweepConfig()``: paper Table III; ``load_pr_sweep``: a grid file) as tasks on ``executor``;
+    ``figure_frame`` adds the XPRESS figure of that frame.
     Writes report.html, results.md/.csv/.json, the curves, queries_<method>.csv and config.yaml into
     ``out/<sequence>/pr-eval/<time>/``."""
     names = method_names(methods)
@@ -62,9 +66,9 @@ def pr_eval(dataset: str | Path, db: str | Path | None = None, methods: Iterable
     run_name = query_seq.name if db is None else f"{query_seq.name}__vs__{open_window(db, cfg.dataset, format, jump).name}"
     folder = RunFolder.create(out, run_name, "pr-eval")  # checked for writing before any computation
     try:
-        if sweep:
-            exp = _sweep_experiment(dataset, db, cfg, format, names, frames, executor or make_executor(), jump,
-                                    monitor)
+        if sweep is not None:
+            exp = _sweep_experiment(dataset, db, cfg, sweep, format, names, frames, executor or make_executor(),
+                                    jump, monitor)
         else:
             pr_cfg = cfg.place_recognition if db is None else inter_session_place_recognition(cfg)
             recs = {m: make_place_recognizer(m, pr_cfg) for m in names}
@@ -73,6 +77,18 @@ def pr_eval(dataset: str | Path, db: str | Path | None = None, methods: Iterable
     except BaseException:
         folder.abandon()
         raise
+
+
+def load_pr_sweep(path: str | Path) -> PrSweepConfig:
+    """The ablation grid of a YAML file (``PrSweepConfig``'s fields; those not named keep the paper's
+    values); ConfigError naming the file and line when a field is unknown or a value invalid."""
+    source = read_yaml_mapping(path, expected="a mapping of PrSweepConfig fields")
+    try:
+        return PrSweepConfig.model_validate(source.data)
+    except ValidationError as err:
+        first = err.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise ConfigError(f"invalid ablation grid: {where}: {first['msg']}", path, source.line(first["loc"])) from None
 
 
 def method_names(methods: Iterable[str] | str) -> list[str]:
@@ -127,26 +143,26 @@ def run_experiment(dataset: Path, db: Path | None, cfg: XpressSlamConfig, format
 
 
 def pr_task(dataset: Path, db: Path | None, cfg: XpressSlamConfig, format: str | None, methods: list[str],
-            parameter: str | None, max_frames: int | None, jump: int = 0) -> PrExperiment:
+            parameter: str | None, max_frames: int | None, jump: int = 0,
+            sweep: PrSweepConfig | None = None) -> PrExperiment:
     """One task of the ablation sweep: the listed methods (``parameter`` None) or the XPRESS variants of
     one swept parameter; returns the experiment (every query's top-1 answer, no images)."""
     pr_cfg = cfg.place_recognition if db is None else inter_session_place_recognition(cfg)
     if parameter is None:
         recs = {m: make_place_recognizer(m, pr_cfg) for m in methods}
     else:
-        recs = dict(sweep_variants(pr_cfg, cfg.experiment.pr_sweep, parameter))
+        recs = dict(sweep_variants(pr_cfg, sweep or PrSweepConfig(), parameter))
     return run_experiment(dataset, db, cfg, format, recs, max_frames, jump=jump)
 
 
-def _sweep_experiment(dataset: Path, db: Path | None, cfg: XpressSlamConfig, format: str | None,
-                      methods: list[str], max_frames: int | None, executor: Executor, jump: int,
+def _sweep_experiment(dataset: Path, db: Path | None, cfg: XpressSlamConfig, sweep: PrSweepConfig,
+                      format: str | None, methods: list[str], max_frames: int | None, executor: Executor, jump: int,
                       monitor: Monitor) -> PrExperiment:
     """The methods and the ablation variants as tasks on the executor, merged into one experiment."""
-    sweep = cfg.experiment.pr_sweep
     groups: list[str | None] = [None] + [name for name, _, values in SWEEP_GRID if getattr(sweep, values)]
     where = dataset.name if db is None else f"{dataset.name} vs {db.name}"
     tasks = [Task(group or "methods", pr_task, (dataset.resolve(), db.resolve() if db is not None else None, cfg,
-                                                format, methods, group, max_frames, jump),
+                                                format, methods, group, max_frames, jump, sweep),
                   {"sequence": where, "setting": group or "methods"}) for group in groups]
     outcomes = monitor.run_tasks(executor, tasks, f"pr-eval --sweep {where}")
     if executor.interrupted:
@@ -161,7 +177,8 @@ def _sweep_experiment(dataset: Path, db: Path | None, cfg: XpressSlamConfig, for
     return exp
 
 
-def _write_pr_run(folder: RunFolder, exp: PrExperiment, names: list[str], cfg: XpressSlamConfig, sweep: bool,
+def _write_pr_run(folder: RunFolder, exp: PrExperiment, names: list[str], cfg: XpressSlamConfig,
+                  sweep: PrSweepConfig | None,
                   query_seq: Sequence, figure_frame: int | None) -> PrEvalRun:
     """The run folder's tables, curves, plots, summary and report."""
     ev = cfg.evaluation.place_recognition
@@ -178,8 +195,9 @@ def _write_pr_run(folder: RunFolder, exp: PrExperiment, names: list[str], cfg: X
         write_queries(run_dir, run, exp.query_xy, exp.database_xy)
     write_curves(run_dir, {k: c for k, (_, c) in results.items()})
     _plot_pr_run(run_dir, exp, main, cfg, query_seq, figure_frame)
-    srows = sweep_rows(exp, cfg.experiment.pr_sweep, ev.revisit_radius_m) if sweep else []
-    if sweep:
+    srows = sweep_rows(exp, sweep, ev.revisit_radius_m) if sweep is not None else []
+    if sweep is not None:
+        save_config(sweep, run_dir / "sweep_grid.yaml")
         write_table(run_dir / "sweep", srows, SWEEP_COLUMNS, title=f"ablation: {exp.query_name}")
     write_json(run_dir / "summary.json", {"kind": exp.kind, "query": exp.query_name, "database": exp.database_name,
                                           "skipped_frames": exp.skipped_frames, "rows": rows})
