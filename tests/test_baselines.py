@@ -8,6 +8,8 @@ import pytest
 
 from xpress_slam.errors import ConfigError
 from xpress_slam.place_recognition import METHODS, NotFittedError, PlaceRecognitionConfig, make_place_recognizer
+from xpress_slam.place_recognition.referee import REFEREE
+from xpress_slam.place_recognition.scan_context import SCAN_CONTEXT
 from xpress_slam.radar.polar import frame_polar
 from xpress_slam.radar.rotation import estimate_rotation
 from xpress_slam.types import RadarFrame, RadarSettings
@@ -54,7 +56,7 @@ def test_scan_context_shift_gives_the_rotation_it_was_given(yaw_deg):
     q = _ship_yawed(base, yaw_deg)
     m = pr.query(pr.describe(_frame(q)), k=1)[0]
     assert m.frame_id == 0
-    sector_deg = 360.0 / PlaceRecognitionConfig().scan_context.n_sectors
+    sector_deg = 360.0 / SCAN_CONTEXT.n_sectors
     assert abs(np.degrees(m.yaw_rad) - yaw_deg) <= sector_deg
     # the same sign convention as the foundation's polar cross-correlation
     pa, _ = frame_polar(_frame(base), 720, mask_blind_zone=True)
@@ -86,7 +88,7 @@ def test_referee_free_space_is_rotation_invariant_and_a_referee_gives_the_yaw(ya
     pr.add(1, c)
     m = pr.query(b)[0]
     assert m.frame_id == 0
-    sector_deg = 360.0 / PlaceRecognitionConfig().referee.n_sectors
+    sector_deg = 360.0 / REFEREE.n_sectors
     assert abs(np.degrees(m.yaw_rad) - yaw_deg) <= sector_deg
 
 

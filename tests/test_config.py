@@ -22,7 +22,7 @@ def _fields(model: type[BaseModel], prefix: str = ""):
 
 def test_every_field_of_the_config_has_a_one_line_description():
     fields = dict(_fields(XpressSlamConfig))
-    assert len(fields) > 200
+    assert len(fields) > 100  # every section's fields are walked
     missing = [path for path, info in fields.items() if not (info.description or "").strip()]
     assert missing == []
     long = [path for path, info in fields.items() if len(info.description) > 80 or "\n" in info.description]

@@ -50,13 +50,6 @@ class EvaluationConfig(Section):
         "relative error.")
     """Ship routes: 0.2-1.6 km; a ship makes ~15 m per antenna turn, and metre-level GPS noise dominates
     shorter segments."""
-    segment_step_frames: int = Field(1, ge=1, description="A segment starts at every n-th frame.")
-    segment_fit_half_window_m: float = Field(200.0, gt=0, description="GPS has no heading: a segment start's "
-                                             "orientation is fitted over +- this.")
-    course_window_m: float = Field(50.0, gt=0, description="The GPS reference's yaw (TUM files) is the course over "
-                                   "ground over this travel.")
-    first_align_distance_m: float = Field(50.0, gt=0, description="'first' alignment: turns the first "
-                                          "displacement of this length onto the GPS.")
     loops: LoopEvaluationConfig = Field(default_factory=LoopEvaluationConfig,
                                         description="Loop closures against ground truth (SLAM runs).")
     place_recognition: PrEvaluationConfig = Field(default_factory=PrEvaluationConfig,

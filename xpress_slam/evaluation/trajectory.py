@@ -7,7 +7,7 @@
 * **Alignment** (both always computed, each named): ``umeyama`` - the SE(2) least-squares fit of the
   estimated positions onto the reference, without scale (Umeyama 1991, as evo's ``align``);
   ``first`` - the first estimated position onto the first reference position, rotated so that the
-  estimate's first ``first_align_distance_m`` of travel points the way the reference's does (GPS
+  estimate's first ``FIRST_ALIGN_DISTANCE_M`` of travel points the way the reference's does (GPS
   has no heading to align a first pose with).
 * **ATE**: translation error per frame after alignment; RMSE, mean, median, max.
 * **Drift** (KITTI-style relative error): for every start frame i and every segment length L, j is
@@ -16,7 +16,7 @@
   simulator's ground truth) this is the KITTI error ``inv(ref_i^-1 ref_j) (est_i^-1 est_j)``. GPS has
   no heading (and a ship's course differs from its heading by its drift angle), so against GPS the
   estimate's orientation in the reference frame at i is a local rotation fit of the two tracks
-  over +-``segment_fit_half_window_m`` of travel; the estimate's displacement i -> j, turned by it,
+  over +-``SEGMENT_FIT_HALF_WINDOW_M`` of travel; the estimate's displacement i -> j, turned by it,
   is compared with the reference's, and the yaw error is the change of that rotation from i to j.
   GPS noise puts a floor under this: about sqrt(2) x the fix noise over L.
 """
@@ -35,6 +35,16 @@ from ..types import GpsTrack, Trajectory
 from .config import EvaluationConfig
 
 ALIGNMENTS = ("umeyama", "first")
+
+
+SEGMENT_STEP_FRAMES = 1
+"""A KITTI-style segment starts at every n-th frame (every frame: the most segments)."""
+SEGMENT_FIT_HALF_WINDOW_M = 200.0
+"""GPS has no heading: a segment start's orientation is fitted over +- this much travel."""
+COURSE_WINDOW_M = 50.0
+"""The GPS reference's yaw (TUM files) is its course over ground over this much travel."""
+FIRST_ALIGN_DISTANCE_M = 50.0
+"""'first' alignment turns the estimate's first displacement of this length onto the GPS's."""
 
 
 class EvaluationError(XpressSlamError):
@@ -130,7 +140,7 @@ def gps_reference(gps: GpsTrack, origin: tuple[float, float] | None, stamps_ns: 
     pos, valid = gps_at_stamps(gps, origin, stamps_ns, cfg.max_gps_gap_s)
     stamps = np.asarray(stamps_ns, np.int64)[valid]
     xy = pos[valid]
-    yaw = course_over_ground(xy, cfg.course_window_m)
+    yaw = course_over_ground(xy, COURSE_WINDOW_M)
     return Trajectory(stamps, xy[:, 0], xy[:, 1], yaw, frame="enu")
 
 
@@ -177,7 +187,7 @@ def align(est: Trajectory, ref: Trajectory, method: str, cfg: EvaluationConfig |
     if method == "umeyama":
         return umeyama_se2(est.xy, ref.xy)
     if method == "first":
-        return first_pose_se2(est.xy, ref.xy, ref.path_length_m(), cfg.first_align_distance_m)
+        return first_pose_se2(est.xy, ref.xy, ref.path_length_m(), FIRST_ALIGN_DISTANCE_M)
     raise ValueError(f"unknown alignment {method!r} (known: {', '.join(ALIGNMENTS)})")
 
 
@@ -342,8 +352,8 @@ def evaluate_against_reference(est: Trajectory, ref: Trajectory, cfg: Evaluation
         err = np.hypot(moved.x - r.x, moved.y - r.y)
         transforms[name], errors[name], stats[name] = m, err, ate_stats(err)
     head = cfg.alignment
-    segs = segment_errors(e, r, list(cfg.segment_lengths_m), cfg.segment_step_frames,
-                          "yaw" if reference_has_heading else "local_fit", cfg.segment_fit_half_window_m)
+    segs = segment_errors(e, r, list(cfg.segment_lengths_m), SEGMENT_STEP_FRAMES,
+                          "yaw" if reference_has_heading else "local_fit", SEGMENT_FIT_HALF_WINDOW_M)
     valid = [s for s in segs if s.n_segments > 0]
     w = np.array([s.n_segments for s in valid], float)
     drift = float(np.average([s.drift_pct for s in valid], weights=w)) if valid else float("nan")

@@ -35,25 +35,16 @@ class MultiSessionConfig(Section):
     min_loops: int = Field(2, ge=1, description="Consistent inter-session loops needed to place one session by "
                            "another.")
     """A wrong inter-session loop is worse than none."""
-    consistency_distance_scale: float = Field(0.25, ge=0.0, description="Set consistency: the odometry error "
-                                              "model over this share of the distance.")
-    """The set-consistency step closes each pair of inter-session loops through the two sessions'
-    loop-closed trajectories, which drift less than the odometry: their error between two loops is
-    taken as the odometry's (``backend.consistency``) over this share of the distance between them."""
-    transform_tolerance_m: float | None = Field(8.0, gt=0.0, description="Loops of one session pair must place "
-                                                "the session alike within this (m) ...")
+    transform_tolerance_m: float | None = Field(8.0, gt=0.0, description="Two loops must place a session alike "
+                                                "within this (m), plus a share of the path.")
     """Each inter-session loop places the query session in the match session's frame (the loop's pose
     through both loop-closed trajectories). Two loops agree when the two placements put each loop's
-    keyframe within this of each other, plus ``transform_tolerance_per_m`` of the path between them
+    keyframe within this of each other, plus ``multisession.core.TRANSFORM_TOLERANCE_PER_M`` of the path between them
     (the trajectories' drift); the largest set of loops that all agree is kept, the rest rejected
     ('transform'), before the session is placed. None = off (PCM alone). Chosen on held-out
     sessions (docs/multi_session.md)."""
-    transform_tolerance_per_m: float = Field(0.01, ge=0.0, description="... plus this share of the path "
-                                             "between the two loops.")
     localize_min_loops: int = Field(2, ge=1, description="Relocalisation: consistent loops to the map needed for "
                                     "the first fix.")
-    localize_window_keyframes: int = Field(6, ge=1, description="... found within this many consecutive "
-                                           "keyframes.")
 
 
 def inter_session_place_recognition(config: "XpressSlamConfig") -> PlaceRecognitionConfig:

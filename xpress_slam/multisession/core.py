@@ -38,6 +38,15 @@ from ..radar.polar import frame_polar
 from ..types import Sequence, Trajectory
 from .config import inter_session_place_recognition
 
+CONSISTENCY_DISTANCE_SCALE = 0.25
+"""Set consistency closes each pair of inter-session loops through the two sessions' loop-closed
+trajectories, which drift less than the odometry: their error between two loops is taken as the
+odometry's (``backend.consistency``) over this share of the distance between them."""
+TRANSFORM_TOLERANCE_PER_M = 0.01
+"""Two inter-session loops agree on a session's placement within ``multi_session.transform_tolerance_m``
+plus this share of the path between them (the trajectories' drift)."""
+
+
 log = logging.getLogger(__name__)
 
 
@@ -165,13 +174,13 @@ def consistent_pair(candidates: list[InterSessionCandidate], query: SlamResult, 
     """PCM over the accepted loops between two sessions; those outside the largest consistent set are
     marked rejected ('inconsistent'). The cycles are closed through both sessions' loop-closed
     trajectories (concatenated: the match session's frames first), whose drift between two loops is
-    taken as the odometry's over ``consistency_distance_scale`` times the distance."""
+    taken as the odometry's over ``CONSISTENCY_DISTANCE_SCALE`` times the distance."""
     acc = [c for c in candidates if c.accepted]
     if not acc:
         return None
     pm, pq = match.optimized.se2(), query.optimized.se2()
     poses = np.concatenate([pm, pq])
-    scale = config.multi_session.consistency_distance_scale
+    scale = CONSISTENCY_DISTANCE_SCALE
     dist = scale * np.concatenate([match.optimized.path_length_m(), query.optimized.path_length_m()])
     res = consistent_loops(np.array([c.match_frame for c in acc]), np.array([c.query_frame for c in acc]) + len(pm),
                            np.array([c.result.relative for c in acc]), poses, dist, config.backend.consistency)
@@ -214,7 +223,7 @@ def agreeing_pair(candidates: list[InterSessionCandidate], query: SlamResult, ma
     mf = np.array([c.match_frame for c in acc])
     place = pm[mf] @ np.array([c.result.relative for c in acc]) @ se2_inverse(pq[qf])  # query frame -> match frame
     d = np.maximum(np.abs(dq[qf][:, None] - dq[qf][None]), np.abs(dm[mf][:, None] - dm[mf][None]))
-    kept, e = placement_agreement(place, pq[qf][:, :2, 2], d, ms.transform_tolerance_m, ms.transform_tolerance_per_m)
+    kept, e = placement_agreement(place, pq[qf][:, :2, 2], d, ms.transform_tolerance_m, TRANSFORM_TOLERANCE_PER_M)
     keep = set(kept)
     for k, c in enumerate(acc):
         if k not in keep:

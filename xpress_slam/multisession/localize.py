@@ -3,7 +3,7 @@
 The new session's keyframes are taken in time order (as a ship would get them). Until the first fix
 each one queries the map's keyframes (``place_recognition.method``) and its matches are verified
 without a guess (``LoopVerifier``); the first fix is the first keyframe at which ``localize_min_loops``
-verified loops of the last ``localize_window_keyframes`` keyframes are mutually consistent (PCM,
+verified loops of the last ``LOCALIZE_WINDOW_KEYFRAMES`` keyframes are mutually consistent (PCM,
 ``backend.consistency``; the map's keyframe poses taken as exact). From then on every frame is placed
 by the odometry from the last fix, and every later keyframe's matches are verified with that
 prediction as the odometry guess: a loop within the verifier's allowed correction for the distance
@@ -27,7 +27,13 @@ from ..geometry import relative_pose, se2_inverse
 from ..place_recognition import make_place_recognizer
 from ..types import Trajectory
 from .config import inter_session_place_recognition
-from .core import InterSessionCandidate, SessionKeyframes, inter_session_verifier, placement_agreement
+from .core import (TRANSFORM_TOLERANCE_PER_M, InterSessionCandidate, SessionKeyframes, inter_session_verifier,
+                   placement_agreement)
+
+LOCALIZE_WINDOW_KEYFRAMES = 6
+"""The first fix needs ``multi_session.localize_min_loops`` mutually consistent loops to the map among
+the verified loops of this many consecutive keyframes."""
+
 
 log = logging.getLogger(__name__)
 
@@ -166,7 +172,7 @@ class _Localizer:
         place = np.array([self.anchor(c, c.query_frame) for c in loops])
         d = np.abs(self.dist[f][:, None] - self.dist[f][None])
         kept, _ = placement_agreement(place, self.odo[f][:, :2, 2], d, ms.transform_tolerance_m,
-                                      ms.transform_tolerance_per_m)
+                                      TRANSFORM_TOLERANCE_PER_M)
         return kept
 
     def anchor(self, c: InterSessionCandidate, frame: int) -> np.ndarray:
@@ -181,7 +187,7 @@ class _Localizer:
             return
         self.window.append((c.match_keyframe, c))
         self.window = [(m, w) for m, w in self.window
-                       if q - _kf_of(self.session, w.query_frame) < ms.localize_window_keyframes]
+                       if q - _kf_of(self.session, w.query_frame) < LOCALIZE_WINDOW_KEYFRAMES]
         if len(self.window) < ms.localize_min_loops:
             return
         res = self.consistent(self.window)

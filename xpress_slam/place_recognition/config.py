@@ -71,48 +71,13 @@ class XpressConfig(Section):
     held-out sessions (docs/multi_session.md)."""
 
 
-class ScanContextConfig(Section):
-    """Radar Scan Context (Kim et al. 2020) and its ring key."""
-
-    n_rings: int = Field(40, ge=2, description="Range bins of the resized polar image (the radar variant: 40).")
-    n_sectors: int = Field(120, ge=4, description="Azimuth bins (the radar variant: 120); yaw resolution "
-                           "360 / n_sectors deg.")
-    n_candidates: int = Field(10, ge=1, description="Ring-key nearest neighbours re-ranked by the full "
-                              "column-shift distance.")
-    mask_blind_zone: bool = Field(True, description="Zero everything inside the radar's minimum range first.")
-
-
-class RefereeConfig(Section):
-    """ReFeree (Kim et al. 2024): free space counted per range (R-ReFeree) and per sector (A-ReFeree)."""
-
-    n_azimuth: int = Field(360, ge=8, description="Azimuth rows of the polar image the detector runs on.")
-    detection_threshold: int = Field(128, ge=0, le=255, description="Absolute intensity floor of a detection.")
-    cfar_window_px: int = Field(32, ge=3, description="CA-CFAR along range: training window (bins) of the "
-                                "local mean.")
-    cfar_factor: float = Field(2.0, gt=0.0, description="A cell is a detection above this x the local mean "
-                               "(and the threshold).")
-    n_range_windows: int = Field(42, ge=2, description="R-ReFeree length: free-azimuth counts summed over this "
-                                 "many range windows.")
-    n_sectors: int = Field(45, ge=4, description="A-ReFeree sectors (40-50 in the paper); yaw resolution "
-                           "360 / n_sectors deg.")
-    mask_blind_zone: bool = Field(True, description="Zero everything inside the radar's minimum range first.")
-
-
 class RadVladConfig(Section):
     """RadVLAD and FFT-RadVLAD (Gadd and Newman 2024)."""
 
-    n_azimuth: int = Field(360, ge=8, description="Azimuth rows of the polar scan; each row is one local "
-                           "descriptor.")
     n_range: int = Field(512, ge=8, description="Each azimuth row is resized to this many range values (the "
                          "paper's 512).")
     n_clusters: int = Field(64, ge=2, description="k-means vocabulary size (the paper's 64); VLAD length "
                             "n_clusters x n_range.")
-    max_training_rows: int = Field(50_000, ge=100, description="k-means is fitted on at most this many rows "
-                                   "(a seeded draw).")
-    kmeans_iterations: int = Field(30, ge=1, description="k-means iterations of the vocabulary fit.")
-    seed: int = Field(0, description="Seed of the training-row draw and of k-means.")
-    vocabulary_stride: int = Field(5, ge=1, description="The vocabulary is fitted on every n-th frame of the "
-                                   "database.")
     fit_min_frames: int = Field(10, ge=1, description="No reference session (SLAM): fit the vocabulary at "
                                 "this many frames.")
     """Multi-session too. 10 keyframes are the 50-frame recent window at the default keyframe spacing;
@@ -121,7 +86,7 @@ class RadVladConfig(Section):
                                 "factor ...")
     refit_max_frames: int = Field(160, ge=1, description="... up to this many frames; then the vocabulary "
                                   "stays.")
-    """Until then every frame's rows (n_azimuth x n_range floats) are kept to recompute its VLAD with
+    """Until then every frame's rows (radvlad.N_AZIMUTH x n_range floats) are kept to recompute its VLAD with
     the new vocabulary."""
 
 
@@ -131,7 +96,4 @@ class PlaceRecognitionConfig(Section):
     method: Literal["xpress", "ringkey", "scancontext", "referee", "radvlad", "fft-radvlad"] = Field(
         "xpress", description="The method the SLAM pipeline uses for loop candidates.")
     xpress: XpressConfig = Field(default_factory=XpressConfig, description="XPRESS (the paper's method).")
-    scan_context: ScanContextConfig = Field(default_factory=ScanContextConfig,
-                                            description="Scan Context and its ring key (ringkey, scancontext).")
-    referee: RefereeConfig = Field(default_factory=RefereeConfig, description="ReFeree.")
     radvlad: RadVladConfig = Field(default_factory=RadVladConfig, description="RadVLAD and FFT-RadVLAD.")

@@ -27,6 +27,18 @@ from ..types import RadarFrame
 from .base import Match, NotFittedError, PlaceRecognizer, VectorDatabase, l2_normalize
 from .config import PlaceRecognitionConfig, RadVladConfig
 
+N_AZIMUTH = 360
+"""Azimuth rows of the polar scan; each row is one local descriptor."""
+MAX_TRAINING_ROWS = 50_000
+"""The k-means vocabulary is fitted on at most this many rows (a seeded draw)."""
+KMEANS_ITERATIONS = 30
+"""k-means iterations of the vocabulary fit."""
+SEED = 0
+"""Seed of the training-row draw and of k-means (the same vocabulary every run)."""
+VOCABULARY_STRIDE = 5
+"""pr-eval fits the vocabulary on every n-th frame of the database sequence."""
+
+
 log = logging.getLogger(__name__)
 
 
@@ -88,7 +100,7 @@ class RadVladRecognizer(PlaceRecognizer):
         self._next_fit = self.config.fit_min_frames
 
     def describe(self, frame: RadarFrame) -> RadVladDescriptor:
-        polar, _ = frame_polar(frame, self.config.n_azimuth, max_range_m=frame_range_m(frame),
+        polar, _ = frame_polar(frame, N_AZIMUTH, max_range_m=frame_range_m(frame),
                                mask_blind_zone=True)
         polar = polar.astype(np.float32)
         return RadVladDescriptor(local_rows(polar, self.config.n_range, self.use_fft))
@@ -102,11 +114,11 @@ class RadVladRecognizer(PlaceRecognizer):
         self._kept = None
 
     def _fit_rows(self, rows: np.ndarray) -> None:
-        rng = np.random.default_rng(self.config.seed)
-        if len(rows) > self.config.max_training_rows:
-            rows = rows[rng.choice(len(rows), self.config.max_training_rows, replace=False)]
-        self.centres = fit_vocabulary(rows, self.config.n_clusters, self.config.kmeans_iterations,
-                                      self.config.seed)
+        rng = np.random.default_rng(SEED)
+        if len(rows) > MAX_TRAINING_ROWS:
+            rows = rows[rng.choice(len(rows), MAX_TRAINING_ROWS, replace=False)]
+        self.centres = fit_vocabulary(rows, self.config.n_clusters, KMEANS_ITERATIONS,
+                                      SEED)
 
     def _reindex(self) -> None:
         """The database's VLADs recomputed with the current vocabulary from the kept rows."""
@@ -117,7 +129,7 @@ class RadVladRecognizer(PlaceRecognizer):
     def _grow(self) -> None:
         """Fit the vocabulary on the database's own frames when it has grown enough (see the module)."""
         c, n = self.config, len(self._kept)
-        if n < self._next_fit or n * c.n_azimuth < c.n_clusters:
+        if n < self._next_fit or n * N_AZIMUTH < c.n_clusters:
             return
         self._fit_rows(np.concatenate([rows for _, rows in self._kept]))
         self._reindex()

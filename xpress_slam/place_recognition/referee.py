@@ -20,7 +20,31 @@ from ..geometry import wrap_angle
 from ..radar.polar import frame_polar, frame_range_m
 from ..types import RadarFrame
 from .base import Match, PlaceRecognizer, VectorDatabase, l2_normalize
-from .config import PlaceRecognitionConfig, RefereeConfig
+from .config import PlaceRecognitionConfig
+
+
+@dataclass(frozen=True)
+class RefereeParameters:
+    """ReFeree (Kim et al. 2024): free space counted per range (R-ReFeree) and per sector (A-ReFeree)."""
+
+    n_azimuth: int = 360
+    """Azimuth rows of the polar image the detector runs on."""
+    detection_threshold: int = 128
+    """Absolute intensity floor of a detection."""
+    cfar_window_px: int = 32
+    """CA-CFAR along range: training window (bins) of the local mean."""
+    cfar_factor: float = 2.0
+    """A cell is a detection above this x the local mean (and the threshold)."""
+    n_range_windows: int = 42
+    """R-ReFeree length: free-azimuth counts summed over this many range windows."""
+    n_sectors: int = 45
+    """A-ReFeree sectors (40-50 in the paper); yaw resolution 360 / n_sectors deg."""
+    mask_blind_zone: bool = True
+    """Zero everything inside the radar's minimum range first."""
+
+
+REFEREE = RefereeParameters()
+"""The values every run uses (the published ones; not settings)."""
 
 
 @dataclass
@@ -77,10 +101,8 @@ class RefereeRecognizer(PlaceRecognizer):
     gives_yaw = True
     # min_score: -inf (scores are minus a distance of free-space fractions: every match is verified)
 
-    def __init__(self, config: PlaceRecognitionConfig | RefereeConfig | None = None):
-        if isinstance(config, PlaceRecognitionConfig):
-            config = config.referee
-        self.config = config or RefereeConfig()
+    def __init__(self, config: PlaceRecognitionConfig | None = None, parameters: RefereeParameters = REFEREE):
+        self.config = parameters
         self._db = VectorDatabase()
         self._a: dict[int, np.ndarray] = {}
 

@@ -18,7 +18,25 @@ from ..geometry import wrap_angle
 from ..radar.polar import frame_polar, frame_range_m
 from ..types import RadarFrame
 from .base import Match, PlaceRecognizer, VectorDatabase, l2_normalize
-from .config import PlaceRecognitionConfig, ScanContextConfig
+from .config import PlaceRecognitionConfig
+
+
+@dataclass(frozen=True)
+class ScanContextParameters:
+    """Radar Scan Context (Kim et al. 2020) and its ring key: the radar variant's values."""
+
+    n_rings: int = 40
+    """Range bins of the resized polar image (the radar variant: 40)."""
+    n_sectors: int = 120
+    """Azimuth bins (the radar variant: 120); yaw resolution 360 / n_sectors deg."""
+    n_candidates: int = 10
+    """Ring-key nearest neighbours re-ranked by the full column-shift distance."""
+    mask_blind_zone: bool = True
+    """Zero everything inside the radar's minimum range first."""
+
+
+SCAN_CONTEXT = ScanContextParameters()
+"""The values every run uses (the published ones; not settings)."""
 
 
 @dataclass
@@ -55,10 +73,9 @@ class RingKeyRecognizer(PlaceRecognizer):
     name = "ringkey"
     # min_score: -inf (scores are minus a distance in intensity units: every match is verified)
 
-    def __init__(self, config: PlaceRecognitionConfig | ScanContextConfig | None = None):
-        if isinstance(config, PlaceRecognitionConfig):
-            config = config.scan_context
-        self.config = config or ScanContextConfig()
+    def __init__(self, config: PlaceRecognitionConfig | None = None,
+                 parameters: ScanContextParameters = SCAN_CONTEXT):
+        self.config = parameters
         self._store = VectorDatabase()
 
     def describe(self, frame: RadarFrame) -> ScanContextDescriptor:
@@ -88,8 +105,9 @@ class ScanContextRecognizer(RingKeyRecognizer):
     min_score = -1.0
     """A mean cosine: the lowest possible, every match is verified."""
 
-    def __init__(self, config: PlaceRecognitionConfig | ScanContextConfig | None = None):
-        super().__init__(config)
+    def __init__(self, config: PlaceRecognitionConfig | None = None,
+                 parameters: ScanContextParameters = SCAN_CONTEXT):
+        super().__init__(config, parameters)
         self._spectra: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def add(self, frame_id: int, descriptor: ScanContextDescriptor) -> None:

@@ -23,7 +23,6 @@ class PointsConfig(Section):
     """leading_edge: the near edge of each echo run; k_strongest: the k brightest bins per azimuth;
     cfar: the leading edge of cell-averaging CFAR detections."""
     n_azimuth: int = Field(1024, ge=64, description="Azimuth bins of the polar resampling (1024 = 0.35 deg).")
-    range_bin_m: float | None = Field(None, gt=0, description="Range bin size; None = the image resolution.")
     min_range_m: float | None = Field(None, ge=0, description="Blind zone radius; None = the radar's min_range_m.")
     max_range_m: float | None = Field(None, gt=0, description="Farthest range used; None = the radar's max_range_m.")
     threshold: float = Field(90.0, ge=0, le=255, description="Intensity (0-255) of an echo bin (the floor under "
@@ -37,8 +36,6 @@ class PointsConfig(Section):
                                "bins).")
     min_echo_bins: int = Field(2, ge=1, description="An echo spans at least this many range bins (no single-bin "
                                "speckle).")
-    min_gap_bins: int = Field(4, ge=1, description="An edge follows at least this many bins without echo.")
-    """A speckle gap inside an island's echo is not a leading edge."""
     min_echo_azimuth_deg: float = Field(1.0, ge=0, description="An echo spans at least this azimuth (opening: "
                                         "clutter spikes are narrower).")
     """A morphological opening: real echoes are smeared over the beam width (1-2 deg for X-band),
@@ -49,10 +46,6 @@ class PointsConfig(Section):
     at the target's near face: edges sit up to one pulse length (c tau / 2) too far out, on average
     about half of it, which makes the odometry over-estimate motion past features abeam. None = half
     the radar's pulse_length_m (dataset settings; 0 when unknown); 0 = off."""
-    subpixel: bool = Field(True, description="Place each edge at the interpolated threshold crossing, not the "
-                           "bin centre.")
-    cfar_window_bins: int = Field(16, ge=2, description="CA-CFAR training cells on each side along range.")
-    cfar_guard_bins: int = Field(4, ge=0, description="CA-CFAR guard cells on each side along range.")
     cfar_scale: float = Field(2.0, gt=0, description="CA-CFAR: a detection exceeds scale x the mean of its "
                               "training cells.")
     voxel_size_m: float | None = Field(None, gt=0, description="Voxel subsampling of the output; None = off (the "

@@ -30,6 +30,17 @@ from .config import PointsConfig
 from .polar import frame_polar
 
 
+MIN_GAP_BINS = 4
+"""An edge follows at least this many range bins without echo: a speckle gap inside an island's
+echo is not a leading edge."""
+SUBPIXEL = True
+"""Place each edge at the interpolated threshold crossing, not at the bin centre."""
+CFAR_WINDOW_BINS = 16
+"""CA-CFAR (``detector: cfar``) training cells on each side along range."""
+CFAR_GUARD_BINS = 4
+"""CA-CFAR guard cells on each side along range."""
+
+
 @dataclass(frozen=True)
 class PolarGeometry:
     """How a frame was resampled to polar: bin sizes and the usable range-bin interval."""
@@ -53,7 +64,7 @@ def polar_geometry(frame: RadarFrame, cfg: PointsConfig) -> PolarGeometry:
     """The polar sampling of a frame under ``cfg`` (gates default to the radar's settings)."""
     s = frame.settings
     size = frame.image.shape[0]
-    range_bin = float(cfg.range_bin_m or s.resolution_m)
+    range_bin = float(s.resolution_m)  # the range bin: the image resolution (finer adds nothing)
     max_range = float(cfg.max_range_m if cfg.max_range_m is not None else s.max_range_m)
     max_range = min(max_range, size / 2.0 * s.resolution_m * np.sqrt(2.0))
     min_range = float(cfg.min_range_m if cfg.min_range_m is not None else s.min_range_m)
@@ -130,7 +141,7 @@ def _leading_edges(mask: np.ndarray, geo: PolarGeometry, k: int, min_bins: int,
 
 def _cfar_threshold(polar_f: np.ndarray, cfg: PointsConfig) -> np.ndarray:
     """Per-bin CA-CFAR threshold: scale x the mean of the training cells on both sides along range."""
-    w, g = cfg.cfar_window_bins, cfg.cfar_guard_bins
+    w, g = CFAR_WINDOW_BINS, CFAR_GUARD_BINS
     n = polar_f.shape[1]
     cs = np.zeros((polar_f.shape[0], n + 1), np.float32)
     np.cumsum(polar_f, axis=1, out=cs[:, 1:])
@@ -179,9 +190,9 @@ def points_from_polar(polar: np.ndarray, geo: PolarGeometry, cfg: PointsConfig,
             else:
                 mask = polar >= thr
         mask = _open_along_azimuth(mask, _azimuth_bins(cfg.min_echo_azimuth_deg, geo.n_azimuth))
-        az, rb_i = _leading_edges(mask, geo, cfg.k_per_azimuth, cfg.min_echo_bins, cfg.min_gap_bins)
+        az, rb_i = _leading_edges(mask, geo, cfg.k_per_azimuth, cfg.min_echo_bins, MIN_GAP_BINS)
         rb = rb_i.astype(float)
-        if cfg.subpixel and len(rb):
+        if SUBPIXEL and len(rb):
             lo = polar[az, rb_i - 1].astype(float)
             hi = polar[az, rb_i].astype(float)
             level = thr if local is None else local[az, rb_i].astype(float)

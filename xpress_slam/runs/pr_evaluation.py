@@ -24,6 +24,7 @@ from ..io.tables import write_json, write_table
 from ..multisession.config import inter_session_place_recognition
 from ..place_recognition import DISPLAY_NAMES, METHODS, make_place_recognizer
 from ..place_recognition.base import PlaceRecognizer
+from ..place_recognition.radvlad import VOCABULARY_STRIDE
 from ..place_recognition.experiment import (SWEEP_GRID, PrExperiment, PrSweepConfig, evaluate, run_inter_session,
                                             run_intra_session, summary_rows, sweep_rows, sweep_variants)
 from ..place_recognition.xpress import XpressRecognizer
@@ -116,12 +117,11 @@ def run_experiment(dataset: Path, db: Path | None, cfg: XpressSlamConfig, format
                    recs: dict[str, PlaceRecognizer], max_frames: int | None,
                    monitor: Monitor = QUIET, jump: int = 0) -> PrExperiment:
     """Open the query (and database) sequence from frame ``jump`` and run the recognizers over it, intra- or inter-session."""
-    pr_cfg = cfg.place_recognition
     ev = cfg.evaluation.place_recognition
-    gap_s = float(getattr(cfg.evaluation, "max_gps_gap_s", 5.0))
+    gap_s = cfg.evaluation.max_gps_gap_s
     # through the shared clutter front-end when cfg.clutter_filter.enabled (the sweep's tasks too)
     query_seq = with_clutter_filter(open_window(dataset, cfg.dataset, format, jump), cfg.clutter_filter)
-    stride = pr_cfg.radvlad.vocabulary_stride
+    stride = VOCABULARY_STRIDE
     if db is None:
         origin = default_origin(query_seq.gps, query_seq.geodetic_origin) if query_seq.gps is not None else None
         xy = _positions(query_seq, origin, gap_s)
