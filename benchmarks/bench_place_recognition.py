@@ -22,7 +22,8 @@ import numpy as np
 
 from xpress_slam.place_recognition import PlaceRecognitionConfig, make_place_recognizer
 from xpress_slam.place_recognition.database import BRUTE_FORCE_MAX, ClusterCountIndex
-from xpress_slam.place_recognition.xpress import binarize, cluster_ellipses, polar_curve_histogram, xpress_descriptor
+from xpress_slam.place_recognition.xpress import (CURVE_AZIMUTHS, binarize, cluster_ellipses, polar_curve_histogram,
+                                              xpress_descriptor)
 from xpress_slam.types import RadarFrame, RadarSettings
 
 
@@ -118,7 +119,7 @@ def extraction(images: list[np.ndarray], settings: RadarSettings, repeat: int = 
         row("XPRESS total", lambda i: xpress_descriptor(images[i], x, blind))
         row("  binarise + clutter + blind", lambda i: binarize(images[i], x.binary_threshold, blind, x.clutter_k))
         row("  CCL + moments", lambda i: cluster_ellipses(binaries[i], x.min_cluster_size_px))
-        row("  polar curves -> V_ESS", lambda i: polar_curve_histogram(ells[i], size, x.descriptor_size, x.n_azimuth))
+        row("  polar curves -> V_ESS", lambda i: polar_curve_histogram(ells[i], size, x.descriptor_size, CURVE_AZIMUTHS))
     cv2.setNumThreads(-1)
     frame = RadarFrame(0, images[0], settings)
     for m in ("ringkey", "scancontext", "referee", "radvlad", "fft-radvlad"):

@@ -35,7 +35,7 @@ from xpress_slam.place_recognition.base import l2_normalize
 from xpress_slam.config import XpressSlamConfig
 from xpress_slam.multisession.config import inter_session_place_recognition
 from xpress_slam.place_recognition.config import XpressConfig
-from xpress_slam.place_recognition.xpress import XpressRecognizer, polar_curve_histogram
+from xpress_slam.place_recognition.xpress import CURVE_AZIMUTHS, XpressRecognizer, polar_curve_histogram
 
 
 def describe(seq, indices, recognizer, sizes=(), grids=()):
@@ -50,7 +50,7 @@ def describe(seq, indices, recognizer, sizes=(), grids=()):
         count.append(d.cluster_count)
         for n in sizes:
             other[n].append(l2_normalize(polar_curve_histogram(d.ellipses, frame.image.shape[0], n,
-                                                               recognizer.config.n_azimuth)))
+                                                               CURVE_AZIMUTHS)))
         for g, grid in enumerate(grids):
             shifted[g].append(XpressRecognizer(grid).query_vectors(d))
     return (_stack(hist), np.array(count), {n: np.array(v) for n, v in other.items()},

@@ -55,7 +55,7 @@ def test_blind_zone_is_masked():
     cv2.circle(img, (256, 256), 9, 255, -1)  # at the own ship, inside the 20 px blind zone
     cv2.circle(img, (256, 60), 9, 255, -1)  # ~250 px each: above the default minimum cluster size
     assert xpress_descriptor(img, blind_radius_px=20).cluster_count == 1
-    assert xpress_descriptor(img, XpressConfig(mask_blind_zone=False), blind_radius_px=20).cluster_count == 2
+    assert xpress_descriptor(img, blind_radius_px=0).cluster_count == 2  # no blind zone: the own ship's echo counts
 
 
 def _scene(rng: np.random.Generator, size: int = 1024, n: int = 60) -> np.ndarray:

@@ -26,7 +26,6 @@ class XpressConfig(Section):
     (``radar.clutter``, the same level the point extraction uses). Without it the clutter round the
     own ship forms dozens of near-range clusters whose outlines - weighted ~1/r by the polar sum -
     carry most of V_ESS in every frame alike."""
-    mask_blind_zone: bool = Field(True, description="Zero everything inside the radar's minimum range first.")
     min_cluster_size_px: int = Field(150, ge=1, description="Clusters (8-connected) with fewer pixels are dropped; "
                                      "scale with pixel area.")
     """The paper gives no value; 150 px is about one radar resolution cell (1.5 deg beam x 22 m pulse)
@@ -36,14 +35,10 @@ class XpressConfig(Section):
     descriptor_size: int = Field(100, ge=2, description="N, the number of range bins of V_ESS (the paper's 100).")
     polar_histogram: Literal["curve", "image"] = Field(
         "curve", description="V_ESS from the outline curves ('curve', the paper) or drawn outlines.")
-    """``curve`` - the outline curves moved to (r, phi), the cells of an (n_azimuth x N) polar grid
-    they pass through counted per range bin; ``image`` - the drawn outline image I_cart resampled to
+    """``curve`` - the outline curves moved to (r, phi), the cells of an (xpress.CURVE_AZIMUTHS x N) polar grid
+    they pass through counted per range bin (``xpress.CURVE_AZIMUTHS``); ``image`` - the drawn outline image I_cart resampled to
     polar and summed over azimuth, i.e. each outline pixel weighted 1/r, so that near-range clusters
     dominate (docs/place_recognition.md)."""
-    n_azimuth: int = Field(180, ge=8, description="Azimuth cells of the 'curve' polar grid (180 = 2 deg, "
-                           "about the X-band beam).")
-    ellipse_thickness_px: int = Field(1, ge=1, description="Line width of the drawn ellipse outlines ('image' and "
-                                      "figures).")
     cluster_count_tolerance: int = Field(10, ge=0, description="p: candidates satisfy |l_F - l_Q| <= p (the "
                                          "paper's 10).")
     cluster_count_relative: float = Field(0.5, ge=0.0, description="r: the window is |l_F - l_Q| <= max(p, r l_Q); 0 = "

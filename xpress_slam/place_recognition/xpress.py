@@ -32,6 +32,12 @@ from .config import PlaceRecognitionConfig, XpressConfig
 from .database import ClusterCountIndex
 
 
+CURVE_AZIMUTHS = 180
+"""Azimuth cells of the 'curve' polar grid (2 deg, about the X-band beam)."""
+ELLIPSE_THICKNESS_PX = 1
+"""Line width of the drawn ellipse outlines (the 'image' histogram and the figures)."""
+
+
 @dataclass
 class XpressDescriptor:
     """V_ESS, the cluster count and the ellipses of one frame."""
@@ -222,7 +228,7 @@ def xpress_descriptor(image: np.ndarray, config: XpressConfig | None = None,
     image = np.asarray(image)
     if image.ndim != 2 or image.shape[0] != image.shape[1]:
         raise ValueError(f"radar images must be square and single-channel, got shape {image.shape}")
-    binary = binarize(image, cfg.binary_threshold, blind_radius_px if cfg.mask_blind_zone else 0.0,
+    binary = binarize(image, cfg.binary_threshold, blind_radius_px,
                       cfg.clutter_k)
     ellipses = cluster_ellipses(binary, cfg.min_cluster_size_px)
     return XpressDescriptor(ellipse_histogram(ellipses, image.shape[0], cfg), int(len(ellipses)), ellipses,
@@ -232,8 +238,8 @@ def xpress_descriptor(image: np.ndarray, config: XpressConfig | None = None,
 def ellipse_histogram(ellipses: np.ndarray, size_px: int, config: XpressConfig) -> np.ndarray:
     """V_ESS of the ellipses of a (size_px x size_px) image about its centre (``polar_histogram``)."""
     if config.polar_histogram == "curve":
-        return polar_curve_histogram(ellipses, size_px, config.descriptor_size, config.n_azimuth)
-    return range_histogram(draw_ellipses(ellipses, size_px, config.ellipse_thickness_px), config.descriptor_size)
+        return polar_curve_histogram(ellipses, size_px, config.descriptor_size, CURVE_AZIMUTHS)
+    return range_histogram(draw_ellipses(ellipses, size_px, ELLIPSE_THICKNESS_PX), config.descriptor_size)
 
 
 def query_shift_offsets_px(config: XpressConfig, resolution_m: float) -> np.ndarray:
