@@ -151,3 +151,29 @@ def test_the_yaml_reader_gives_each_keys_line_and_errors_with_the_line(tmp_path)
     assert read_yaml_mapping(path).data == {}
     with pytest.raises(ConfigError, match="nope.yaml: file not found"):
         read_yaml_mapping(tmp_path / "nope.yaml")
+
+
+def test_every_shipped_config_file_loads_as_what_it_is():
+    """configs/*.yaml: SLAM configs, sweep grids, the pr-eval ablation grid and simulator overrides, each read
+    by its own reader (an unknown or removed key would be an error)."""
+    from pathlib import Path
+
+    from xpress_slam.config_base import read_yaml_mapping
+    from xpress_slam.runs.pr_evaluation import load_pr_sweep
+    from xpress_slam.simulation import get_scenario
+
+    kinds = {}
+    for path in sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml")):
+        if path.name.endswith("_grid.yaml"):
+            assert load_grid(path).settings()
+            kinds[path.name] = "sweep grid"
+        elif path.name == "pr_sensitivity.yaml":
+            assert load_pr_sweep(path).binary_thresholds
+            kinds[path.name] = "pr-eval grid"
+        elif path.name.startswith("simulation_") or path.name == "weather_storm_ss4.yaml":
+            get_scenario("small_loop", read_yaml_mapping(path).data)
+            kinds[path.name] = "simulation"
+        else:
+            load_config(path)
+            kinds[path.name] = "config"
+    assert list(kinds.values()).count("config") >= 6 and "pr-eval grid" in kinds.values()

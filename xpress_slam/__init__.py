@@ -4,7 +4,9 @@ Stages, each usable alone: ``xpress_slam.radar`` (polar images, point extraction
 ``xpress_slam.odometry`` (KISS-ICP scan-to-map odometry), ``xpress_slam.place_recognition``
 (XPRESS and baselines), ``xpress_slam.backend`` (loop verification, pose graph),
 ``xpress_slam.evaluation`` (trajectory and place-recognition metrics), ``xpress_slam.datasets``
-(readers), ``xpress_slam.simulation`` (the X-band radar simulator).
+(readers), ``xpress_slam.simulation`` (the X-band radar simulator). ``xpress_slam.runs`` holds every
+command as a function (``runs.slam``, ``runs.batch``, ...) that writes its run folder and returns its
+results.
 """
 
 from .config import XpressSlamConfig, load_config
