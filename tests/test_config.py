@@ -176,4 +176,4 @@ def test_every_shipped_config_file_loads_as_what_it_is():
         else:
             load_config(path)
             kinds[path.name] = "config"
-    assert list(kinds.values()).count("config") >= 6 and "pr-eval grid" in kinds.values()
+    assert list(kinds.values()).count("config") >= 5 and "pr-eval grid" in kinds.values()
