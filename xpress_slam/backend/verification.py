@@ -31,6 +31,7 @@ from kiss_icp.mapping import VoxelHashMap
 from kiss_icp.registration import Registration
 from scipy.spatial import cKDTree
 
+from ..covariance import surface_normals
 from ..geometry import (points_to_3d, pose_distance, relative_pose, se2, se2_params, se2_to_se3, se3_to_se2,
                         transform_points, wrap_angle)
 from ..radar.rotation import azimuth_spectrum, rotation_from_spectra
@@ -420,12 +421,7 @@ def constraint_ratio(target: np.ndarray, tree: cKDTree, moved_source: np.ndarray
     pts = moved_source[np.isfinite(d)]
     if len(pts) < k or len(target) < k:
         return 0.0
-    _, idx = tree.query(pts, k=k)
-    nb = target[idx]  # (M, k, 2)
-    nb = nb - nb.mean(axis=1, keepdims=True)
-    cov = np.einsum("mki,mkj->mij", nb, nb)
-    _, vecs = np.linalg.eigh(cov)
-    normals = vecs[:, :, 0]  # eigenvector of the smallest eigenvalue = the surface normal
+    normals = surface_normals(target, pts, k, tree)
     info = normals.T @ normals
     ev = np.linalg.eigvalsh(info)
     return float(ev[0] / max(ev[1], 1e-12))
