@@ -176,3 +176,93 @@ def test_bad_edge_is_an_error():
     g = chain_graph(square_truth()[:3])
     with pytest.raises(ValueError):
         g.add_loop(0, 7, np.eye(3))
+
+
+def _noisy(rel: np.ndarray, cov: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A measurement of ``rel`` perturbed on the right by noise of covariance ``cov``."""
+    return rel @ se2(*rng.multivariate_normal(np.zeros(3), cov))
+
+
+def test_marginals_match_the_monte_carlo_scatter():
+    """A chain of 8 poses with a loop from the last to the first, every factor with a full covariance
+    of its own; the noise is drawn from those covariances, so the scatter of the optimised poses over
+    many draws is what the marginal covariances must predict (first pose held fixed)."""
+    from xpress_slam.covariance import covariance_to_world
+
+    rng = np.random.default_rng(3)
+    truth = [np.eye(3)]
+    for _ in range(7):
+        truth.append(truth[-1] @ se2(20.0, 0.0, np.deg2rad(40.0)))
+    truth = np.array(truth)
+    cov_odom = np.array([[0.30, 0.05, 0.002], [0.05, 0.10, 0.001], [0.002, 0.001, 1e-4]])
+    cov_loop = np.array([[1.0, -0.2, 0.0], [-0.2, 0.5, 0.0], [0.0, 0.0, 4e-4]])
+    cfg = PoseGraphConfig(robust_kernel="none")
+    errors, predicted = [], None
+    for _ in range(400):
+        graph = PoseGraph(cfg)
+        graph.add_pose(truth[0])
+        odo = truth[0]
+        for k in range(1, len(truth)):
+            z = _noisy(relative_pose(truth[k - 1], truth[k]), cov_odom, rng)
+            odo = odo @ z
+            graph.add_pose(odo)
+            graph.add_odometry(k - 1, k, z, covariance=cov_odom)
+        graph.add_loop(len(truth) - 1, 0, _noisy(relative_pose(truth[-1], truth[0]), cov_loop, rng),
+                       covariance=cov_loop)
+        res = graph.optimize()
+        if predicted is None:
+            predicted = covariance_to_world(res.covariances, res.poses)
+        e = se2_params(res.poses) - se2_params(truth)
+        errors.append(e)
+    errors = np.array(errors)  # (runs, poses, 3)
+    for k in (3, 5, 7):
+        sample = np.cov(errors[:, k].T)
+        assert np.allclose(np.diag(sample), np.diag(predicted[k]), rtol=0.2), k
+    # the loop shrinks the far end's uncertainty against the open chain's
+    chain = PoseGraph(cfg)
+    for k, p in enumerate(truth):
+        chain.add_pose(p)
+        if k:
+            chain.add_odometry(k - 1, k, relative_pose(truth[k - 1], p), covariance=cov_odom)
+    open_end = chain.optimize().covariances[7]
+    assert np.trace(predicted[7][:2, :2]) < 0.5 * np.trace(open_end[:2, :2])
+
+
+def test_full_covariance_factor_weighs_by_direction():
+    """A loop known well across and poorly along one axis pulls the end of a drifted chain across only."""
+    truth = np.array([se2(10.0 * k, 0.0, 0.0) for k in range(11)])
+    odom = truth.copy()
+    odom[:, :2, 2] += np.linspace(0, 1, 11)[:, None] * np.array([8.0, 8.0])  # drifted 8 m each way
+    graph = PoseGraph(PoseGraphConfig(robust_kernel="none"))
+    for k, p in enumerate(odom):
+        graph.add_pose(p)
+        if k:
+            graph.add_odometry(k - 1, k, relative_pose(odom[k - 1], p))
+    graph.add_loop(0, 10, relative_pose(truth[0], truth[10]), covariance=np.diag([1e6, 0.01, 1e-6]))
+    end = graph.optimize().poses[10]
+    assert abs(end[1, 2]) < 0.5  # across (y): pulled onto the truth
+    assert abs(end[0, 2] - odom[10, 0, 2]) < 0.5  # along (x): left where the odometry had it
+    fixed = PoseGraph(PoseGraphConfig(robust_kernel="none", loop_covariance="fixed", loop_sigma_xy_m=0.1))
+    for k, p in enumerate(odom):
+        fixed.add_pose(p)
+        if k:
+            fixed.add_odometry(k - 1, k, relative_pose(odom[k - 1], p))
+    fixed.add_loop(0, 10, relative_pose(truth[0], truth[10]), covariance=np.diag([1e6, 0.01, 1e-6]))
+    assert abs(fixed.optimize().poses[10][0, 2] - odom[10, 0, 2]) > 6.0  # fixed sigmas ignore it
+
+
+def test_g2o_export_writes_the_full_information_matrix():
+    truth = square_truth()[:3]
+    g = chain_graph(truth)
+    cov = np.array([[2.0, 0.5, 0.0], [0.5, 1.0, 0.0], [0.0, 0.0, 0.01]])
+    g.add_loop(0, 2, relative_pose(truth[0], truth[2]), covariance=cov)
+    edge = [line.split() for line in g.to_g2o().splitlines() if line.startswith("EDGE_SE2")][-1]
+    info = np.linalg.inv(cov)
+    assert [float(v) for v in edge[6:]] == pytest.approx([info[0, 0], info[0, 1], info[0, 2], info[1, 1],
+                                                          info[1, 2], info[2, 2]])
+
+
+def test_bad_covariance_is_an_error():
+    g = chain_graph(square_truth()[:3])
+    with pytest.raises(ValueError, match="positive definite"):
+        g.add_loop(0, 2, np.eye(3), covariance=np.diag([1.0, -1.0, 1.0]))

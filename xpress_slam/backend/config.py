@@ -161,8 +161,14 @@ class PoseGraphConfig(Section):
     odom_sigma_xy_per_m: float = Field(0.02, ge=0.0, description="... plus this share of the step's length.")
     odom_sigma_yaw_deg: float = Field(0.05, gt=0.0, description="Odometry yaw noise of a step: this constant ...")
     odom_sigma_yaw_deg_per_m: float = Field(0.002, ge=0.0, description="... plus this per metre of the step.")
-    loop_sigma_xy_m: float = Field(3.0, gt=0.0, description="Loop factor noise: translation.")
-    loop_sigma_yaw_deg: float = Field(0.5, gt=0.0, description="Loop factor noise: yaw.")
+    loop_covariance: Literal["registration", "fixed"] = Field(
+        "registration", description="Loop factor noise: the covariance of the loop's registration, or the "
+        "fixed sigmas below.")
+    """'registration': the Hessian of the verification's final ICP scaled by its residual
+    (``xpress_slam.covariance``, calibrated in ``benchmarks/loop_covariance.py``); a loop without one
+    (a caller that gives none) gets the fixed sigmas."""
+    loop_sigma_xy_m: float = Field(3.0, gt=0.0, description="Fixed loop factor noise: translation.")
+    loop_sigma_yaw_deg: float = Field(0.5, gt=0.0, description="Fixed loop factor noise: yaw.")
     robust_kernel: Literal["cauchy", "huber", "dcs", "gnc", "none"] = Field(
         "cauchy", description="Kernel on the loop factors; 'gnc' = graduated non-convexity (TLS).")
     """'gnc' runs graduated non-convexity (truncated least squares) over Gaussian loop factors."""
@@ -172,6 +178,8 @@ class PoseGraphConfig(Section):
     optimizer: Literal["lm", "isam2"] = Field("lm", description="Final solve: batch Levenberg-Marquardt or "
                                               "incremental iSAM2.")
     """iSAM2 is updated at every loop."""
+    marginals: bool = Field(True, description="Each optimised pose's marginal covariance "
+                            "(optimized_covariance.csv, the ellipses of map.png).")
     max_iterations: int = Field(100, ge=1, description="Iterations of the batch solve.")
     relative_error_tol: float = Field(1e-6, gt=0.0, description="The solve stops when the error changes by less "
                                       "(relative).")

@@ -4,10 +4,12 @@ Pure maths, no files: ``g2o_records`` / ``to_g2o`` give the graph as g2o text fo
 ``xpress_slam.io``. Poses go in and come out as 3x3 SE(2) matrices (``xpress_slam.geometry``), so
 nothing outside this module sees gtsam types.
 
-Noise: the odometry factor of a step of length ``d`` has sigma ``s0 + s1 * d`` (translation and yaw
-alike), so a long step is trusted less than a short one; loop factors carry a robust kernel (Cauchy
-by default; Huber, DCS, or graduated non-convexity with a truncated quadratic) so that one wrong loop
-cannot pull the whole trajectory.
+Noise: a factor carries a 3x3 covariance in gtsam Pose2's local coordinates: a loop's from its
+registration (``xpress_slam.covariance``); an odometry step without one has sigma ``s0 + s1 * d``
+(translation and yaw alike) for a step of length ``d``, so a long step is trusted less than a short
+one. Loop factors carry a robust kernel (Cauchy by default; Huber, DCS, or graduated non-convexity
+with a truncated quadratic) so that one wrong loop cannot pull the whole trajectory. After the
+solve, gtsam's Marginals give each pose's marginal covariance.
 """
 
 from __future__ import annotations
@@ -44,16 +46,22 @@ def _matrix(p: gtsam.Pose2) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Edge:
-    """One between-factor: the pose of ``j`` seen from ``i`` with its standard deviations."""
+    """One between-factor: the pose of ``j`` seen from ``i`` with its covariance."""
 
     i: int
     j: int
     relative: np.ndarray
     """3x3 SE(2) measurement, inv(T_i) @ T_j."""
-    sigmas: tuple[float, float, float]
-    """(x m, y m, yaw rad)."""
+    covariance: np.ndarray
+    """3x3 covariance of (x m, y m, yaw rad) in the measurement's local coordinates (gtsam Pose2's)."""
     kind: str
     """'odometry' or 'loop'."""
+
+    @property
+    def sigmas(self) -> tuple[float, float, float]:
+        """Standard deviations of (x m, y m, yaw rad)."""
+        s = np.sqrt(np.diag(self.covariance))
+        return float(s[0]), float(s[1]), float(s[2])
 
 
 @dataclass
@@ -67,9 +75,14 @@ class OptimizationResult:
     ``ISAM2.update`` steps that made the estimate (the incremental ones during the run included)."""
     time_s: float
     loop_residuals_sigma: np.ndarray
-    """Per loop factor: its residual after optimisation in units of its own sigma (max over x, y, yaw)."""
+    """Per loop factor: its residual after optimisation in units of its own covariance (the largest
+    whitened component; for a diagonal covariance the max over x, y, yaw in sigmas)."""
     loop_weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """GNC inlier weights of the loop factors (1 = inlier), or ones for other kernels."""
+    covariances: np.ndarray | None = None
+    """(N, 3, 3) marginal covariance of each optimised pose, (x, y, yaw) in the pose's local coordinates
+    (gtsam Pose2's), the first pose held by its prior; None when ``pose_graph.marginals`` is off or gtsam
+    could not compute them. ``covariance.covariance_to_world`` carries them into the poses' frame."""
 
 
 class PoseGraph:
@@ -135,54 +148,56 @@ class PoseGraph:
         return key
 
     def odometry_sigmas(self, relative: np.ndarray) -> tuple[float, float, float]:
-        """Sigmas of an odometry step, growing with its length."""
+        """Sigmas of an odometry step without a covariance of its own, growing with its length."""
         c = self.config
         d = float(np.hypot(relative[0, 2], relative[1, 2]))
         s_xy = c.odom_sigma_xy_m + c.odom_sigma_xy_per_m * d
         s_yaw = np.deg2rad(c.odom_sigma_yaw_deg + c.odom_sigma_yaw_deg_per_m * d)
         return s_xy, s_xy, float(s_yaw)
 
-    def add_odometry(self, i: int, j: int, relative: np.ndarray) -> None:
-        """Odometry between nodes i and j: relative = inv(T_i) @ T_j (3x3)."""
-        self._check_keys(i, j)
-        sig = self.odometry_sigmas(relative)
-        noise = gtsam.noiseModel.Diagonal.Sigmas(np.array(sig))
-        self._add_factor(gtsam.BetweenFactorPose2(i, j, _pose2(relative), noise))
-        self._edges.append(Edge(i, j, np.array(relative, float), sig, "odometry"))
+    def _between(self, i: int, j: int, relative: np.ndarray, sigmas: tuple[float, float, float],
+                 covariance: np.ndarray | None, kind: str) -> int:
+        """A between-factor with the given covariance (None: the diagonal of ``sigmas``); returns its index."""
+        n = self.n_poses
+        if not (0 <= i < n and 0 <= j < n) or i == j:
+            raise ValueError(f"edge ({i}, {j}) needs two distinct existing nodes (have {n})")
+        if covariance is None:
+            cov = np.diag(np.square(sigmas))
+            noise = gtsam.noiseModel.Diagonal.Sigmas(np.array(sigmas, float))
+        else:
+            cov = _checked_covariance(covariance, i, j)
+            noise = gtsam.noiseModel.Gaussian.Covariance(cov)
+        if kind == "loop":
+            est = _m_estimator(self.config.robust_kernel, self.kernel_width)
+            # 'none', and 'gnc' (GNC needs the plain Gaussian loss) keep the Gaussian
+            noise = noise if est is None else gtsam.noiseModel.Robust.Create(est, noise)
+        idx = self._add_factor(gtsam.BetweenFactorPose2(i, j, _pose2(relative), noise))
+        self._edges.append(Edge(i, j, np.array(relative, float), cov, kind))
+        return idx
+
+    def add_odometry(self, i: int, j: int, relative: np.ndarray, covariance: np.ndarray | None = None) -> None:
+        """Odometry between nodes i and j: relative = inv(T_i) @ T_j (3x3); ``covariance`` (3x3, the
+        step's, in its local coordinates), None = ``odometry_sigmas``."""
+        self._between(i, j, relative, self.odometry_sigmas(relative), covariance, "odometry")
 
     @property
     def kernel_width(self) -> float:
         c = self.config
         return DEFAULT_KERNEL_WIDTH[c.robust_kernel] if c.kernel_width is None else float(c.kernel_width)
 
-    def _m_estimator(self):
-        k, est = self.kernel_width, gtsam.noiseModel.mEstimator
-        return {"cauchy": lambda: est.Cauchy.Create(k), "huber": lambda: est.Huber.Create(k),
-                "dcs": lambda: est.DCS.Create(k)}.get(self.config.robust_kernel, lambda: None)()
-
-    def _loop_noise(self, sig: tuple[float, float, float]):
-        base = gtsam.noiseModel.Diagonal.Sigmas(np.array(sig))
-        est = self._m_estimator()
-        # 'none', and 'gnc' (GNC needs the plain Gaussian loss) keep the Gaussian
-        return base if est is None else gtsam.noiseModel.Robust.Create(est, base)
-
     def add_loop(self, i: int, j: int, relative: np.ndarray, sigma_xy_m: float | None = None,
-                 sigma_yaw_rad: float | None = None) -> int:
-        """A loop factor between nodes i and j (relative = inv(T_i) @ T_j); returns its loop index."""
-        self._check_keys(i, j)
+                 sigma_yaw_rad: float | None = None, covariance: np.ndarray | None = None) -> int:
+        """A loop factor between nodes i and j (relative = inv(T_i) @ T_j); returns its loop index.
+
+        ``covariance`` (3x3, from the loop's registration) is used unless ``loop_covariance`` is
+        'fixed'; without it the sigmas given, or the config's ``loop_sigma_*``."""
         c = self.config
         sxy = c.loop_sigma_xy_m if sigma_xy_m is None else float(sigma_xy_m)
         syaw = np.deg2rad(c.loop_sigma_yaw_deg) if sigma_yaw_rad is None else float(sigma_yaw_rad)
-        sig = (sxy, sxy, float(syaw))
-        idx = self._add_factor(gtsam.BetweenFactorPose2(i, j, _pose2(relative), self._loop_noise(sig)))
+        use = covariance if c.loop_covariance == "registration" else None
+        idx = self._between(i, j, relative, (sxy, sxy, float(syaw)), use, "loop")
         self._loop_factor_index.append(idx)
-        self._edges.append(Edge(i, j, np.array(relative, float), sig, "loop"))
         return len(self._loop_factor_index) - 1
-
-    def _check_keys(self, i: int, j: int) -> None:
-        n = self.n_poses
-        if not (0 <= i < n and 0 <= j < n) or i == j:
-            raise ValueError(f"edge ({i}, {j}) needs two distinct existing nodes (have {n})")
 
     # -- solving --------------------------------------------------------------------------------
     def update(self) -> None:
@@ -196,7 +211,8 @@ class PoseGraph:
         self._estimate = None
 
     def optimize(self) -> OptimizationResult:
-        """Solve the whole graph (batch LM / GNC, or the final iSAM2 estimate)."""
+        """Solve the whole graph (batch LM / GNC, or the final iSAM2 estimate); with
+        ``pose_graph.marginals`` each pose's marginal covariance too."""
         if self.n_poses == 0:
             return OptimizationResult(np.zeros((0, 3, 3)), 0.0, 0.0, 0, 0.0, np.zeros(0), np.zeros(0))
         t0 = time.perf_counter()
@@ -205,24 +221,20 @@ class PoseGraph:
         if self._isam is not None:
             values, iterations = self._solve_isam2()
         elif self.config.robust_kernel == "gnc" and self.n_loops:
-            values, iterations, weights = self._solve_gnc()
+            values, iterations, weights = _solve_gnc(self._graph, self._initial, self._loop_factor_index,
+                                                     self.config, self.kernel_width)
         else:
-            values, iterations = self._solve_lm()
+            values, iterations = _solve_lm(self._graph, self._initial, self.config)
         self._estimate = values
         poses = np.array([_matrix(values.atPose2(i)) for i in range(self.n_poses)])
         if weights is None:
             weights = np.ones(self.n_loops) if self.config.robust_kernel == "gnc" else self.loop_kernel_weights(poses)
+        covariances = self._marginals(values, weights) if self.config.marginals else None
         result = OptimizationResult(poses, initial_error, float(self._graph.error(values)), iterations,
-                                    time.perf_counter() - t0, self.loop_residuals(poses), weights)
+                                    time.perf_counter() - t0, self.loop_residuals(poses), weights, covariances)
         log.debug("pose graph: %d nodes, %d loops, error %.3g -> %.3g in %.3f s", self.n_poses,
                   self.n_loops, result.initial_error, result.final_error, result.time_s)
         return result
-
-    def _lm_params(self) -> gtsam.LevenbergMarquardtParams:
-        lm = gtsam.LevenbergMarquardtParams()
-        lm.setMaxIterations(self.config.max_iterations)
-        lm.setRelativeErrorTol(self.config.relative_error_tol)
-        return lm
 
     def _solve_isam2(self) -> tuple[gtsam.Values, int]:
         """The iSAM2 estimate after folding in the rest and a few extra relinearisation steps."""
@@ -232,45 +244,32 @@ class PoseGraph:
             self._isam_updates += 1
         return self._isam.calculateEstimate(), self._isam_updates
 
-    def _solve_gnc(self) -> tuple[gtsam.Values, int, np.ndarray]:
-        """Graduated non-convexity (TLS) over the Gaussian loop factors; the odometry and the prior are
-        known inliers. Returns the values, GNC's outer iterations and the loops' inlier weights."""
-        params = gtsam.GncLMParams(self._lm_params())
-        params.setLossType(gtsam.GncLossType.TLS)
-        params.setVerbosityGNC(gtsam.GncLMParams.Verbosity.SUMMARY)  # its iteration count (below)
-        loops = set(self._loop_factor_index)
-        params.setKnownInliers([k for k in range(self._graph.size()) if k not in loops])
-        opt = gtsam.GncLMOptimizer(self._graph, self._initial, params)
-        # a loop is an inlier while its whitened residual is within kernel_width^2 * dof of chi2
-        opt.setInlierCostThresholds(0.5 * 3.0 * self.kernel_width ** 2)  # chi2 of 3 dof
-        values, summary = _with_stdout_captured(opt.optimize)
-        w = np.asarray(opt.getWeights())
-        weights = w[self._loop_factor_index] if len(w) == self._graph.size() else np.ones(self.n_loops)
-        return values, gnc_iterations(summary, params.maxIterations), weights
-
-    def _solve_lm(self) -> tuple[gtsam.Values, int]:
-        opt = gtsam.LevenbergMarquardtOptimizer(self._graph, self._initial, self._lm_params())
-        values = opt.optimize()
-        return values, int(opt.iterations())
-
-    def _whitened_loop_errors(self, poses: np.ndarray) -> np.ndarray:
-        out = []
-        for e in self._edges:
-            if e.kind != "loop":
-                continue
-            err = se2_params(relative_pose(e.relative, relative_pose(poses[e.i], poses[e.j])))
-            err[2] = wrap_angle(err[2])
-            out.append(err / np.asarray(e.sigmas))
-        return np.array(out).reshape(-1, 3)
+    def _marginals(self, values: gtsam.Values, loop_weights: np.ndarray) -> np.ndarray | None:
+        """(N, 3, 3) marginal covariance of every pose at ``values`` (gtsam Marginals; the robust kernels'
+        weights at ``values`` are part of the linearisation; GNC's outliers, weight < 0.5, are left out)."""
+        graph = self._graph
+        if self.config.robust_kernel == "gnc" and self.n_loops and self._isam is None:
+            dropped = {k for k, w in zip(self._loop_factor_index, loop_weights) if w < 0.5}
+            graph = gtsam.NonlinearFactorGraph()
+            for k in range(self._graph.size()):
+                if k not in dropped:
+                    graph.add(self._graph.at(k))
+        try:
+            marginals = gtsam.Marginals(graph, values)
+            return np.array([marginals.marginalCovariance(k) for k in range(self.n_poses)])
+        except RuntimeError as exc:  # an indeterminate system (gtsam says which variable)
+            log.warning("pose graph: no marginal covariances (%s)", exc)
+            return None
 
     def loop_residuals(self, poses: np.ndarray) -> np.ndarray:
-        """Each loop's disagreement with the given poses, in sigmas (max over x, y, yaw)."""
-        return np.abs(self._whitened_loop_errors(poses)).max(axis=1, initial=0.0)
+        """Each loop's disagreement with the given poses in units of its covariance (the largest whitened
+        component; for a diagonal covariance the max over x, y, yaw in sigmas)."""
+        return np.abs(_whitened_loop_errors(self._edges, poses)).max(axis=1, initial=0.0)
 
     def loop_kernel_weights(self, poses: np.ndarray) -> np.ndarray:
         """The robust kernel's weight of each loop at the given poses (1 = fully trusted)."""
-        est = self._m_estimator()
-        norms = np.linalg.norm(self._whitened_loop_errors(poses), axis=1)
+        est = _m_estimator(self.config.robust_kernel, self.kernel_width)
+        norms = np.linalg.norm(_whitened_loop_errors(self._edges, poses), axis=1)
         if est is None:
             return np.ones(len(norms))
         return np.array([float(est.weight(float(r))) for r in norms])
@@ -278,15 +277,17 @@ class PoseGraph:
     # -- export ---------------------------------------------------------------------------------
     def g2o_records(self, poses: np.ndarray | None = None) -> list[tuple]:
         """The graph as g2o records: ('VERTEX_SE2', id, x, y, th) and ('EDGE_SE2', i, j, dx, dy, dth,
-        I11, I12, I13, I22, I23, I33) with the information matrix diag(1/sigma^2); then ('FIX', 0)."""
+        I11, I12, I13, I22, I23, I33) with the information matrix (the inverse covariance, upper
+        triangle); then ('FIX', 0)."""
         poses = self.initial_poses() if poses is None else np.asarray(poses)
         records: list[tuple] = []
         for k, p in enumerate(se2_params(poses)):
             records.append(("VERTEX_SE2", k, float(p[0]), float(p[1]), float(p[2])))
         for e in self._edges:
             dx, dy, dth = se2_params(e.relative)
-            ix, iy, ith = (1.0 / s ** 2 for s in e.sigmas)
-            records.append(("EDGE_SE2", e.i, e.j, float(dx), float(dy), float(dth), ix, 0.0, 0.0, iy, 0.0, ith))
+            info = np.linalg.inv(e.covariance)
+            records.append(("EDGE_SE2", e.i, e.j, float(dx), float(dy), float(dth),
+                            *(float(info[a, b]) for a, b in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)))))
         if poses.shape[0]:
             records.append(("FIX", 0))
         return records
@@ -298,6 +299,67 @@ class PoseGraph:
             lines.append(" ".join(v if isinstance(v, str) else (str(v) if isinstance(v, int) else f"{v:.9g}")
                                   for v in r))
         return "\n".join(lines) + ("\n" if lines else "")
+
+
+def _checked_covariance(covariance: np.ndarray, i: int, j: int) -> np.ndarray:
+    """A factor's 3x3 covariance, symmetric; a ValueError naming the edge if it is not positive definite."""
+    cov = np.asarray(covariance, float)
+    if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+        raise ValueError(f"edge ({i}, {j}): covariance must be a finite 3x3 matrix, got shape {cov.shape}")
+    cov = 0.5 * (cov + cov.T)
+    if np.linalg.eigvalsh(cov)[0] <= 0:
+        raise ValueError(f"edge ({i}, {j}): covariance is not positive definite")
+    return cov
+
+
+def _m_estimator(kernel: str, width: float):
+    est = gtsam.noiseModel.mEstimator
+    return {"cauchy": lambda: est.Cauchy.Create(width), "huber": lambda: est.Huber.Create(width),
+            "dcs": lambda: est.DCS.Create(width)}.get(kernel, lambda: None)()
+
+
+def _whitened_loop_errors(edges: list[Edge], poses: np.ndarray) -> np.ndarray:
+    """(n_loops, 3) each loop's error at ``poses`` whitened by its covariance (L^-1 e, L L^T = covariance)."""
+    out = []
+    for e in edges:
+        if e.kind != "loop":
+            continue
+        err = se2_params(relative_pose(e.relative, relative_pose(poses[e.i], poses[e.j])))
+        err[2] = wrap_angle(err[2])
+        out.append(np.linalg.solve(np.linalg.cholesky(e.covariance), err))
+    return np.array(out).reshape(-1, 3)
+
+
+def _lm_params(config: PoseGraphConfig) -> gtsam.LevenbergMarquardtParams:
+    lm = gtsam.LevenbergMarquardtParams()
+    lm.setMaxIterations(config.max_iterations)
+    lm.setRelativeErrorTol(config.relative_error_tol)
+    return lm
+
+
+def _solve_lm(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values,
+              config: PoseGraphConfig) -> tuple[gtsam.Values, int]:
+    opt = gtsam.LevenbergMarquardtOptimizer(graph, initial, _lm_params(config))
+    values = opt.optimize()
+    return values, int(opt.iterations())
+
+
+def _solve_gnc(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, loop_factors: list[int],
+               config: PoseGraphConfig, kernel_width: float) -> tuple[gtsam.Values, int, np.ndarray]:
+    """Graduated non-convexity (TLS) over the Gaussian loop factors; the odometry and the prior are
+    known inliers. Returns the values, GNC's outer iterations and the loops' inlier weights."""
+    params = gtsam.GncLMParams(_lm_params(config))
+    params.setLossType(gtsam.GncLossType.TLS)
+    params.setVerbosityGNC(gtsam.GncLMParams.Verbosity.SUMMARY)  # its iteration count (below)
+    loops = set(loop_factors)
+    params.setKnownInliers([k for k in range(graph.size()) if k not in loops])
+    opt = gtsam.GncLMOptimizer(graph, initial, params)
+    # a loop is an inlier while its whitened residual is within kernel_width^2 * dof of chi2
+    opt.setInlierCostThresholds(0.5 * 3.0 * kernel_width ** 2)  # chi2 of 3 dof
+    values, summary = _with_stdout_captured(opt.optimize)
+    w = np.asarray(opt.getWeights())
+    weights = w[loop_factors] if len(w) == graph.size() else np.ones(len(loop_factors))
+    return values, gnc_iterations(summary, params.maxIterations), weights
 
 
 _T = TypeVar("_T")
