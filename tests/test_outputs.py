@@ -135,6 +135,26 @@ def test_tracks_lie_on_the_gps_fixes(slam_run, small_sequence):
     assert points[0].time.timestamp() == pytest.approx(result.optimized.stamps_ns[0] * 1e-9, abs=1e-3)
 
 
+def test_pose_covariances_are_written_in_the_optimized_frame(slam_run):
+    from xpress_slam.covariance import covariance_to_world, position_sigma_m
+    from xpress_slam.io.slam_results import read_pose_covariances
+
+    result, run = slam_run
+    assert (run / "optimized_covariance.csv").read_text().splitlines()[0] == "stamp_ns,xx,xy,yy,xt,yt,tt"
+    stamps, cov = read_pose_covariances(run / "optimized_covariance.csv")
+    tum = np.loadtxt(run / "optimized.tum")
+    np.testing.assert_allclose(stamps * 1e-9, tum[:, 0], atol=1e-6)
+    expected = covariance_to_world(result.optimization.covariances, result.optimized.se2())
+    np.testing.assert_allclose(cov, expected, rtol=1e-6, atol=1e-12)
+    assert np.all(np.linalg.eigvalsh(cov) > 0)
+    sigma = position_sigma_m(cov)
+    assert sigma[0] < 0.05 and sigma[-1] > sigma[0]  # the first pose is held, the others are not
+    data = json.loads((run / "tracks.geojson").read_text())
+    closed = next(f for f in data["features"] if f["properties"]["name"] == "loop-closed")
+    assert len(closed["properties"]["sigma_m"]) == len(closed["geometry"]["coordinates"])
+    np.testing.assert_allclose(closed["properties"]["sigma_m"], sigma, atol=1e-3)
+
+
 def test_map_places_a_point_seen_twice_at_one_place(tmp_path):
     from xpress_slam.geometry import se2, transform_points
     from xpress_slam.io.map_files import assemble_map, read_ply, write_ply

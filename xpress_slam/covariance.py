@@ -103,3 +103,10 @@ def covariance_to_world(covariance: np.ndarray, pose: np.ndarray) -> np.ndarray:
     a[..., :2, :2] = np.asarray(pose, float)[..., :2, :2]
     a[..., 2, 2] = 1.0
     return a @ cov @ np.swapaxes(a, -1, -2)
+
+
+def position_sigma_m(covariance: np.ndarray) -> np.ndarray:
+    """Standard deviation of the position along its worst direction: the square root of the largest
+    eigenvalue of the (x, y) block of (..., 3, 3) covariances (any frame: a rotation keeps it)."""
+    cov = np.asarray(covariance, float)
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(cov[..., :2, :2])[..., -1], 0.0))

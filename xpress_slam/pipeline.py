@@ -315,7 +315,7 @@ class SlamPipeline(OdometryPipeline):
     def _add_loops(self, state: _SlamState, new_loops: list[LoopConstraint]) -> None:
         t0 = time.perf_counter()
         for loop in new_loops:
-            state.graph.add_loop(loop.i, loop.j, loop.relative)
+            state.graph.add_loop(loop.i, loop.j, loop.relative, covariance=loop.covariance)
             state.loops.append(loop)
         if new_loops:
             state.graph.update()  # iSAM2: fold the loop in now (no-op for batch LM)

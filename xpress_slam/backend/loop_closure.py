@@ -80,7 +80,8 @@ class MatchCandidate:
             "constraint_ratio": r.constraint_ratio,
             "rel_x_m": float(rel[0]), "rel_y_m": float(rel[1]), "rel_yaw_deg": float(np.rad2deg(rel[2])),
             "correction_m": r.correction_m, "correction_deg": r.correction_deg,
-            "allowed_correction_m": r.allowed_correction_m,
+            "allowed_correction_m": r.allowed_correction_m, "sigma_m": r.sigma_m,
+            "sigma_yaw_deg": float(np.rad2deg(np.sqrt(r.covariance[2, 2]))) if r.covariance is not None else np.nan,
             "n_query_points": r.n_query_points, "n_match_points": r.n_candidate_points,
             "true_error_m": self.true_error_m, "true_error_deg": self.true_error_deg,
             "wrong": "" if self.wrong is None else int(self.wrong),
@@ -119,6 +120,8 @@ class LoopConstraint:
     """3x3 SE(2), inv(T_i) @ T_j."""
     candidate: int
     """Index of its ``LoopCandidate`` in ``LoopClosure.candidates``."""
+    covariance: np.ndarray | None = None
+    """3x3 covariance of ``relative`` (its registration's, ``VerificationResult.covariance``)."""
 
 
 @dataclass
@@ -393,7 +396,7 @@ class LoopClosure:
                           res.decision, res.reason)
                 if res.accepted:
                     out += self._hold(self._confirm(LoopConstraint(m.frame_id, job.index, res.relative,
-                                                                   len(self.candidates) - 1)))
+                                                                   len(self.candidates) - 1, res.covariance)))
         return out
 
     def _hold(self, loops: list[LoopConstraint]) -> list[LoopConstraint]:

@@ -31,7 +31,7 @@ from kiss_icp.mapping import VoxelHashMap
 from kiss_icp.registration import Registration
 from scipy.spatial import cKDTree
 
-from ..covariance import surface_normals
+from ..covariance import position_sigma_m, registration_covariance, surface_normals
 from ..geometry import (points_to_3d, pose_distance, relative_pose, se2, se2_params, se2_to_se3, se3_to_se2,
                         transform_points, wrap_angle)
 from ..radar.rotation import azimuth_spectrum, rotation_from_spectra
@@ -39,6 +39,11 @@ from .config import VerificationConfig
 
 AMBIGUITY_LEVER_M = 1000.0
 """Rival fits are compared by translation plus yaw times this lever (m)."""
+
+LOOP_COVARIANCE_SCALE = 1.0
+"""The registration covariance of a loop (``loop_covariance``) times this is the loop factor's: the
+Hessian treats every point's residual as independent, radar points are not (a coast's echoes share
+its errors). Calibrated against the simulator's truth by ``benchmarks/loop_covariance.py``."""
 
 log = logging.getLogger(__name__)
 
@@ -90,6 +95,14 @@ class VerificationResult:
     """Distance between the ICP and the odometry relative poses."""
     correction_deg: float = float("nan")
     allowed_correction_m: float = float("nan")
+    covariance: np.ndarray | None = None
+    """3x3 covariance of ``relative`` in its local coordinates (gtsam Pose2's), from the final ICP stage's
+    correspondences (``loop_covariance``): what the loop factor carries."""
+
+    @property
+    def sigma_m(self) -> float:
+        """Standard deviation of ``relative``'s translation along its worst direction (m; NaN without one)."""
+        return float("nan") if self.covariance is None else float(position_sigma_m(self.covariance))
 
     @property
     def decision(self) -> str:
@@ -322,6 +335,7 @@ class LoopVerifier:
         res.hypothesis, res.relative, res.inlier_ratio, res.rmse_m = name, rel, ratio, rmse
         res.constraint_ratio = constraint_ratio(candidate.points, tree, transform_points(rel, query.points),
                                                 c.inlier_distance_px * px_m)
+        res.covariance = loop_covariance(candidate.points, tree, query.points, rel, c.icp_fine_correspondence_px * px_m)
         return [s for s in solutions if s[2] >= ratio - c.ambiguity_margin and
                 pose_distance(s[1], rel, AMBIGUITY_LEVER_M) > c.ambiguity_distance_px * px_m]
 
@@ -425,6 +439,21 @@ def constraint_ratio(target: np.ndarray, tree: cKDTree, moved_source: np.ndarray
     info = normals.T @ normals
     ev = np.linalg.eigvalsh(info)
     return float(ev[0] / max(ev[1], 1e-12))
+
+
+def loop_covariance(target: np.ndarray, tree: cKDTree, source: np.ndarray, relative: np.ndarray,
+                    correspondence_m: float, k: int = 8) -> np.ndarray | None:
+    """The covariance of a loop's ICP pose ``relative`` (source -> target frame): the point-to-line
+    ``registration_covariance`` of the source points' nearest target points within ``correspondence_m``
+    (the final ICP stage's), the normals from the target's ``k`` nearest points, times
+    ``LOOP_COVARIANCE_SCALE``. None with fewer than ``k`` correspondences."""
+    d, idx = tree.query(transform_points(relative, source), distance_upper_bound=correspondence_m)
+    ok = np.isfinite(d)
+    if ok.sum() < k or len(target) < k:
+        return None
+    matched = target[idx[ok]]
+    normals = surface_normals(target, matched, k, tree)
+    return LOOP_COVARIANCE_SCALE * registration_covariance(source[ok], matched, relative, normals)
 
 
 def _within(points: np.ndarray, range_m: float) -> np.ndarray:

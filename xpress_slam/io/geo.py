@@ -20,11 +20,14 @@ def _lat_lon(frame: LocalFrame, traj: Trajectory) -> tuple[np.ndarray, np.ndarra
     return frame.to_geodetic(np.asarray(traj.x, float), np.asarray(traj.y, float))
 
 
-def write_geojson(path: str | Path, tracks: dict[str, Trajectory], origin: tuple[float, float]) -> Path:
+def write_geojson(path: str | Path, tracks: dict[str, Trajectory], origin: tuple[float, float],
+                  sigmas_m: dict[str, np.ndarray] | None = None) -> Path:
     """A FeatureCollection with one LineString per track (``[lon, lat]`` order, as GeoJSON wants).
 
     ``tracks`` are in the local ENU frame about ``origin`` = (lat, lon); each feature carries its
-    name, the number of poses and the first and last stamp (ISO 8601, UTC).
+    name, the number of poses and the first and last stamp (ISO 8601, UTC); a track with ``sigmas_m``
+    (one per pose: the position's standard deviation along its worst direction, m) carries them as
+    ``sigma_m``, a list beside the coordinates.
     """
     frame = LocalFrame(*origin)
     features = []
@@ -32,10 +35,13 @@ def write_geojson(path: str | Path, tracks: dict[str, Trajectory], origin: tuple
         if len(traj) == 0:
             continue
         lat, lon = _lat_lon(frame, traj)
+        properties = {"name": name, "n_poses": int(len(traj)), "start": _iso(traj.stamps_ns[0]),
+                      "end": _iso(traj.stamps_ns[-1])}
+        if sigmas_m is not None and name in sigmas_m:
+            properties["sigma_m"] = [round(float(v), 3) for v in sigmas_m[name]]
         features.append({
             "type": "Feature",
-            "properties": {"name": name, "n_poses": int(len(traj)), "start": _iso(traj.stamps_ns[0]),
-                           "end": _iso(traj.stamps_ns[-1])},
+            "properties": properties,
             "geometry": {"type": "LineString",
                          "coordinates": [[round(float(a), 8), round(float(b), 8)] for a, b in zip(lon, lat)]},
         })
@@ -67,12 +73,13 @@ def write_gpx(path: str | Path, tracks: dict[str, Trajectory], origin: tuple[flo
 
 
 def write_tracks(run_dir: str | Path, tracks: dict[str, Trajectory], origin: tuple[float, float] | None,
-                 stem: str = "tracks") -> dict[str, Path]:
-    """``<stem>.geojson`` and ``<stem>.gpx`` of the ENU ``tracks``; nothing without a geodetic origin."""
+                 stem: str = "tracks", sigmas_m: dict[str, np.ndarray] | None = None) -> dict[str, Path]:
+    """``<stem>.geojson`` (with ``sigmas_m`` per pose of the tracks that have them) and ``<stem>.gpx`` of
+    the ENU ``tracks``; nothing without a geodetic origin."""
     if origin is None or not tracks:
         return {}
     run_dir = Path(run_dir)
-    return {"geojson": write_geojson(run_dir / f"{stem}.geojson", tracks, origin),
+    return {"geojson": write_geojson(run_dir / f"{stem}.geojson", tracks, origin, sigmas_m),
             "gpx": write_gpx(run_dir / f"{stem}.gpx", tracks, origin)}
 
 

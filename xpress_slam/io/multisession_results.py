@@ -107,12 +107,18 @@ def read_map(run_dir: str | Path) -> tuple[Any, np.ndarray | None, tuple[float, 
 
 def write_session_folder(sub: Path, result: Any, k: int, summary: dict[str, Any], config: Any) -> Path:
     """Session ``k``'s sub-folder: what a run alone writes (``write_slam_files``, no graph.g2o), its poses as
-    ``MultiSessionResult.run_poses`` gives them; metrics.json = its single-session summary plus the
+    ``MultiSessionResult.run_poses`` gives them (their covariances the map's graph's marginals, the first
+    session's first pose held; an unplaced session's its own); metrics.json = its single-session summary plus the
     ``multi_session`` entry (its row of the map's metrics.json, the same numbers); report.html last."""
     s = result.sessions[k]
     with output_errors(sub):
         sub.mkdir(exist_ok=True)
-    files = write_slam_files(sub, s, result.run_poses(k), config, graph=False)
+    offset, covariances = result.node_offsets[k], result.optimization.covariances
+    if offset is None:  # not placed in the map: the session alone, in its own frame
+        covariances = s.optimization.covariances
+    elif covariances is not None:
+        covariances = covariances[offset:offset + s.n_frames]
+    files = write_slam_files(sub, s, result.run_poses(k), config, graph=False, covariances=covariances)
     data = dict(summary["per_session"][k])
     data["multi_session"] = {**summary["sessions"][k], "sessions": list(result.names),
                              "alignment": summary["alignment"]}

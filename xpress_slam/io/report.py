@@ -21,6 +21,7 @@ from .tables import NOT_AVAILABLE, fmt
 FILE_DESCRIPTIONS = {
     "odometry": "odometry-only poses (frame 'odom': first pose = origin)",
     "optimized": "loop-closed poses, same frame",
+    "optimized_covariance": "each loop-closed pose's marginal covariance, same frame (first pose held)",
     "gps_reference": "GPS at the radar stamps, carried into the 'odom' frame; yaw = course over ground",
     "odometry_enu": "odometry aligned to local east-north metres",
     "optimized_enu": "loop-closed poses aligned to local east-north metres",
@@ -29,7 +30,7 @@ FILE_DESCRIPTIONS = {
     "tracks.geojson": "every track as WGS84 latitude/longitude (QGIS, geojson.io)",
     "tracks.gpx": "every track as GPX (chart plotters, GPS tools)",
     "map.ply": "the radar map: registered keyframe points, local east-north metres",
-    "map.png": "the radar map with the loop-closed track",
+    "map.png": "the radar map with the loop-closed track and its 3-sigma ellipses",
     "map.tif": "the radar map as a GeoTIFF in the run's local projection",
     "loops.csv": "every loop candidate: scores, decision, reason",
     "sessions.png": "every session on one map, the inter-session loops drawn",

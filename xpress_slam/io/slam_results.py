@@ -4,14 +4,18 @@
                                           frame; KITTI: the frames with every reference pose (same rows in
                                           every .kitti of the folder, stamps in _times.txt)
     optimized.tum/.kitti/_times.txt       loop-closed poses, same frame
+    optimized_covariance.csv              per loop-closed pose its marginal covariance in that frame (first pose
+                                          held): stamp_ns,xx,xy,yy,xt,yt,tt (m^2, m rad, rad^2)
     gps_reference.tum/.kitti/_times.txt   GPS at the radar stamps carried into that frame (Umeyama of the
                                           loop-closed trajectory); yaw = course over ground
     odometry_enu.tum, optimized_enu.tum,  each estimate aligned to local ENU (its own headline alignment),
     gps_reference_enu.tum                 and the GPS in ENU
     ground_truth.tum/.kitti/_times.txt    true poses in ENU, when the sequence has them (simulator)
-    tracks.geojson, tracks.gpx            GPS, odometry, loop-closed (and truth) as WGS84 lat/lon tracks
+    tracks.geojson, tracks.gpx            GPS, odometry, loop-closed (and truth) as WGS84 lat/lon tracks;
+                                          the loop-closed one's GeoJSON with a sigma_m per point
     map.ply, map.png, map.tif             the radar map: keyframe points placed by the loop-closed poses
-                                          (PLY, an image with the track, a GeoTIFF in the local projection)
+                                          (PLY, an image with the track and its 3-sigma ellipses, a GeoTIFF in
+                                          the local projection)
     report.html                           one page: verdict, summary, figures, loop decisions, config
     loops.csv                             every loop candidate: scores, decision, the gate that decided it,
                                           reason; with ground truth its pose error and whether it is wrong
@@ -36,6 +40,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from ..covariance import covariance_to_world, position_sigma_m
 from .results import common_stamps, write_effective_config, write_json, write_trajectory
 from .run_folder import RunFolder
 from .tables import csv_cell
@@ -45,7 +50,8 @@ LOOP_FIELDS = ["query_frame", "match_frame", "query_stamp_ns", "match_stamp_ns",
                "constraint_ratio", "rel_x_m", "rel_y_m", "rel_yaw_deg",
                "correction_m", "correction_deg", "allowed_correction_m",
                "travelled_m", "n_query_points", "n_match_points", "verify_ms", "true_distance_m",
-               "true_error_m", "true_error_deg", "wrong"]
+               "true_error_m", "true_error_deg", "wrong", "sigma_m", "sigma_yaw_deg"]
+POSE_COVARIANCE_FIELDS = ["stamp_ns", "xx", "xy", "yy", "xt", "yt", "tt"]
 
 
 def write_loops_csv(path: str | Path, candidates: Iterable[Any]) -> Path:
@@ -78,7 +84,8 @@ def write_slam_run(out_root: str | Path, result: Any, config: Any, folder: RunFo
 
     folder = folder or RunFolder.create(out_root, result.sequence_name, "run")
     run_dir = folder.staging
-    files = write_slam_files(run_dir, result, result.run_poses(), config)
+    files = write_slam_files(run_dir, result, result.run_poses(), config,
+                             covariances=result.optimization.covariances)
     data = result.summary()
     data["files"] = {k: Path(v).name for k, v in files.items()}
     write_json(run_dir / "metrics.json", data)
@@ -86,10 +93,13 @@ def write_slam_run(out_root: str | Path, result: Any, config: Any, folder: RunFo
     return folder.commit()
 
 
-def write_slam_files(run_dir: Path, result: Any, poses: Any, config: Any, graph: bool = True) -> dict[str, Path]:
+def write_slam_files(run_dir: Path, result: Any, poses: Any, config: Any, graph: bool = True,
+                     covariances: np.ndarray | None = None) -> dict[str, Path]:
     """Every file of a SLAM run folder but metrics.json and report.html, the trajectories as ``poses``
     (a ``RunPoses``) gives them: a run alone in its own frame, or a session of a multi-session map in the
     common frame (``graph=False``: the map's one graph.g2o is written beside the sessions).
+    ``covariances``: the marginal covariances of ``poses.optimized`` (local coordinates, from the graph
+    that made them), for optimized_covariance.csv, the tracks' ``sigma_m`` and the map's ellipses.
 
     Steps: poses (TUM all frames, KITTI on the frames every reference has), loops.csv, graph.g2o,
     config; in ENU the ENU copies, the plots and the tracks as GeoJSON/GPX; the map files. Returns the
@@ -106,16 +116,60 @@ def write_slam_files(run_dir: Path, result: Any, poses: Any, config: Any, graph:
     if graph:
         files["graph"] = write_g2o(run_dir / "graph.g2o", result.graph, result.optimization.poses)
     files["config"] = write_effective_config(run_dir, config)
+    covariances = _pose_covariances(covariances, len(poses.optimized))
+    if covariances is not None:
+        files["optimized_covariance"] = write_pose_covariances(run_dir / "optimized_covariance.csv",
+                                                               poses.optimized, covariances)
 
-    map_track = _write_figures_and_tracks(run_dir, result, poses, kitti, files)
+    map_track = _write_figures_and_tracks(run_dir, result, poses, kitti, files, covariances)
     origin = poses.geodetic_origin if poses.optimized_enu is not None else None
-    files.update(write_map_files(run_dir, result, map_track.se2(), map_track, origin))
+    files.update(write_map_files(run_dir, result, map_track.se2(), map_track, origin, covariances))
     return files
 
 
-def _write_figures_and_tracks(run_dir: Path, result: Any, poses: Any, kitti: Any, files: dict[str, Path]) -> Any:
-    """The plots and, in ENU, the ENU poses and the tracks (GeoJSON, GPX), named into ``files``; returns
-    the loop-closed track the map is placed by (in ENU when the frame is tied to the earth)."""
+def _pose_covariances(covariances: np.ndarray | None, n: int) -> np.ndarray | None:
+    """The covariances of the first ``n`` poses (an interrupted run's graph holds a few more), if given."""
+    return None if covariances is None or len(covariances) < n else np.asarray(covariances)[:n]
+
+
+def write_pose_covariances(path: str | Path, trajectory: Any, covariances: np.ndarray) -> Path:
+    """optimized_covariance.csv: per pose of ``trajectory`` its covariance (``covariances``, (N, 3, 3) in
+    the poses' local coordinates) in the trajectory's frame, header ``POSE_COVARIANCE_FIELDS``: m^2 (xx,
+    xy, yy), m rad (xt, yt), rad^2 (tt)."""
+    world = covariance_to_world(covariances, trajectory.se2())
+    path = Path(path)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(POSE_COVARIANCE_FIELDS)
+        for stamp, c in zip(trajectory.stamps_ns, world):
+            w.writerow([int(stamp)] + [f"{c[a, b]:.9g}" for a, b in ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))])
+    return path
+
+
+def read_pose_covariances(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps_ns (N,), covariances (N, 3, 3) in the file's frame) of an optimized_covariance.csv;
+    ValueError naming the file and line when a row is not one."""
+    path = Path(path)
+    with path.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows or rows[0] != POSE_COVARIANCE_FIELDS:
+        raise ValueError(f"{path}:1: header must be {','.join(POSE_COVARIANCE_FIELDS)}")
+    stamps, covs = [], []
+    for line, row in enumerate(rows[1:], start=2):
+        try:
+            stamp, xx, xy, yy, xt, yt, tt = int(row[0]), *(float(v) for v in row[1:])
+        except ValueError:
+            raise ValueError(f"{path}:{line}: expected an integer stamp and 6 numbers, got {row}") from None
+        stamps.append(stamp)
+        covs.append([[xx, xy, xt], [xy, yy, yt], [xt, yt, tt]])
+    return np.array(stamps, np.int64), np.array(covs, float).reshape(-1, 3, 3)
+
+
+def _write_figures_and_tracks(run_dir: Path, result: Any, poses: Any, kitti: Any, files: dict[str, Path],
+                              covariances: np.ndarray | None = None) -> Any:
+    """The plots and, in ENU, the ENU poses and the tracks (GeoJSON, GPX; the loop-closed one with each
+    pose's ``sigma_m`` from ``covariances``), named into ``files``; returns the loop-closed track the map
+    is placed by (in ENU when the frame is tied to the earth)."""
     from ..plotting.slam import plot_loop_candidates, plot_slam_trajectories
     from ..plotting.trajectory import plot_error_over_distance
     from .geo import write_tracks
@@ -150,14 +204,17 @@ def _write_figures_and_tracks(run_dir: Path, result: Any, poses: Any, kitti: Any
     if truth is not None:
         tracks["ground truth"] = truth
     tracks = {k: v for k, v in tracks.items() if v is not None}
-    files.update({f"tracks_{k}": v for k, v in write_tracks(run_dir, tracks, poses.geodetic_origin).items()})
+    sigmas = None if covariances is None else {"loop-closed": position_sigma_m(covariances)}
+    files.update({f"tracks_{k}": v for k, v in write_tracks(run_dir, tracks, poses.geodetic_origin,
+                                                             sigmas_m=sigmas).items()})
     return opt_enu
 
 
 def write_map_files(run_dir: Path, result: Any, poses: np.ndarray, track: Any,
-                    origin: tuple[float, float] | None) -> dict[str, Path]:
-    """``map.ply`` (the keyframes' points placed by the loop-closed poses), ``map.png`` and, in a
-    georeferenced frame (GPS), ``map.tif``. The cell size is the radar's pixel size."""
+                    origin: tuple[float, float] | None, covariances: np.ndarray | None = None) -> dict[str, Path]:
+    """``map.ply`` (the keyframes' points placed by the loop-closed poses), ``map.png`` (with the 3-sigma
+    ellipses of ``covariances``, the poses' in their local coordinates) and, in a georeferenced frame
+    (GPS), ``map.tif``. The cell size is the radar's pixel size."""
     from ..plotting.map import plot_map
     from .map_files import assemble_map, write_geotiff, write_ply
 
@@ -169,7 +226,8 @@ def write_map_files(run_dir: Path, result: Any, poses: np.ndarray, track: Any,
     out = {"map_ply": write_ply(run_dir / "map.ply", points),
            "map_png": plot_map(run_dir / "map.png", points, {"loop-closed": track},
                                f"{result.sequence_name}: radar map ({'east-north' if enu else 'odometry frame'})",
-                               "east" if enu else "x")}
+                               "east" if enu else "x",
+                               None if covariances is None else covariance_to_world(covariances, poses)[:, :2, :2])}
     if enu:
         out["map_tif"] = write_geotiff(run_dir / "map.tif", points, origin, cell)
     return out

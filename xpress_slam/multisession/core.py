@@ -462,11 +462,12 @@ class MultiSessionMapper:
                 if f:
                     graph.add_odometry(base + f - 1, base + f, relative_pose(odo[f - 1], odo[f]))
             for lp in s.loops:
-                graph.add_loop(base + lp.i, base + lp.j, lp.relative)
+                graph.add_loop(base + lp.i, base + lp.j, lp.relative, covariance=lp.covariance)
         for c in candidates:
             oq, om = offsets[c.query_session], offsets[c.match_session]
             if c.accepted and oq is not None and om is not None:
-                graph.add_loop(om + c.match_frame, oq + c.query_frame, c.result.relative)
+                graph.add_loop(om + c.match_frame, oq + c.query_frame, c.result.relative,
+                               covariance=c.result.covariance)
         return graph, offsets
 
     def _evaluate(self, out: MultiSessionResult, sequences: list[Sequence]) -> None:
