@@ -129,3 +129,22 @@ def test_odometry_proximity_candidate_is_the_nearest_old_keyframe_within_the_rad
     assert lc._nearest_keyframe(here, max_id=3, exclude={2}) == 1  # already a place-recognition match
     assert lc._nearest_keyframe(here, max_id=0, exclude=set()) == 0  # only frames outside the recent window
     assert lc._nearest_keyframe(se2(5000.0, 0.0, 0.0), max_id=3, exclude=set()) is None  # beyond 500 m
+
+
+def test_loop_covariances_weigh_the_cycle_by_direction():
+    """A loop off by 40 m along its own x is inconsistent under the fixed 3 m sigma, consistent when its
+    covariance says x is unknown (a slide along a coast), inconsistent again when that says y is."""
+    truth, odom, dist = two_laps()
+    pairs = [(k, k + 100) for k in range(2, 100, 8)]
+    rel = true_loops(truth, pairs)
+    bad = 5
+    rel[bad] = rel[bad] @ se2(40.0, 0.0, 0.0)
+    i, j = [p[0] for p in pairs], [p[1] for p in pairs]
+    fixed = np.diag([CFG.loop_sigma_xy_m ** 2, CFG.loop_sigma_xy_m ** 2, np.deg2rad(CFG.loop_sigma_yaw_deg) ** 2])
+    covs = np.tile(fixed, (len(pairs), 1, 1))
+    np.testing.assert_allclose(cycle_errors(i, j, rel, odom, dist, CFG, covs), cycle_errors(i, j, rel, odom, dist, CFG))
+    assert bad not in consistent_loops(i, j, rel, odom, dist, CFG, covs).kept
+    covs[bad] = np.diag([100.0 ** 2, 3.0 ** 2, np.deg2rad(0.5) ** 2])
+    assert bad in consistent_loops(i, j, rel, odom, dist, CFG, covs).kept
+    covs[bad] = np.diag([3.0 ** 2, 100.0 ** 2, np.deg2rad(0.5) ** 2])
+    assert bad not in consistent_loops(i, j, rel, odom, dist, CFG, covs).kept

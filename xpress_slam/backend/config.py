@@ -140,6 +140,9 @@ class ConsistencyConfig(Section):
     chi2_quantile: float = Field(0.99, gt=0.0, lt=1.0, description="Two loops agree when their cycle is within "
                                  "this chi-square (3 dof) quantile.")
     """Their cycle through the odometry."""
+    loop_covariance: Literal["registration", "fixed"] = Field(
+        "fixed", description="A loop's noise in the cycles: its registration's covariance, or the fixed sigmas "
+        "below.")
     loop_sigma_xy_m: float = Field(3.0, gt=0.0, description="Noise of a verified loop's translation (ICP: about "
                                    "a radar pixel).")
     loop_sigma_yaw_deg: float = Field(0.5, gt=0.0, description="Noise of a verified loop's yaw.")

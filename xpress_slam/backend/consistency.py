@@ -57,11 +57,13 @@ def _sandwich(a: np.ndarray, cov: np.ndarray) -> np.ndarray:
 
 
 def cycle_errors(i: np.ndarray, j: np.ndarray, relatives: np.ndarray, poses: np.ndarray, distance_m: np.ndarray,
-                 cfg: ConsistencyConfig) -> np.ndarray:
+                 cfg: ConsistencyConfig, loop_covariances: np.ndarray | None = None) -> np.ndarray:
     """(n, n) squared Mahalanobis norms of the cycle of every pair of loops (see the module docstring).
 
     i, j: (n,) frame indices of each loop (earlier, later); relatives: (n, 3, 3) inv(T_i) @ T_j;
-    poses: (F, 3, 3) odometry poses of every frame; distance_m: (F,) odometry distance travelled.
+    poses: (F, 3, 3) odometry poses of every frame; distance_m: (F,) odometry distance travelled;
+    loop_covariances: (n, 3, 3) each loop's covariance (its registration's), None = the config's
+    fixed ``loop_sigma_*``.
     """
     i, j = np.asarray(i, np.int64), np.asarray(j, np.int64)
     z = np.asarray(relatives, float).reshape(-1, 3, 3)
@@ -78,14 +80,19 @@ def cycle_errors(i: np.ndarray, j: np.ndarray, relatives: np.ndarray, poses: np.
     inv_zb, inv_oi = se2_inverse(z_b), se2_inverse(o_i)
     e = inv_zb @ inv_oi @ z_a @ o_j
     # right perturbations carried to the end of the product E = F1 F2 F3 F4
-    cov_z = np.diag([cfg.loop_sigma_xy_m ** 2, cfg.loop_sigma_xy_m ** 2, np.deg2rad(cfg.loop_sigma_yaw_deg) ** 2])
+    if loop_covariances is None:
+        fixed = np.diag([cfg.loop_sigma_xy_m ** 2, cfg.loop_sigma_xy_m ** 2, np.deg2rad(cfg.loop_sigma_yaw_deg) ** 2])
+        cov_za = cov_zb = fixed
+    else:
+        covs = np.asarray(loop_covariances, float).reshape(-1, 3, 3)
+        cov_za, cov_zb = covs[ta], covs[tb]
     cov_oi = odometry_covariance(dist[i[tb]] - dist[i[ta]], cfg)
     cov_oj = odometry_covariance(dist[j[tb]] - dist[j[ta]], cfg)
     after_2 = z_a @ o_j  # F3 F4
     after_1 = inv_oi @ after_2  # F2 F3 F4
-    cov = (_sandwich(adjoint(se2_inverse(after_1)) @ adjoint(z_b), cov_z)  # F1 = inv(Z_b)
+    cov = (_sandwich(adjoint(se2_inverse(after_1)) @ adjoint(z_b), cov_zb)  # F1 = inv(Z_b)
            + _sandwich(adjoint(se2_inverse(after_2)) @ adjoint(o_i), cov_oi)  # F2 = inv(O_i)
-           + _sandwich(adjoint(se2_inverse(o_j)), cov_z)  # F3 = Z_a
+           + _sandwich(adjoint(se2_inverse(o_j)), cov_za)  # F3 = Z_a
            + cov_oj)  # F4 = O_j
     r = se2_params(e)
     r[..., 2] = wrap_angle(r[..., 2])
@@ -189,10 +196,12 @@ class ConsistencyResult:
 
 
 def consistent_loops(i: np.ndarray, j: np.ndarray, relatives: np.ndarray, poses: np.ndarray,
-                     distance_m: np.ndarray, cfg: ConsistencyConfig | None = None) -> ConsistencyResult:
-    """PCM over loops (i, j, relative) given the odometry ``poses`` and travelled ``distance_m`` per frame."""
+                     distance_m: np.ndarray, cfg: ConsistencyConfig | None = None,
+                     loop_covariances: np.ndarray | None = None) -> ConsistencyResult:
+    """PCM over loops (i, j, relative) given the odometry ``poses`` and travelled ``distance_m`` per frame
+    (and each loop's covariance, ``cycle_errors``)."""
     cfg = cfg or ConsistencyConfig()
-    m2 = cycle_errors(i, j, relatives, poses, distance_m, cfg)
+    m2 = cycle_errors(i, j, relatives, poses, distance_m, cfg, loop_covariances)
     threshold = float(chdtri(3, 1.0 - cfg.chi2_quantile))  # the chi-square quantile of 3 dof
     kept = max_clique(m2 <= threshold) if len(m2) else []
     return ConsistencyResult(kept, m2, threshold)

@@ -416,8 +416,12 @@ class LoopClosure:
         dist = np.zeros(n_frames)
         for k, p in self._poses.items():
             poses[k], dist[k] = p, self._distance[k]
+        covs = None
+        if self.config.consistency.loop_covariance == "registration" and all(lp.covariance is not None
+                                                                            for lp in loops):
+            covs = np.array([lp.covariance for lp in loops])
         res = consistent_loops([lp.i for lp in loops], [lp.j for lp in loops], np.array([lp.relative for lp in loops]),
-                               poses, dist, self.config.consistency)
+                               poses, dist, self.config.consistency, covs)
         self.consistency = res
         kept = set(res.kept)
         for k, lp in enumerate(loops):
