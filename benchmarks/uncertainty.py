@@ -50,9 +50,11 @@ def measure(folder: Path, out: Path, config_path: Path | None) -> dict:
     loops = [lp for lp in result.loops if lp.covariance is not None]
     for name, keep in (("right", False), ("wrong", True)):
         sel = [lp for lp in loops if bool(result.candidates[lp.candidate].wrong) == keep]
-        row[name] = loop_honesty(np.array([lp.relative for lp in sel]).reshape(-1, 3, 3),
-                                 np.array([lp.covariance for lp in sel]).reshape(-1, 3, 3),
-                                 truth[[lp.i for lp in sel]], truth[[lp.j for lp in sel]])
+        row[name + "_loops"] = (np.array([lp.relative for lp in sel]).reshape(-1, 3, 3),
+                                np.array([lp.covariance for lp in sel]).reshape(-1, 3, 3),
+                                truth[[lp.i for lp in sel]].reshape(-1, 3, 3),
+                                truth[[lp.j for lp in sel]].reshape(-1, 3, 3))
+        row[name] = loop_honesty(*row[name + "_loops"])
     cov = result.optimization.covariances
     row["poses"] = pose_honesty(result.optimization.poses, cov, truth) if cov is not None else None
     return row
@@ -66,6 +68,7 @@ def main() -> None:
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
     from xpress_slam.backend.verification import LOOP_COVARIANCE_SCALE
+    from xpress_slam.evaluation.uncertainty import loop_honesty
 
     print(f"machine: {machine()}")
     rows = [measure(folder, args.out, args.config) for folder in args.sequences]
@@ -78,6 +81,11 @@ def main() -> None:
         print(f"| {r['sequence']} | {ok.n} | {_f(ok.median_mahalanobis2)} | {_f(100 * ok.inside_3sigma, 1)} % "
               f"| {_f(ok.scale)} | {_f(ok.median_sigma_m)} | {_f(ok.median_error_m)} | {bad.n} "
               f"| {_f(bad.median_mahalanobis2)} | {_f(LOOP_COVARIANCE_SCALE * ok.scale, 1)} |")
+    if len(rows) > 1:
+        ok = loop_honesty(*(np.concatenate([r["right_loops"][k] for r in rows]) for k in range(4)))
+        print(f"| all ({len(rows)} sequences) | {ok.n} | {_f(ok.median_mahalanobis2)} "
+              f"| {_f(100 * ok.inside_3sigma, 1)} % | {_f(ok.scale)} | {_f(ok.median_sigma_m)} "
+              f"| {_f(ok.median_error_m)} | | | {_f(LOOP_COVARIANCE_SCALE * ok.scale, 1)} |")
     print("\nposes (optimized_covariance.csv) against the truth in the odometry frame (first pose held)\n")
     print("| sequence | frames | ATE odometry / loop-closed (m) | within 3 sigma (target >= 90 %) "
           "| median d^2 (target >= 0.2) | median sigma (m) | median error (m) | run folder |")

@@ -141,8 +141,7 @@ class ConsistencyConfig(Section):
                                  "this chi-square (3 dof) quantile.")
     """Their cycle through the odometry."""
     loop_covariance: Literal["registration", "fixed"] = Field(
-        "fixed", description="A loop's noise in the cycles: its registration's covariance, or the fixed sigmas "
-        "below.")
+        "fixed", description="A loop's noise in the cycles: its registration covariance or the sigmas below.")
     loop_sigma_xy_m: float = Field(3.0, gt=0.0, description="Noise of a verified loop's translation (ICP: about "
                                    "a radar pixel).")
     loop_sigma_yaw_deg: float = Field(0.5, gt=0.0, description="Noise of a verified loop's yaw.")
@@ -165,8 +164,7 @@ class PoseGraphConfig(Section):
     odom_sigma_yaw_deg: float = Field(0.05, gt=0.0, description="Odometry yaw noise of a step: this constant ...")
     odom_sigma_yaw_deg_per_m: float = Field(0.002, ge=0.0, description="... plus this per metre of the step.")
     loop_covariance: Literal["registration", "fixed"] = Field(
-        "registration", description="Loop factor noise: the covariance of the loop's registration, or the "
-        "fixed sigmas below.")
+        "registration", description="Loop factor noise: its registration covariance or the sigmas below.")
     """'registration': the Hessian of the verification's final ICP scaled by its residual
     (``xpress_slam.covariance``, calibrated in ``benchmarks/loop_covariance.py``); a loop without one
     (a caller that gives none) gets the fixed sigmas."""
@@ -182,7 +180,7 @@ class PoseGraphConfig(Section):
                                               "incremental iSAM2.")
     """iSAM2 is updated at every loop."""
     marginals: bool = Field(True, description="Each optimised pose's marginal covariance "
-                            "(optimized_covariance.csv, the ellipses of map.png).")
+                            "(optimized_covariance.csv).")
     max_iterations: int = Field(100, ge=1, description="Iterations of the batch solve.")
     relative_error_tol: float = Field(1e-6, gt=0.0, description="The solve stops when the error changes by less "
                                       "(relative).")
