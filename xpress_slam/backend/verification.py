@@ -40,10 +40,13 @@ from .config import VerificationConfig
 AMBIGUITY_LEVER_M = 1000.0
 """Rival fits are compared by translation plus yaw times this lever (m)."""
 
-LOOP_COVARIANCE_SCALE = 1.0
+LOOP_COVARIANCE_SCALE = 100.0
 """The registration covariance of a loop (``loop_covariance``) times this is the loop factor's: the
 Hessian treats every point's residual as independent, radar points are not (a coast's echoes share
-its errors). Calibrated against the simulator's truth by ``benchmarks/loop_covariance.py``."""
+its errors, and the local maps their frames' alignment). Calibrated against the simulator's truth by
+``benchmarks/uncertainty.py``: the right loops' median squared Mahalanobis distance over the
+chi-square median of 3 dof was 61 on single_island (56 loops), 130 on complex_island (95) and 229
+on the demo (9) at a scale of 1 (docs/loop_closure.md, "Uncertainty")."""
 
 log = logging.getLogger(__name__)
 
