@@ -148,6 +148,32 @@ def test_a_straight_coast_alone_is_rejected_as_degenerate():
     assert not res.accepted
     assert res.gate in ("degenerate", "ambiguous"), res.reason
     assert res.constraint_ratio < CFG.min_constraint_ratio
+    # its covariance says so too: the along-shore offset (the world's x, turned into the candidate's
+    # frame by POSE_A's 20 deg) is barely known (only the noise of the normals informs it), the offset
+    # across the shore pinned
+    along = POSE_A[:2, :2].T @ np.array([1.0, 0.0])
+    across = POSE_A[:2, :2].T @ np.array([0.0, 1.0])
+    cov = res.relative[:2, :2] @ res.covariance[:2, :2] @ res.relative[:2, :2].T  # in the candidate's frame
+    assert along @ cov @ along > 10.0 ** 2
+    assert along @ cov @ along > 100 * (across @ cov @ across)
+    assert across @ cov @ across < 2.0 ** 2
+
+
+def test_a_verified_loop_carries_a_covariance_that_covers_its_error():
+    """Pairs of scans of the archipelago: each verified pose's error is within a few of its sigmas, and
+    the covariance is neither singular nor absurd."""
+    d2 = []
+    for seed, (dx, dy, yaw) in enumerate([(30.0, -25.0, 37.0), (-20.0, 40.0, -80.0), (60.0, 10.0, 150.0)]):
+        true_rel = se2(dx, dy, np.deg2rad(yaw))
+        fa, pa = scan(WORLD, POSE_A, 2 * seed)
+        fb, pb = scan(WORLD, POSE_A @ true_rel, 2 * seed + 1)
+        res = LoopVerifier(CFG).verify(keyframe(0, fa, pa, CFG), keyframe(1, fb, pb, CFG), true_rel, 1000.0)
+        assert res.accepted, res.reason
+        assert np.all(np.linalg.eigvalsh(res.covariance) > 0)
+        assert 0.05 < res.sigma_m < 10.0
+        err = se2_params(relative_pose(true_rel, res.relative))
+        d2.append(float(err @ np.linalg.solve(res.covariance, err)))
+    assert max(d2) < 3 * 11.3  # the 99 % chi-square bound of 3 dof, with room for the scan's simplicity
 
 
 def test_candidate_from_a_different_place_is_rejected():

@@ -166,7 +166,7 @@ class PoseGraphConfig(Section):
     loop_covariance: Literal["registration", "fixed"] = Field(
         "registration", description="Loop factor noise: its registration covariance or the sigmas below.")
     """'registration': the Hessian of the verification's final ICP scaled by its residual
-    (``xpress_slam.covariance``, calibrated in ``benchmarks/loop_covariance.py``); a loop without one
+    (``xpress_slam.covariance``, calibrated by ``benchmarks/uncertainty.py``); a loop without one
     (a caller that gives none) gets the fixed sigmas."""
     loop_sigma_xy_m: float = Field(3.0, gt=0.0, description="Fixed loop factor noise: translation.")
     loop_sigma_yaw_deg: float = Field(0.5, gt=0.0, description="Fixed loop factor noise: yaw.")
