@@ -16,6 +16,9 @@ from collections import Counter
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
+import numpy as np
+
+from ..covariance import position_sigma_m
 from .tables import NOT_AVAILABLE, fmt
 
 FILE_DESCRIPTIONS = {
@@ -111,6 +114,11 @@ def slam_summary_rows(result: Any) -> list[tuple[str, str, str]]:
                  ("ATE reduction (%)", "", fmt(result.ate_reduction_pct, 1))]
     else:
         rows.append(("ATE RMSE (m)", "no GPS", "no GPS"))
+    cov = getattr(result.optimization, "covariances", None)
+    if cov is not None and len(cov):
+        sigma = position_sigma_m(cov[:result.n_frames])  # 1 sigma along the worst direction (the map's ellipses: 3)
+        rows += [("position sigma, median (m)", "", fmt(float(np.median(sigma)))),
+                 ("position sigma, max (m)", "", fmt(float(sigma.max())))]
     rows += [("loops accepted", "", str(len(result.accepted))),
              ("loop candidates", "", str(len(result.candidates)))]
     ev = result.loop_evaluation
