@@ -11,8 +11,9 @@ default config (or ``--config``); its run folder goes under ``--out``. Two table
   right loops' median honest is printed as ``LOOP_COVARIANCE_SCALE`` x their ``scale``.
 * **poses** (``optimized_covariance.csv``): each optimised position against the truth expressed in the
   odometry frame by the first pose: the share within the 3-sigma ellipse (target >= 90 %), the median
-  squared Mahalanobis distance (2 dof; target >= 0.2, honest 1.39), the median predicted sigma and the
-  median true error.
+  squared Mahalanobis distance (2 dof; target >= 0.2, honest 1.39) and its ``scale`` (over 1.39: the
+  factor the poses' covariances are too small by), the median predicted sigma and the median true
+  error.
 
     PYTHONPATH=. .venv/bin/python benchmarks/uncertainty.py data/single_island data/complex_island \
         <demo sequence> [--out results/uncertainty] [--config YAML]
@@ -88,16 +89,16 @@ def main() -> None:
               f"| {_f(ok.median_error_m)} | | | {_f(LOOP_COVARIANCE_SCALE * ok.scale, 1)} |")
     print("\nposes (optimized_covariance.csv) against the truth in the odometry frame (first pose held)\n")
     print("| sequence | frames | ATE odometry / loop-closed (m) | within 3 sigma (target >= 90 %) "
-          "| median d^2 (target >= 0.2) | median sigma (m) | median error (m) | run folder |")
-    print("|---|---|---|---|---|---|---|---|")
+          "| median d^2 (target >= 0.2) | scale | median sigma (m) | median error (m) | run folder |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         p = r["poses"]
         if p is None:
             print(f"| {r['sequence']} | {r['frames']} | no marginal covariances |")
             continue
         print(f"| {r['sequence']} | {r['frames']} | {_f(r['ate_odometry_m'])} / {_f(r['ate_optimized_m'])} "
-              f"| {_f(100 * p.inside_3sigma, 1)} % | {_f(p.median_mahalanobis2)} | {_f(p.median_sigma_m)} "
-              f"| {_f(p.median_error_m)} | {r['run']} |")
+              f"| {_f(100 * p.inside_3sigma, 1)} % | {_f(p.median_mahalanobis2)} | {_f(p.scale)} "
+              f"| {_f(p.median_sigma_m)} | {_f(p.median_error_m)} | {r['run']} |")
 
 
 if __name__ == "__main__":  # the loop-verification worker process imports this module again
