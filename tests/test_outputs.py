@@ -368,3 +368,21 @@ def test_one_track_drawing_for_every_trajectory_figure():
     assert ax.get_lines()[0].get_color() == TRACK_COLORS["gps"] and ax.get_lines()[4].get_color() == "tab:orange"
     assert ax.collections[0].get_segments()[0].tolist() == [[40.0, 0.0], [0.0, 0.0]]
     assert ax.get_lines()[-1].get_color() == LOOP_EDGE_COLOR and ax.get_aspect() == 1.0
+
+
+def test_uncertainty_ellipses_are_three_sigma_to_scale():
+    from matplotlib.figure import Figure
+
+    from xpress_slam.plotting.map import ELLIPSES_ALONG_TRACK, _ellipses
+
+    ax = Figure().add_subplot(1, 1, 1)
+    n = 4 * ELLIPSES_ALONG_TRACK
+    centres = np.column_stack([np.arange(n) * 10.0, np.zeros(n)])
+    rot = np.array([[np.cos(0.5), -np.sin(0.5)], [np.sin(0.5), np.cos(0.5)]])
+    covs = np.tile(rot @ np.diag([16.0, 1.0]) @ rot.T, (n, 1, 1))  # sigma 4 m along 0.5 rad, 1 m across
+    _ellipses(ax, centres, covs)
+    assert len(ax.patches) == ELLIPSES_ALONG_TRACK
+    e = ax.patches[1]
+    assert e.center == (40.0, 0.0)
+    assert e.width == pytest.approx(24.0) and e.height == pytest.approx(6.0)
+    assert math.radians(e.angle) % math.pi == pytest.approx(0.5)

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..types import Trajectory
 from .figure import map_axes, new_figure, save_figure
-from .palette import MAP_POINT_COLOR, TRACK_COLORS, color_of
+from .palette import MAP_POINT_COLOR, TRACK_COLORS, UNCERTAINTY_COLOR, color_of
 
 
 ELLIPSES_ALONG_TRACK = 40
@@ -46,6 +46,7 @@ def _ellipses(ax, centres: np.ndarray, covariances: np.ndarray, n_sigma: float =
         values, vectors = np.linalg.eigh(covariances[idx])
         width, height = 2.0 * n_sigma * np.sqrt(np.maximum(values[::-1], 0.0))
         angle = float(np.degrees(np.arctan2(vectors[1, 1], vectors[0, 1])))
-        ax.add_patch(Ellipse(tuple(centres[idx]), width, height, angle=angle, fill=False, lw=0.8,
-                             color=color_of("loop-closed") or TRACK_COLORS["loop-closed"], zorder=4,
-                             label=f"{n_sigma:g}-sigma ellipses (one every {step} poses)" if k == 0 else None))
+        ax.add_patch(Ellipse(tuple(centres[idx]), width, height, angle=angle, fill=False, lw=0.9,
+                             color=UNCERTAINTY_COLOR, zorder=4,
+                             label=f"{n_sigma:g}-sigma ellipses, to scale (one every {step} poses)" if k == 0
+                             else None))

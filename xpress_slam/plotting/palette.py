@@ -23,6 +23,8 @@ GATE_COLORS = {"inconsistent": "tab:purple", "implausible": "tab:orange", "ambig
 """Rejected candidates, by the gate that rejected them (others: grey)."""
 
 LOOP_EDGE_COLOR = DECISION_COLORS["accepted"]
+UNCERTAINTY_COLOR = "tab:red"
+"""The 3-sigma ellipses of the loop-closed poses (over the blue track, so a small one still shows)."""
 MAP_POINT_COLOR = "0.45"
 
 
