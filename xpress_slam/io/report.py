@@ -16,6 +16,9 @@ from collections import Counter
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
+import numpy as np
+
+from ..covariance import position_sigma_m
 from .tables import NOT_AVAILABLE, fmt
 
 if TYPE_CHECKING:
@@ -28,6 +31,7 @@ if TYPE_CHECKING:
 FILE_DESCRIPTIONS = {
     "odometry": "odometry-only poses (frame 'odom': first pose = origin)",
     "optimized": "loop-closed poses, same frame",
+    "optimized_covariance": "each loop-closed pose's marginal covariance, same frame (first pose held)",
     "gps_reference": "GPS at the radar stamps, carried into the 'odom' frame; yaw = course over ground",
     "odometry_enu": "odometry aligned to local east-north metres",
     "optimized_enu": "loop-closed poses aligned to local east-north metres",
@@ -36,7 +40,7 @@ FILE_DESCRIPTIONS = {
     "tracks.geojson": "every track as WGS84 latitude/longitude (QGIS, geojson.io)",
     "tracks.gpx": "every track as GPX (chart plotters, GPS tools)",
     "map.ply": "the radar map: registered keyframe points, local east-north metres",
-    "map.png": "the radar map with the loop-closed track",
+    "map.png": "the radar map with the loop-closed track and its 3-sigma ellipses",
     "map.tif": "the radar map as a GeoTIFF in the run's local projection",
     "loops.csv": "every loop candidate: scores, decision, reason",
     "sessions.png": "every session on one map, the inter-session loops drawn",
@@ -117,6 +121,11 @@ def slam_summary_rows(result: SlamResult) -> list[tuple[str, str, str]]:
                  ("ATE reduction (%)", "", fmt(result.ate_reduction_pct, 1))]
     else:
         rows.append(("ATE RMSE (m)", "no GPS", "no GPS"))
+    cov = getattr(result.optimization, "covariances", None)
+    if cov is not None and len(cov):
+        sigma = position_sigma_m(cov[:result.n_frames])  # 1 sigma along the worst direction (the map's ellipses: 3)
+        rows += [("position sigma, median (m)", "", fmt(float(np.median(sigma)))),
+                 ("position sigma, max (m)", "", fmt(float(sigma.max())))]
     rows += [("loops accepted", "", str(len(result.accepted))),
              ("loop candidates", "", str(len(result.candidates)))]
     ev = result.loop_evaluation
