@@ -75,7 +75,7 @@ def main() -> None:
 
     # the whole odometry, frame by frame
     odo = RadarOdometry(cfg.odometry, cfg.points)
-    stages: dict[str, list[float]] = {"points": [], "rotation": [], "icp": [], "total": []}
+    stages: dict[str, list[float]] = {"points": [], "priors": [], "registration": [], "total": []}
     cpu_ms: list[float] = []
     t0 = time.perf_counter()
     for f in frames:
@@ -83,7 +83,7 @@ def main() -> None:
         step = odo.register_frame(f)
         cpu_ms.append((time.process_time() - c0) * 1e3)
         for k in stages:
-            stages[k].append(step.timings_ms[k])
+            stages[k].append(step.timings_ms.get(k, 0.0))  # a bridged turn has only some stages
     wall = time.perf_counter() - t0
 
     med = {k: float(np.median(v[1:])) for k, v in stages.items()}  # the first frame only seeds the map
@@ -92,8 +92,8 @@ def main() -> None:
     print(f"{'stage':<34}{'median ms/frame':>16}")
     print(f"{'point extraction alone':<34}{np.median(extract_ms):>16.1f}   (last frame: {n_points} points)")
     print(f"{'odometry: points':<34}{med['points']:>16.1f}")
-    print(f"{'odometry: yaw prior':<34}{med['rotation']:>16.1f}")
-    print(f"{'odometry: KISS-ICP + map':<34}{med['icp']:>16.1f}")
+    print(f"{'odometry: image priors':<34}{med['priors']:>16.1f}")
+    print(f"{'odometry: registration + map':<34}{med['registration']:>16.1f}")
     print(f"{'odometry: total':<34}{med['total']:>16.1f}")
     cpu = float(np.median(cpu_ms[1:]))
     print(f"{'odometry: total, CPU time':<34}{cpu:>16.1f}   (this process only: unaffected by other load)")

@@ -74,7 +74,8 @@ def _odometry_table(name: str, result: OdometryResult, metrics, gt_metrics) -> T
     table.add_row("frames degenerate (too few points, refused)", str(s["n_degenerate"]))
     table.add_row("frames skipped (unreadable)", str(s["n_skipped"]))
     table.add_row("points per frame (mean)", f"{s['mean_points']:.0f}")
-    for key, what in (("points", "points"), ("rotation", "yaw prior"), ("icp", "ICP"), ("total", "total")):
+    for key, what in (("points", "points"), ("priors", "image priors"), ("registration", "registration"),
+                      ("total", "total")):
         table.add_row(f"ms per frame, median: {what}", fmt(s.get(f"median_{key}_ms"), 1))
     if metrics is not None:
         _metrics_rows(table, "GPS", metrics)
