@@ -93,7 +93,7 @@ def main() -> None:
     print(f"{'point extraction alone':<34}{np.median(extract_ms):>16.1f}   (last frame: {n_points} points)")
     print(f"{'odometry: points':<34}{med['points']:>16.1f}")
     print(f"{'odometry: image priors':<34}{med['priors']:>16.1f}")
-    print(f"{'odometry: registration + map':<34}{med['registration']:>16.1f}")
+    print(f"{'odometry: registration':<34}{med['registration']:>16.1f}")
     print(f"{'odometry: total':<34}{med['total']:>16.1f}")
     cpu = float(np.median(cpu_ms[1:]))
     print(f"{'odometry: total, CPU time':<34}{cpu:>16.1f}   (this process only: unaffected by other load)")
