@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from xpress_slam.config import load_config
-from xpress_slam.geometry import se2, se2_inverse, se2_params, transform_points
+from xpress_slam.geometry import se2, se2_params, transform_points
 from xpress_slam.odometry import RadarOdometry
 from xpress_slam.odometry.deskew import deskew_image, deskew_points, motion_per_turn, se2_exp_many, se2_log
 from xpress_slam.radar.config import PointsConfig
@@ -150,21 +150,21 @@ def motion_error(m: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     return float(np.hypot(d[0], d[1])), float(abs(np.rad2deg(d[2])))
 
 
-def test_motion_during_the_turn_is_estimated_closer_to_the_truth_than_the_step_before(distorted):
-    """The motion a turn is registered with (its pose and its twist solved together) is nearer the true
-    motion of its turn, centred on its stamp, than the motion since the previous turn, which lags half a
-    turn behind a changing rate of turn."""
+def test_each_point_is_placed_at_its_spokes_pose_by_the_guessed_motion(distorted):
+    """A registered turn's points are those it saw, each moved by the motion over the turn it was placed by
+    (``motion_per_turn``: the priors' guess), and that motion is near the true motion of the turn."""
     seq, true = distorted
     cfg = load_config()
     odo = RadarOdometry(cfg.odometry, cfg.points)
     steps = [odo.register_frame(seq[i]) for i in range(len(seq))]
-    inner = [i for i in range(2, len(seq)) if not steps[i].degenerate and not steps[i - 1].degenerate]
-    assert len(inner) > 0.9 * (len(seq) - 2)
-    dt = np.diff(seq.stamps_ns) * 1e-9
-    causal = {i: motion_per_turn(se2_inverse(steps[i - 1].pose) @ steps[i].pose, dt[i - 1], seq.period_s) for i in inner}
-    yaw_causal = np.mean([motion_error(causal[i], true[i])[1] for i in inner])
-    yaw_turn = np.mean([motion_error(steps[i].motion_per_turn, true[i])[1] for i in inner])
-    assert yaw_turn < 0.95 * yaw_causal  # 0.91 measured; 1.03 without the refinement (KISS-ICP alone)
+    for i in (5, 9):
+        frame = seq[i]
+        seen, bearing = points_from_polar(*polar_image(frame, cfg.points), cfg.points, return_bearing=True)
+        placed = deskew_points(seen, frame.settings.spoke_time_turns(bearing), steps[i].motion_per_turn)
+        np.testing.assert_allclose(steps[i].points, placed, atol=1e-6)
+    inner = [i for i in range(2, len(seq)) if not steps[i].degenerate]
+    yaw_err = np.mean([motion_error(steps[i].motion_per_turn, true[i])[1] for i in inner])
+    assert yaw_err < 2.0  # the ship turns up to 12 deg a turn here
 
 
 def test_deskew_cuts_the_odometry_error_on_the_default_distorted_render(distorted_sequence_dir):

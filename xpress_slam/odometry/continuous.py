@@ -1,21 +1,18 @@
-"""Continuous-time registration of one antenna turn against a local map, in SE(2). Pure functions.
+"""Each point of a radar turn at the pose its spoke was swept from, and what a registration's points say
+about the turn. Pure functions.
 
-A turn's spokes are swept over seconds while the ship moves, so a turn has no single pose. Here a
-turn is described by its pose ``T`` at the frame's stamp and its twist ``xi`` (vx, vy, omega) over one
-turn in the vessel frame at the stamp: the spoke swept ``s`` turns after the stamp
+A turn's spokes are swept over seconds while the ship moves, so a turn has no single pose. A turn is
+described by its pose ``T`` at the frame's stamp and its twist ``xi`` (vx, vy, omega) over one turn in
+the vessel frame at the stamp: the spoke swept ``s`` turns after the stamp
 (``RadarSettings.spoke_time_turns``) was seen from ``T exp(s xi)``, so its point ``p`` lies at
-``T exp(s xi) p`` in the world. Both are solved together (6 unknowns) by Gauss-Newton against the
-map's points, as CT-ICP solves a scan's begin and end poses:
+``T exp(s xi) p`` in the world, and at ``exp(s xi) p`` in the vessel frame at the stamp
+(``points_at_stamp``). ``data_terms`` gives the matches of a registered turn against the map and the
+Gauss-Newton information of (pose, twist) they carry: the turn judge's overlap test and the
+registration's uncertainty come from it.
 
-* correspondences: the nearest map point within 3 sigma (KISS-ICP's rule), searched again at every
-  iteration;
-* robust kernel: KISS-ICP's Geman-McClure (``robust_weight``), sigma from its adaptive threshold;
-* a motion prior, weak where the points constrain the turn and decisive where they do not (along a
-  straight coast, in open water): the pose stays near the prediction (``MotionPrior.pose``) and the
-  twist near the motion between the previous stamp and this one, scaled to one turn.
-
-The points then enter the map at their own spoke's pose (``TurnEstimate.points``: moved to the vessel
-frame at the stamp), which replaces deskewing by an assumed constant velocity before registering.
+The twist itself comes from the image priors' guess of the motion since the previous turn. Solving it
+from the turn's own points together with the pose (a continuous-time refinement, as CT-ICP) was built
+and measured: it made the odometry worse (docs/intra_scan_motion.md), so it is not done.
 """
 
 from __future__ import annotations
@@ -26,30 +23,12 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..geometry import se2_inverse
-from .deskew import se2_exp, se2_exp_many, se2_log
+from .deskew import se2_exp_many, se2_log
 
 CORRESPONDENCE_SIGMAS = 3.0
 """A map point farther than this many kernel sigmas from a moved point is no correspondence (KISS-ICP)."""
 
 MIN_CORRESPONDENCES = 10
-
-@dataclass(frozen=True)
-class MotionPrior:
-    """What the turn is expected to be before its points are seen, with the weight of that belief."""
-
-    pose: np.ndarray
-    """3x3 SE(2) predicted world pose at the stamp (also the initial guess)."""
-    pose_sigma: np.ndarray
-    """(3,) sigmas of the pose prior (m, m, rad), in the vessel frame."""
-    previous_pose: np.ndarray | None
-    """3x3 world pose of the previous turn's stamp (None: no twist prior from it)."""
-    turns_since_previous: float
-    """Time from the previous stamp to this one, in antenna turns."""
-    twist: np.ndarray
-    """(3,) initial guess of the twist over one turn (vx, vy, omega; m, m, rad per turn)."""
-    twist_sigma: np.ndarray
-    """(3,) sigmas of the twist's agreement with the motion since the previous stamp (per turn)."""
-
 
 @dataclass
 class TurnEstimate:
@@ -61,6 +40,8 @@ class TurnEstimate:
     """(3,) motion over one turn (vx, vy, omega) in the vessel frame at the stamp."""
     points: np.ndarray
     """(N, 2) the turn's points moved to the vessel frame at the stamp by their spoke's pose."""
+    n_registered: int
+    """Points the registration used (subsampled at the image resolution)."""
     n_matched: int
     """Points with a map point within the correspondence distance at the solution."""
     residual_m: float
@@ -68,7 +49,6 @@ class TurnEstimate:
     information: np.ndarray
     """(6, 6) Gauss-Newton information of (pose, twist) from the points alone, in sigma units (the data's
     constraint per direction: a near-zero eigenvalue is a direction the points leave open)."""
-    iterations: int
 
 
 class MapIndex:
@@ -125,47 +105,6 @@ def _jacobians(points: np.ndarray, time_turns: np.ndarray, twist: np.ndarray,
     jp = -y[:, None] * rs_x + x[:, None] * rs_y
     jac[:, :, 5] = time_turns[:, None] * (jp @ rot.T)
     return world, jac
-
-
-def _prior_terms(prior: MotionPrior, pose: np.ndarray, twist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(6, 6) information and (6,) gradient of the motion prior at (pose, twist)."""
-    h, g = np.zeros((6, 6)), np.zeros(6)
-    r_pose = se2_log(se2_inverse(prior.pose) @ pose)
-    w_pose = 1.0 / np.square(prior.pose_sigma)
-    h[:3, :3] += np.diag(w_pose)
-    g[:3] += w_pose * r_pose
-    if prior.previous_pose is not None and prior.turns_since_previous > 0:
-        scale = 1.0 / prior.turns_since_previous
-        r_twist = twist - scale * se2_log(se2_inverse(prior.previous_pose) @ pose)
-        w_twist = 1.0 / np.square(prior.twist_sigma)
-        jac = np.hstack([-scale * np.eye(3), np.eye(3)])  # d r_twist / d(pose increment, twist), first order
-        h += jac.T @ (w_twist[:, None] * jac)
-        g += jac.T @ (w_twist * r_twist)
-    return h, g
-
-
-def register_turn(points: np.ndarray, time_turns: np.ndarray, target: MapIndex, prior: MotionPrior,
-                  sigma_m: float, max_iterations: int = 50, tolerance: float = 1e-4,
-                  start: np.ndarray | None = None) -> TurnEstimate:
-    """The pose at the stamp and the twist over the turn of ``points`` (N, 2, vessel frame, each seen
-    ``time_turns`` after the stamp) against the map ``target``, point-to-point, from the prior's guess;
-    ``start`` (3x3) starts the iterations at another pose than the prior's."""
-    points = np.asarray(points, float).reshape(-1, 2)
-    time_turns = np.asarray(time_turns, float).reshape(-1)
-    pose = np.array(prior.pose if start is None else start, float)
-    twist = np.array(prior.twist, float)
-    iterations = 0
-    for iterations in range(1, max_iterations + 1):
-        fit = data_terms(points, time_turns, target, pose, twist, sigma_m)
-        h, g = _prior_terms(prior, pose, twist)
-        delta = -np.linalg.solve(h + fit.information, g + fit.gradient)
-        pose = pose @ se2_exp(delta[:3])
-        twist = twist + delta[3:]
-        if np.linalg.norm(delta) < tolerance:  # KISS-ICP's rule, on the whole update (m and rad)
-            break
-    fit = data_terms(points, time_turns, target, pose, twist, sigma_m)  # the matches at the solution
-    return TurnEstimate(pose, twist, points_at_stamp(points, time_turns, twist), fit.n_matched, fit.residual_m,
-                        fit.information, iterations)
 
 
 @dataclass

@@ -6,18 +6,17 @@ Its parts, each in its own module:
 * ``radar.points``: the image -> 2-D points (the leading edges of echoes) with their bearings;
 * ``priors.ImagePriors``: the initial guess of the motion since the previous turn (polar yaw and phase
   correlation on downsampled images);
-* registration in two stages: KISS-ICP's (C++) of the points placed by the guessed motion during the
-  turn, then ``continuous.register_turn``, which refines the turn's pose at its stamp and its motion
-  during the antenna's turn together against the local map (continuous time: each point at its own
-  spoke's pose); the points enter the map where the refined motion puts them;
+* ``continuous``: each point placed at the pose its spoke was swept from, by the motion the priors
+  guessed (continuous time within the turn); KISS-ICP's registration of those points against the local
+  map; the points enter the map as placed, at once (no settling lag);
 * ``turn_judge.TurnJudge``: a blank, saturated or noise turn, one with too few points, too little
   overlap with the map or a pose the ship cannot reach is bridged like a missing turn.
 
 From KISS-ICP: the voxel map (``VoxelHashMap``, points added at their pose, far ones dropped), the
 rigid registration, the adaptive threshold (the kernel's scale follows the deviation of the
-registrations from the prediction) and the Geman-McClure kernel, which the refinement uses too. Sizes from the radar's geometry (MOANA Island: 3.25 m/px):
-the map voxel is 4 px (13 m), about the spacing of 0.35 deg azimuth bins at 2 km; the kernel's scale
-starts at 3 px and never drops below one pixel.
+registrations from the prediction) and the Geman-McClure kernel. Sizes from the radar's geometry
+(MOANA Island: 3.25 m/px): the map voxel is 4 px (13 m), about the spacing of 0.35 deg azimuth bins
+at 2 km; the kernel's scale starts at 3 px and never drops below one pixel.
 """
 
 from __future__ import annotations
@@ -38,28 +37,12 @@ from ..radar.points import points_from_polar, polar_image, voxel_subsample_index
 from ..radar.polar import range_mask
 from ..types import RadarFrame, RadarSettings
 from .config import OdometryConfig
-from .continuous import (MapIndex, MotionPrior, TurnEstimate, data_terms, points_at_stamp, register_turn,
-                         twist_between)
+from .continuous import MapIndex, TurnEstimate, data_terms, points_at_stamp, twist_between
 from .deskew import se2_exp
 from .priors import ImagePriors, PriorGuess
 from .turn_judge import TurnJudge
 
 log = logging.getLogger(__name__)
-
-POSE_PRIOR_SIGMA = (20.0, 20.0, np.deg2rad(2.0))
-"""How far (m, m, rad) a turn's pose may stray from the priors' guess before the prior pulls: far beyond
-what the points correct where they constrain the turn, decisive where they do not (open water, along a
-straight coast)."""
-
-TWIST_PRIOR_SIGMA = (3.0, 3.0, np.deg2rad(0.5))
-"""How far (m, m, rad per turn) the motion during a turn may differ from the motion between the previous
-stamp and this one: the ship's speed and rate of turn change by that much within a turn."""
-
-
-REFINE_ITERATIONS = 10
-"""Gauss-Newton iterations of the continuous-time refinement after KISS-ICP's rigid registration (it starts
-near the optimum; the points' correspondences are searched again at each)."""
-
 
 @dataclass
 class OdometryStep:
@@ -173,10 +156,10 @@ class RadarOdometry:
         t2 = time.perf_counter()
         if self.last_stamp_ns is None:  # the first turn: it defines the world
             self._first = (seen, time_turns)
-            estimate = TurnEstimate(np.eye(3), np.zeros(3), seen, len(seen), 0.0, np.zeros((6, 6)), 0)
+            estimate = TurnEstimate(np.eye(3), np.zeros(3), seen, len(seen), len(seen), 0.0, np.zeros((6, 6)))
         else:
             estimate = self._register(seen, time_turns, guess, dt, frame.settings)
-            reason = self.judge.judge_registration(len(seen), estimate.n_matched, estimate.pose,
+            reason = self.judge.judge_registration(estimate.n_registered, estimate.n_matched, estimate.pose,
                                                    self.pose @ predicted if self.velocity_known else None,
                                                    dt / frame.settings.rotation_period_s)
             if reason is not None:
@@ -228,32 +211,19 @@ class RadarOdometry:
 
     def _register(self, seen: np.ndarray, time_turns: np.ndarray, guess: PriorGuess, dt: float,
                   settings: RadarSettings) -> TurnEstimate:
-        """The turn's pose and motion against the map, from the priors' guess."""
-        turns = dt / settings.rotation_period_s
+        """KISS-ICP's registration of the turn's points, each placed at its spoke's pose by the guessed
+        motion, against the map; with the matches and information the points give at the solution."""
         start = self.pose @ guess.delta
-        prior = MotionPrior(start, np.array(POSE_PRIOR_SIGMA), self.pose, turns, twist_between(self.pose, start, turns),
-                            np.array(TWIST_PRIOR_SIGMA))
-        sigma = self._sigma()
-        target = MapIndex(self._map.point_cloud()[:, :2])
-        # KISS-ICP's registration of the points placed by the guessed motion, then pose and motion refined
-        placed = points_at_stamp(seen, time_turns, prior.twist)
+        twist = twist_between(self.pose, start, dt / settings.rotation_period_s)
+        placed = points_at_stamp(seen, time_turns, twist)
         keep = voxel_subsample_index(placed, settings.resolution_m)
-        rigid = se3_to_se2(np.asarray(self._registration.align_points_to_map(
+        sigma = self._sigma()
+        pose = se3_to_se2(np.asarray(self._registration.align_points_to_map(
             points_to_3d(placed[keep]), self._map, se2_to_se3(start), 3.0 * sigma, sigma)))
-        if not np.any(time_turns):  # no motion during the turn to estimate: KISS-ICP's answer stands
-            return self._rigid_estimate(rigid, prior, placed, keep, target, sigma, start)
-        estimate = register_turn(seen[keep], time_turns[keep], target, prior, sigma, REFINE_ITERATIONS,
-                                 self.config.convergence_criterion, rigid)
-        estimate.points = points_at_stamp(seen, time_turns, estimate.twist)
-        self._threshold.update(np.linalg.inv(se2_to_se3(start)) @ se2_to_se3(estimate.pose))
-        return estimate
-
-    def _rigid_estimate(self, pose: np.ndarray, prior: MotionPrior, placed: np.ndarray, keep: np.ndarray,
-                        target: MapIndex, sigma: float, start: np.ndarray) -> TurnEstimate:
-        """The turn as KISS-ICP registered it (no motion during the turn), with its matches and information."""
         self._threshold.update(np.linalg.inv(se2_to_se3(start)) @ se2_to_se3(pose))
-        fit = data_terms(placed[keep], np.zeros(len(keep)), target, pose, prior.twist, sigma)
-        return TurnEstimate(pose, prior.twist, placed, fit.n_matched, fit.residual_m, fit.information, 0)
+        fit = data_terms(placed[keep], np.zeros(len(keep)), MapIndex(self._map.point_cloud()[:, :2]), pose, twist,
+                         sigma)
+        return TurnEstimate(pose, twist, placed, len(keep), fit.n_matched, fit.residual_m, fit.information)
 
     def _accept(self, estimate: TurnEstimate, guess: PriorGuess, frame: RadarFrame, dt: float,
                 per_turn: np.ndarray | None) -> None:
