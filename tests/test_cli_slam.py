@@ -34,6 +34,7 @@ def test_run_writes_run_folder(small_sequence_dir, fast_config, tmp_path, capsys
     assert "odometry only" in text and "loop-closed" in text and "ATE RMSE" in text
 
 
+@pytest.mark.slow
 def test_batch_skips_a_broken_sequence(small_sequence_dir, fast_config, tmp_path, capsys):
     root = tmp_path / "root"
     root.mkdir()

@@ -66,6 +66,7 @@ def _results(rows: list[dict[str, str]]) -> list[dict[str, str]]:
     return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
 
 
+@pytest.mark.slow
 def test_batch_summary_is_the_same_in_process_and_on_two_workers(three_sequences, slam_config, tmp_path):
     runs = {}
     for workers in ("1", "2"):
@@ -84,6 +85,7 @@ def test_batch_summary_is_the_same_in_process_and_on_two_workers(three_sequences
     assert _results(parallel) == _results(serial)
 
 
+@pytest.mark.slow
 def test_sweep_runs_every_setting_on_every_sequence(small_sequence_dir, slam_config, cluster, tmp_path):
     root = tmp_path / "root"
     for name in ("north", "south"):
@@ -116,6 +118,7 @@ def test_sweep_runs_every_setting_on_every_sequence(small_sequence_dir, slam_con
     assert (out / "sweep" / "sweep" / "latest" / "settings.md").is_file()
 
 
+@pytest.mark.slow
 def test_a_failing_task_is_reported_with_its_sequence_and_setting(small_sequence_dir, slam_config, cluster,
                                                                   tmp_path, capsys):
     root = tmp_path / "root"
@@ -191,6 +194,7 @@ def test_executor_keeps_task_order_whatever_order_the_tasks_finish_in(monkeypatc
     assert updates[-1] == (5, 2)
 
 
+@pytest.mark.slow
 def test_batch_on_an_existing_cluster_by_its_address(small_sequence_dir, slam_config, cluster, tmp_path,
                                                      monkeypatch):
     root = tmp_path / "root"

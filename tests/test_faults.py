@@ -335,6 +335,7 @@ def test_interrupted_odometry_keeps_its_frames(tiny_dir, tmp_path, monkeypatch):
     assert len((run / "odometry.tum").read_text().splitlines()) == 5
 
 
+@pytest.mark.slow
 def test_run_and_batch_of_a_sequence_named_batch_keep_their_own_latest(tiny_dir, tmp_path):
     """Before: the batch summary and the run of a sequence named 'batch' shared <out>/batch/latest."""
     root = tmp_path / "root"

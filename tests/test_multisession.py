@@ -135,6 +135,7 @@ def test_keyframes_survive_the_map_file(sessions):
     assert back.descriptors[3].cluster_count == kf.descriptors[3].cluster_count
 
 
+@pytest.mark.slow
 def test_cli_multi_session_run_and_localize(sessions, tmp_path):
     from xpress_slam.cli.app import main
 

@@ -47,6 +47,7 @@ def _execute(tmp_path: Path):
     return nbformat.read(out, as_version=4)
 
 
+@pytest.mark.slow
 def test_drift_reduction_notebook_executes(tmp_path):
     nb = _execute(tmp_path)
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]

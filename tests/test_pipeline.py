@@ -41,6 +41,7 @@ def test_loop_closure_lowers_ate_without_wrong_loops(slam_result):
     assert [lp.candidate for lp in res.loops] == [k for k, c in enumerate(res.candidates) if c.accepted]
 
 
+@pytest.mark.slow
 def test_verification_in_a_worker_process_gives_the_same_loops_as_in_order(slam_result, small_sequence):
     cfg, res = slam_result
     assert cfg.backend.verification_workers == 1  # the fixture ran with the worker
@@ -53,6 +54,7 @@ def test_verification_in_a_worker_process_gives_the_same_loops_as_in_order(slam_
     np.testing.assert_allclose(res.optimized.params, ref.optimized.params, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_a_broken_verification_worker_falls_back_to_this_process(slam_result, small_sequence, monkeypatch, caplog):
     from concurrent.futures import Future
     from concurrent.futures.process import BrokenProcessPool

@@ -138,6 +138,7 @@ def _write_moana(seq: _LoopSequence, root) -> None:
     w.finish(seq.settings, GpsTrack(seq.stamps_ns, lat, lon), geodetic_origin=origin)
 
 
+@pytest.mark.slow
 def test_cli_writes_the_tables_curves_and_figure(tmp_path):
     import json
 

@@ -61,6 +61,7 @@ def test_readme_config_example_is_valid(tmp_path):
         load_config(path)  # an unknown field is an error
 
 
+@pytest.mark.slow
 def test_runnable_readme_blocks_run_in_order(small_sequence_dir, tmp_path):
     from xpress_slam.runs.demo_cache import DEMO_CACHE_VERSION
 

@@ -29,6 +29,7 @@ def full_and_resumed(small_slam, small_sequence):
     return full, part, resumed
 
 
+@pytest.mark.slow
 def test_interrupted_run_keeps_what_is_done(full_and_resumed):
     full, part, _ = full_and_resumed
     assert part.interrupted and part.checkpoint is not None and part.n_frames == STOP_AT + 1
@@ -37,6 +38,7 @@ def test_interrupted_run_keeps_what_is_done(full_and_resumed):
     assert len(part.optimized) == STOP_AT + 1
 
 
+@pytest.mark.slow
 def test_resumed_run_equals_the_uninterrupted_one(full_and_resumed):
     """Same poses to 1e-6 m, same candidates, decisions and loops."""
     full, _, resumed = full_and_resumed
@@ -66,6 +68,7 @@ def test_resume_while_deskewed_frames_are_held_equals_the_uninterrupted_run(dist
     assert full.keyframes == resumed.keyframes
 
 
+@pytest.mark.slow
 def test_checkpoint_of_another_sequence_is_refused(small_sequence, small_slam, full_and_resumed):
     from xpress_slam.errors import XpressSlamError
     from tests.test_gaps import FrameSubset
@@ -99,6 +102,7 @@ def test_journaled_graph_pickles_by_replay():
         loads_state(pickle.dumps({"version": -1}))
 
 
+@pytest.mark.slow
 def test_cli_ctrl_c_then_resume_equals_an_uninterrupted_run(small_sequence_dir, tmp_path, monkeypatch, capsys):
     """A real SIGINT (sent while frame 10 is read) stops the run after a frame with one line and exit 130;
     ``run --resume`` then writes the same poses and loops as a run never interrupted."""

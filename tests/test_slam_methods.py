@@ -18,6 +18,7 @@ OVERRIDES = {"backend": {"keyframes": {"every_frames": 4}, "verification_workers
              "place_recognition": {"radvlad": {"n_clusters": 8, "n_range": 64}}}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", METHODS)
 def test_slam_accepts_right_loops_with_every_method(small_sequence, method):
     cfg = load_config(None, {**OVERRIDES, "place_recognition": {**OVERRIDES["place_recognition"], "method": method}})
