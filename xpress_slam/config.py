@@ -64,6 +64,14 @@ def constant(name: str, module: str) -> str:
 PR_SWEEP_GRID = ("a file of its own, the pr-eval ablation grid: pr-eval --sweep-grid FILE "
                  "(configs/pr_sensitivity.yaml)")
 REMOVED_KEYS = {
+    **{f"odometry.{k}": ("the odometry estimates each turn's motion during the antenna's turn from its points; "
+                        "there is no separate deskew stage to set (docs/odometry.md)")
+       for k in ("deskew_iterations", "deskew_lag_frames", "deskew_prior")},
+    **{f"odometry.{k}": ("every turn is judged before it is believed (odometry/turn_judge.py, "
+                        "MAX_YAW_JUMP_DEG / MAX_TRANSLATION_JUMP_M / MAX_JUMPS_IN_ROW); nothing to turn on")
+       for k in ("max_yaw_jump_deg", "max_translation_jump_m", "max_refused_frames")},
+    "odometry.source_voxel_m": "the registered points are subsampled at the image resolution",
+    "odometry.fixed_threshold_m": "the kernel's scale always follows KISS-ICP's adaptive threshold",
     "place_recognition.xpress.brute_force_max": constant("BRUTE_FORCE_MAX", "place_recognition.database"),
     "place_recognition.xpress.rebuild_fraction": constant("REBUILD_FRACTION", "place_recognition.database"),
     "clutter_filter.n_azimuth": constant("POLAR_AZIMUTHS", "radar.clutter"),

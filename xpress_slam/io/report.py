@@ -16,6 +16,9 @@ from collections import Counter
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
+import numpy as np
+
+from ..covariance import position_sigma_m
 from .tables import NOT_AVAILABLE, fmt
 
 if TYPE_CHECKING:
@@ -28,6 +31,7 @@ if TYPE_CHECKING:
 FILE_DESCRIPTIONS = {
     "odometry": "odometry-only poses (frame 'odom': first pose = origin)",
     "optimized": "loop-closed poses, same frame",
+    "optimized_covariance": "each loop-closed pose's marginal covariance, same frame (first pose held)",
     "gps_reference": "GPS at the radar stamps, carried into the 'odom' frame; yaw = course over ground",
     "odometry_enu": "odometry aligned to local east-north metres",
     "optimized_enu": "loop-closed poses aligned to local east-north metres",
@@ -36,7 +40,7 @@ FILE_DESCRIPTIONS = {
     "tracks.geojson": "every track as WGS84 latitude/longitude (QGIS, geojson.io)",
     "tracks.gpx": "every track as GPX (chart plotters, GPS tools)",
     "map.ply": "the radar map: registered keyframe points, local east-north metres",
-    "map.png": "the radar map with the loop-closed track",
+    "map.png": "the radar map with the loop-closed track and its 3-sigma ellipses",
     "map.tif": "the radar map as a GeoTIFF in the run's local projection",
     "loops.csv": "every loop candidate: scores, decision, reason",
     "sessions.png": "every session on one map, the inter-session loops drawn",
@@ -117,6 +121,11 @@ def slam_summary_rows(result: SlamResult) -> list[tuple[str, str, str]]:
                  ("ATE reduction (%)", "", fmt(result.ate_reduction_pct, 1))]
     else:
         rows.append(("ATE RMSE (m)", "no GPS", "no GPS"))
+    cov = getattr(result.optimization, "covariances", None)
+    if cov is not None and len(cov):
+        sigma = position_sigma_m(cov[:result.n_frames])  # 1 sigma along the worst direction (the map's ellipses: 3)
+        rows += [("position sigma, median (m)", "", fmt(float(np.median(sigma)))),
+                 ("position sigma, max (m)", "", fmt(float(sigma.max())))]
     rows += [("loops accepted", "", str(len(result.accepted))),
              ("loop candidates", "", str(len(result.candidates)))]
     ev = result.loop_evaluation
@@ -216,6 +225,7 @@ def write_slam_report(run_dir: str | Path, result: SlamResult, config: XpressSla
         title = f"session {result.sequence_name} of the multi-session map {' + '.join(session['sessions'])}"
         verdict = f"{session_verdict(session, enu)} Alone, {verdict}"
         descriptions = session_file_descriptions(session["frame"], enu)
+    tables += bridged_table(result.summary()["bridged_turns"])
     tally = reason_tally(result.candidates)
     if tally:
         tables.append({"title": "Loop decisions by reason", "header": ["decision", "reason", "candidates"],
@@ -297,6 +307,7 @@ def write_multisession_report(run_dir: str | Path, result: MultiSessionResult,
     tables = [{"title": "Sessions", "header": [h for _, h in MULTISESSION_COLUMNS],
                "rows": session_table_rows(result.session_rows(), link=True),
                "note": f"{MULTISESSION_NOTE}; each session's own files (and report) in its sub-folder"}]
+    tables += bridged_table(result.summary()["bridged_turns"])
     tally = reason_tally(result.candidates)
     if tally:
         tables.append({"title": "Inter-session loop decisions by reason",
@@ -306,6 +317,16 @@ def write_multisession_report(run_dir: str | Path, result: MultiSessionResult,
     return render_report(run_dir / "report.html", f"multi-session map: {' + '.join(result.names)}",
                          multisession_verdict(result), tables, [run_dir / "sessions.png"],
                          subtitle=f"{len(result.names)} sessions", config_text=_config_text(config))
+
+
+def bridged_table(bridged: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The table of the turns the odometry did not believe (``bridged_turns`` of metrics.json), if any."""
+    if not bridged:
+        return []
+    return [{"title": "Turns bridged by the odometry", "header": ["frame", "stamp (ns)", "reason"],
+             "rows": [(str(b["frame"]), str(b["stamp_ns"]), b["reason"]) for b in bridged],
+             "note": "each pose is the constant-velocity prediction from the last good turn; the turn stayed out "
+                     "of the map and was not the next turn's prior"}]
 
 
 def odometry_verdict(metrics: TrajectoryMetrics | None, n_frames: int) -> str:
@@ -329,7 +350,8 @@ def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict
             rows += [(f"{label}: ATE RMSE, {m.alignment} (m)", fmt(m.ate_rmse_m)),
                      (f"{label}: drift (%)", fmt(m.drift_pct)),
                      (f"{label}: drift (deg/100 m)", fmt(m.drift_deg_per_100m, 3))]
-    tables = [{"title": "Summary", "header": ["quantity", "value"], "rows": rows}]
+    tables = [{"title": "Summary", "header": ["quantity", "value"], "rows": rows},
+              *bridged_table(summary.get("bridged_turns") or [])]
     return render_report(run_dir / "report.html", f"odometry run: {sequence_name}",
                          odometry_verdict(metrics, int(summary.get("n_frames") or 0)), tables,
                          [run_dir / "trajectory.png", run_dir / "error_over_distance.png"],
