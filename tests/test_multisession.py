@@ -212,6 +212,18 @@ def test_each_placed_session_folder_holds_what_a_run_alone_writes_in_the_common_
     assert "one of the 2 sessions of the multi-session map" in report and "placed in small_loop&#39;s frame" in report
 
 
+def test_a_placed_sessions_covariances_are_the_maps_with_the_first_session_held(two_session_run):
+    from xpress_slam.covariance import position_sigma_m
+    from xpress_slam.io.slam_results import read_pose_covariances
+
+    ms, run, _ = two_session_run
+    first = position_sigma_m(read_pose_covariances(run / ms.names[0] / "optimized_covariance.csv")[1])
+    second = position_sigma_m(read_pose_covariances(run / ms.names[1] / "optimized_covariance.csv")[1])
+    assert len(second) == ms.sessions[1].n_frames
+    assert first[0] < 0.05  # the map's frame is the first session's first pose
+    assert second[0] > 10 * first[0]  # the second session is placed only through the loops
+
+
 def test_a_session_folders_metrics_are_the_maps_numbers_for_it(two_session_run):
     ms, run, _ = two_session_run
     top = json.loads((run / "metrics.json").read_text())
