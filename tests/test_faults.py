@@ -364,3 +364,119 @@ def test_utf8_bom_keeps_the_first_gps_row(tiny_dir, tmp_path):
     gps = lay.path / "gps.csv"
     gps.write_bytes(b"\xef\xbb\xbf" + gps.read_bytes())
     assert len(open_sequence(lay.path).gps) == len(lay.gps_stamps_ns)
+
+
+# ---------------------------------------------------------------------------------------------- issue 28
+# Each test below failed on the code before its fix (issue 28's item number in the docstring).
+
+def _bad_gps(gt: Path, far_line: int = 10, zero_lines: tuple[int, ...] = (15, 16, 17)) -> None:
+    """One fix ~5 km north (0.045 deg of latitude) and three 0, 0 no-fix rows, by line number (1-based)."""
+    rows = gt.read_text().splitlines()
+    f = rows[far_line - 1].split(",")
+    f[1] = repr(float(f[1]) + 0.045)
+    rows[far_line - 1] = ",".join(f)
+    for k in zero_lines:
+        f = rows[k - 1].split(",")
+        f[1] = f[2] = "0"
+        rows[k - 1] = ",".join(f)
+    gt.write_text("\n".join(rows) + "\n")
+
+
+def _read_tum_xy(path: Path):
+    import numpy as np
+
+    return np.loadtxt(path)[:, 1:3]
+
+
+def test_gps_check_rejects_no_fix_rows_jumps_and_repeated_stamps():
+    """Item 1 (unit): the check where GPS becomes the reference names each rejected fix by file and line."""
+    import numpy as np
+
+    from xpress_slam.evaluation.gps_check import MAX_SHIP_SPEED_M_S, check_fixes
+    from xpress_slam.types import GpsTrack
+
+    n = 60
+    t = np.arange(n, dtype=np.int64) * 1_000_000_000
+    lat = 35.0 + np.arange(n) * 5.0 / 111_000.0  # 5 m/s north
+    lon = np.full(n, 129.0)
+    lat[20] += 0.045  # ~5 km off
+    lat[40:43] = lon[40:43] = 0.0  # no fix
+    t[50] = t[49]  # a repeated stamp
+    gps = GpsTrack(t, lat, lon, source="gt_pose.csv", lines=np.arange(n) + 1)
+    checked = check_fixes(gps)
+    assert sorted(r.line for r in checked.rejected) == [21, 41, 42, 43, 51]
+    assert len(checked.stamps_ns) == n - 5
+    jump = next(r for r in checked.rejected if r.line == 21)
+    assert jump.where == "gt_pose.csv:21" and f"{MAX_SHIP_SPEED_M_S:g} m/s" in jump.reason
+    assert "no fix" in next(r for r in checked.rejected if r.line == 41).reason
+    assert "repeats the stamp" in next(r for r in checked.rejected if r.line == 51).reason
+    # a fast but plausible ship (25 m/s) and metre-level noise keep every fix
+    fast = GpsTrack(np.arange(n, dtype=np.int64) * 1_000_000_000,
+                    35.0 + np.arange(n) * 25.0 / 111_000.0 + np.random.default_rng(0).normal(0, 3e-5, n),
+                    np.full(n, 129.0))
+    assert check_fixes(fast).rejected == []
+
+
+def test_gps_outliers_do_not_judge(tiny_dir, earlier_out, tmp_path):
+    """Item 1: one fix 5 km off and three 0, 0 rows gave an ATE of kilometres and shifted the *_enu files and
+    tracks; now the ATE stays within 1.2x the clean run's, the files where the clean run put them, and the
+    rejected fixes are named in the log, metrics.json and report.html."""
+    import numpy as np
+
+    seq = tmp_path / tiny_dir.name
+    shutil.copytree(tiny_dir, seq)
+    _bad_gps(seq / "gt_pose.csv")
+    out = tmp_path / "out"
+    assert main(["odometry", str(seq), "--out", str(out)]) == 0
+    clean = earlier_out / tiny_dir.name / "odometry" / "latest"
+    run = out / seq.name / "odometry" / "latest"
+    m_clean = json.loads((clean / "metrics.json").read_text())["evaluation"]["gps"]
+    m = json.loads((run / "metrics.json").read_text())["evaluation"]["gps"]
+    assert m["ate_rmse_m"] <= 1.2 * m_clean["ate_rmse_m"]
+    assert sorted(r["line"] for r in m["gps_fixes_rejected"]) == [10, 15, 16, 17]
+    assert all(r["file"].endswith("gt_pose.csv") and r["reason"] for r in m["gps_fixes_rejected"])
+    for name in ("odometry_enu.tum", "gps_reference_enu.tum"):
+        assert np.abs(_read_tum_xy(run / name) - _read_tum_xy(clean / name)).max() < 5.0, name  # interpolated over the rejected fixes
+    track = lambda p: np.array(json.loads(p.read_text())["features"][0]["geometry"]["coordinates"])  # noqa: E731
+    assert np.abs(track(run / "tracks.geojson") - track(clean / "tracks.geojson")).max() < 5e-5  # ~5 m
+    report = (run / "report.html").read_text()
+    assert "gt_pose.csv:10" in report and "gt_pose.csv:15" in report
+
+
+def test_gps_outliers_named_in_the_log(tiny_dir, tmp_path, caplog):
+    """Item 1: the log names every rejected fix with its file and line."""
+    from xpress_slam.datasets import open_sequence
+    from xpress_slam.evaluation.trajectory import evaluate_trajectory
+
+    seq = tmp_path / "seq"
+    shutil.copytree(tiny_dir, seq)
+    _bad_gps(seq / "gt_pose.csv")
+    s = open_sequence(seq)
+    truth = s.ground_truth.interpolate(s.stamps_ns)
+    with caplog.at_level("WARNING"):
+        m = evaluate_trajectory(truth, s.gps, s.geodetic_origin)
+    assert m.ate_rmse_m < 10.0
+    assert "4 of" in caplog.text and "gt_pose.csv:10:" in caplog.text and "gt_pose.csv:17:" in caplog.text
+
+
+def test_partial_gps_is_said(tiny_dir, tmp_path):
+    """Item 2: GPS over only part of the run: the report says over how many frames the ATE is."""
+    seq = tmp_path / tiny_dir.name
+    shutil.copytree(tiny_dir, seq)
+    gt = seq / "gt_pose.csv"
+    gt.write_text("".join(r + "\n" for r in gt.read_text().splitlines()[:16]))  # 15 s of 30
+    out = tmp_path / "out"
+    assert main(["run", str(seq), "--out", str(out), "--config", str(_fast_config(tmp_path))]) == 0
+    run = out / seq.name / "run" / "latest"
+    metrics = json.loads((run / "metrics.json").read_text())
+    n_used = metrics["optimized"]["n_frames_used"]
+    assert n_used < TINY_FRAMES
+    assert any(f"covers {n_used} of {TINY_FRAMES} frames" in note for note in metrics["notes"])
+    report = " ".join((run / "report.html").read_text().split())
+    assert f"The ATE is over the {n_used} of {TINY_FRAMES} frames with GPS" in report
+
+
+def _fast_config(tmp: Path) -> Path:
+    path = tmp / "fast.yaml"
+    path.write_text(yaml.safe_dump(FAST))
+    return path

@@ -126,6 +126,10 @@ class GpsTrack:
     alt_m: np.ndarray | None = None
     covariance: np.ndarray | None = None
     """(N, 3, 3) position covariance in m^2 where the source gives one."""
+    source: str | None = None
+    """The file the fixes were read from (to name a rejected fix), when known."""
+    lines: np.ndarray | None = None
+    """(N,) each fix's line in ``source``, when known."""
 
     def __post_init__(self) -> None:
         self.stamps_ns = np.asarray(self.stamps_ns, dtype=np.int64)

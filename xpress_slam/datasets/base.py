@@ -345,7 +345,8 @@ def sorted_gps(stamps_ns: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.
     """A GpsTrack with its rows sorted by time (warning on unsorted/duplicate rows)."""
     order = check_sorted(stamps_ns, Path(path), lines, "GPS stamps")
     return GpsTrack(np.asarray(stamps_ns)[order], np.asarray(lat)[order], np.asarray(lon)[order],
-                    None if alt is None else np.asarray(alt)[order], None if cov is None else np.asarray(cov)[order])
+                    None if alt is None else np.asarray(alt)[order], None if cov is None else np.asarray(cov)[order],
+                    str(path), None if lines is None else np.asarray(lines, np.int64)[order])
 
 
 def check_lat_lon(lat: float, lon: float, path: Path | str, line: int | None) -> None:

@@ -26,15 +26,19 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import logging
+
 import numpy as np
 
 from ..errors import XpressSlamError
-from ..geodesy import LocalFrame
 from ..geometry import fit_rigid_2d, relative_pose, se2, se2_inverse, se2_params, wrap_angle
 from ..types import GpsTrack, Trajectory
 from .config import EvaluationConfig
+from .gps_check import CheckedFixes, RejectedFix, check_fixes, first_position
 
 ALIGNMENTS = ("umeyama", "first")
+
+log = logging.getLogger(__name__)
 
 
 class EvaluationError(XpressSlamError):
@@ -43,12 +47,15 @@ class EvaluationError(XpressSlamError):
 
 # ---------------------------------------------------------------------------------------------- reference
 def default_origin(gps: GpsTrack, origin: tuple[float, float] | None) -> tuple[float, float]:
-    """``origin`` when given, else the first GPS fix."""
+    """``origin`` when given, else the first GPS fix that is a position (not a 0, 0 no-fix row)."""
     if origin is not None:
         return float(origin[0]), float(origin[1])
     if gps is None or len(gps) == 0:
         raise EvaluationError("no GPS fixes to evaluate against")
-    return float(gps.lat_deg[0]), float(gps.lon_deg[0])
+    try:
+        return first_position(gps)
+    except ValueError as exc:
+        raise EvaluationError(str(exc)) from None
 
 
 def interpolate_positions(stamps_ns: np.ndarray, xy: np.ndarray, query_ns: np.ndarray,
@@ -104,17 +111,25 @@ def course_over_ground(xy: np.ndarray, window_m: float) -> np.ndarray:
 
 
 def gps_at_stamps(gps: GpsTrack | None, origin: tuple[float, float] | None, stamps_ns: np.ndarray,
-                  max_gap_s: float) -> tuple[np.ndarray, np.ndarray]:
+                  max_gap_s: float, checked: CheckedFixes | None = None) -> tuple[np.ndarray, np.ndarray]:
     """GPS at the radar stamps: (N, 2) local ENU metres about ``origin`` (lat, lon; None = the first fix),
     linearly interpolated between fixes at most ``max_gap_s`` apart, and the (N,) mask of the stamps that
-    got a position (NaN rows where not)."""
+    got a position (NaN rows where not). Only the fixes ``gps_check.check_fixes`` accepts are used
+    (``checked``: its answer, when the caller has it already)."""
     stamps_ns = np.asarray(stamps_ns, np.int64)
     if gps is None or len(gps) == 0:
         return np.full((len(stamps_ns), 2), np.nan), np.zeros(len(stamps_ns), bool)
-    frame = LocalFrame(*default_origin(gps, origin))
-    en = frame.to_local(gps.lat_deg, gps.lon_deg)
-    order = np.argsort(gps.stamps_ns, kind="stable")
-    return interpolate_positions(gps.stamps_ns[order], en[order], stamps_ns, int(round(max_gap_s * 1e9)))
+    checked = checked or checked_fixes(gps, origin)
+    return interpolate_positions(checked.stamps_ns, checked.xy_m, stamps_ns, int(round(max_gap_s * 1e9)))
+
+
+def checked_fixes(gps: GpsTrack, origin: tuple[float, float] | None) -> CheckedFixes:
+    """``gps_check.check_fixes`` about ``default_origin``; EvaluationError when no fix is a position."""
+    checked = check_fixes(gps, default_origin(gps, origin))
+    if len(checked.stamps_ns) < 2:
+        raise EvaluationError(f"only {len(checked.stamps_ns)} of {len(gps)} GPS fixes are plausible: "
+                              + checked.summary())
+    return checked
 
 
 def gps_reference(gps: GpsTrack, origin: tuple[float, float] | None, stamps_ns: np.ndarray,
@@ -124,14 +139,23 @@ def gps_reference(gps: GpsTrack, origin: tuple[float, float] | None, stamps_ns: 
     Returns only the stamps with a position (``np.isin(stamps_ns, ref.stamps_ns)`` tells which); the
     yaw is the course over ground (GPS has no heading). ``origin``: (lat, lon), or None for the first fix.
     """
+    return gps_reference_checked(gps, origin, stamps_ns, cfg)[0]
+
+
+def gps_reference_checked(gps: GpsTrack, origin: tuple[float, float] | None, stamps_ns: np.ndarray,
+                          cfg: EvaluationConfig | None = None) -> tuple[Trajectory, CheckedFixes]:
+    """``gps_reference`` and the fixes it was built from, with those rejected (``gps_check``; logged here)."""
     cfg = cfg or EvaluationConfig()
     if gps is None or len(gps) < 2:
         raise EvaluationError("need at least two GPS fixes to build a reference")
-    pos, valid = gps_at_stamps(gps, origin, stamps_ns, cfg.max_gps_gap_s)
+    checked = checked_fixes(gps, origin)
+    if checked.rejected:
+        log.warning("%s", checked.summary())
+    pos, valid = gps_at_stamps(gps, origin, stamps_ns, cfg.max_gps_gap_s, checked)
     stamps = np.asarray(stamps_ns, np.int64)[valid]
     xy = pos[valid]
     yaw = course_over_ground(xy, cfg.course_window_m)
-    return Trajectory(stamps, xy[:, 0], xy[:, 1], yaw, frame="enu")
+    return Trajectory(stamps, xy[:, 0], xy[:, 1], yaw, frame="enu"), checked
 
 
 def position_errors(est: Trajectory, ref: Trajectory) -> np.ndarray:
@@ -302,6 +326,8 @@ class TrajectoryMetrics:
     distance_m: np.ndarray
     """Per used frame: reference distance travelled since the first used frame."""
     errors_by_alignment: dict[str, np.ndarray] = field(default_factory=dict)
+    gps_rejected: list[RejectedFix] = field(default_factory=list)
+    """The GPS fixes left out of the reference as implausible (``gps_check``); empty against ground truth."""
 
     def reference_in_estimate_frame(self) -> Trajectory:
         """The reference carried into the estimate's own frame (inverse of the Umeyama alignment)."""
@@ -318,6 +344,8 @@ class TrajectoryMetrics:
             "segments": [s.to_dict() for s in self.segments],
             "n_frames": self.n_frames, "n_frames_used": self.n_frames_used,
             "n_frames_without_gps": self.n_frames_without_gps, "path_length_m": self.path_length_m,
+            "n_gps_fixes_rejected": len(self.gps_rejected),
+            "gps_fixes_rejected": [r.to_dict() for r in self.gps_rejected],
         }
 
 
@@ -362,15 +390,17 @@ def evaluate_trajectory(est: Trajectory, gps: GpsTrack, origin: tuple[float, flo
                         cfg: EvaluationConfig | None = None) -> TrajectoryMetrics:
     """Metrics of an estimated trajectory against GPS (``origin``: (lat, lon), None = first fix)."""
     cfg = cfg or EvaluationConfig()
-    return _against_gps(est, gps_reference(gps, origin, est.stamps_ns, cfg), cfg)
+    return _against_gps(est, *gps_reference_checked(gps, origin, est.stamps_ns, cfg), cfg)
 
 
-def _against_gps(est: Trajectory, ref: Trajectory, cfg: EvaluationConfig) -> TrajectoryMetrics:
+def _against_gps(est: Trajectory, ref: Trajectory, checked: CheckedFixes, cfg: EvaluationConfig) -> TrajectoryMetrics:
     """Metrics of ``est`` against the GPS reference at its stamps (``gps_reference``)."""
     if len(ref) < 2:
         raise EvaluationError(f"only {len(ref)} of {len(est)} frames have a GPS fix within "
                               f"{cfg.max_gps_gap_s} s; nothing to evaluate")
-    return evaluate_against_reference(est, ref, cfg, n_frames=len(est), reference_has_heading=False)
+    m = evaluate_against_reference(est, ref, cfg, n_frames=len(est), reference_has_heading=False)
+    m.gps_rejected = list(checked.rejected)
+    return m
 
 
 def evaluate_against_ground_truth(est: Trajectory, truth: Trajectory,
@@ -404,6 +434,16 @@ class RunEvaluation:
     """One line per evaluation not done, and why."""
 
 
+def gps_notes(metrics: TrajectoryMetrics, checked: CheckedFixes) -> list[str]:
+    """What a reader of the metrics must know about the GPS they were measured against: fixes rejected,
+    frames without GPS."""
+    notes = [checked.summary()] if checked.rejected else []
+    if metrics.n_frames_without_gps:
+        notes.append(f"the GPS covers {metrics.n_frames_used} of {metrics.n_frames} frames: the metrics are over "
+                     f"those {metrics.n_frames_used} only")
+    return notes
+
+
 def evaluate_run(trajectories: dict[str, Trajectory], gps: GpsTrack | None, origin: tuple[float, float] | None,
                  truth: Trajectory | None = None, cfg: EvaluationConfig | None = None) -> RunEvaluation:
     """Every trajectory of a run against the GPS (at least two fixes; one reference at the radar stamps
@@ -415,8 +455,10 @@ def evaluate_run(trajectories: dict[str, Trajectory], gps: GpsTrack | None, orig
     else:
         try:
             out.geodetic_origin = default_origin(gps, origin)
-            out.gps_reference = gps_reference(gps, origin, next(iter(trajectories.values())).stamps_ns, cfg)
-            out.gps = {name: _against_gps(est, out.gps_reference, cfg) for name, est in trajectories.items()}
+            out.gps_reference, checked = gps_reference_checked(gps, origin,
+                                                               next(iter(trajectories.values())).stamps_ns, cfg)
+            out.gps = {name: _against_gps(est, out.gps_reference, checked, cfg) for name, est in trajectories.items()}
+            out.notes += gps_notes(next(iter(out.gps.values())), checked)
         except XpressSlamError as exc:
             out.gps_error = f"evaluation against GPS failed: {exc}"
             out.notes.append(out.gps_error)

@@ -16,6 +16,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
+from ..evaluation.gps_check import MAX_SHIP_SPEED_M_S
 from .tables import NOT_AVAILABLE, fmt
 
 FILE_DESCRIPTIONS = {
@@ -70,7 +71,16 @@ def reason_tally(candidates: Iterable[Any]) -> list[tuple[str, str, int]]:
 
 
 def slam_verdict(result: Any) -> str:
-    """One sentence on what loop closure did in a SLAM run."""
+    """What loop closure did in a SLAM run, in a sentence; and over how many frames the ATE is when the
+    GPS does not cover them all."""
+    text = _loop_closure_verdict(result)
+    m = result.metrics_optimized
+    if m is not None and getattr(m, "n_frames_without_gps", 0):
+        text += f" The ATE is over the {m.n_frames_used} of {m.n_frames} frames with GPS."
+    return text
+
+
+def _loop_closure_verdict(result: Any) -> str:
     n_acc, n_cand = len(result.accepted), len(result.candidates)
     mo, mc = result.metrics_odometry, result.metrics_optimized
     if n_cand == 0:
@@ -134,6 +144,26 @@ def slam_summary_rows(result: Any) -> list[tuple[str, str, str]]:
              ("time optimisation (s)", "", fmt(t.get("optimization"), 2)),
              ("frames per second", "", fmt(result.frames_per_second, 1))]
     return rows
+
+
+def gps_table(metrics: Any) -> list[dict[str, Any]]:
+    """The table "About the GPS" when the reference is not all the GPS of every frame: the fixes rejected
+    as implausible (each named with its file, line and reason) and the frames without a GPS position."""
+    if metrics is None or not (metrics.gps_rejected or metrics.n_frames_without_gps):
+        return []
+    rows = [("frames with a GPS position (the metrics are over these)",
+             f"{metrics.n_frames_used} of {metrics.n_frames}")]
+    rows += [(f"fix rejected: {r.where}", r.reason) for r in metrics.gps_rejected[:GPS_REJECTED_SHOWN]]
+    if len(metrics.gps_rejected) > GPS_REJECTED_SHOWN:
+        rows.append((f"and {len(metrics.gps_rejected) - GPS_REJECTED_SHOWN} more fixes rejected",
+                     "metrics.json: gps_fixes_rejected"))
+    return [{"title": "About the GPS", "header": ["", ""], "rows": rows,
+             "note": f"fixes inconsistent with their neighbours (a ship stays below {MAX_SHIP_SPEED_M_S:g} m/s), "
+                     "0, 0 no-fix rows and repeated stamps are left out of the reference"}]
+
+
+GPS_REJECTED_SHOWN = 20
+"""Rejected GPS fixes named in a report (all of them in metrics.json)."""
 
 
 def _figure(path: Path) -> dict[str, str]:
@@ -209,6 +239,7 @@ def write_slam_report(run_dir: str | Path, result: Any, config: Any = None,
         title = f"session {result.sequence_name} of the multi-session map {' + '.join(session['sessions'])}"
         verdict = f"{session_verdict(session, enu)} Alone, {verdict}"
         descriptions = session_file_descriptions(session["frame"], enu)
+    tables += gps_table(result.metrics_optimized)
     tally = reason_tally(result.candidates)
     if tally:
         tables.append({"title": "Loop decisions by reason", "header": ["decision", "reason", "candidates"],
@@ -320,7 +351,7 @@ def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict
             rows += [(f"{label}: ATE RMSE, {m.alignment} (m)", fmt(m.ate_rmse_m)),
                      (f"{label}: drift (%)", fmt(m.drift_pct)),
                      (f"{label}: drift (deg/100 m)", fmt(m.drift_deg_per_100m, 3))]
-    tables = [{"title": "Summary", "header": ["quantity", "value"], "rows": rows}]
+    tables = [{"title": "Summary", "header": ["quantity", "value"], "rows": rows}, *gps_table(metrics)]
     return render_report(run_dir / "report.html", f"odometry run: {sequence_name}",
                          odometry_verdict(metrics, int(summary.get("n_frames") or 0)), tables,
                          [run_dir / "trajectory.png", run_dir / "error_over_distance.png"],
