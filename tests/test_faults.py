@@ -480,3 +480,20 @@ def _fast_config(tmp: Path) -> Path:
     path = tmp / "fast.yaml"
     path.write_text(yaml.safe_dump(FAST))
     return path
+
+
+def test_batch_names_the_folder_it_skips(tiny_dir, tmp_path, capfd):
+    """Item 3: a sub-folder that is not a sequence was left out of the batch without a word."""
+    root = tmp_path / "root"
+    root.mkdir()
+    shutil.copytree(tiny_dir, root / "a")
+    (root / "notes").mkdir()
+    (root / "notes" / "readme.txt").write_text("not radar")
+    out = tmp_path / "out"
+    assert main(["batch", str(root), "--out", str(out), "-n", "4", "--workers", "1",
+                 "--config", str(_fast_config(tmp_path))]) == 0
+    assert "notes:skipped,notasequencefolder" in "".join(capfd.readouterr().err.split())
+    summary = json.loads((out / "batch" / "batch" / "latest" / "summary.json").read_text())
+    rows = summary["rows"] if isinstance(summary, dict) else summary
+    assert [(r["sequence"], r["status"]) for r in rows] == [("a", "ok"), ("notes", "skipped")]
+    assert "1 folder skipped, not a sequence" in (out / "batch" / "batch" / "latest" / "report.html").read_text()

@@ -234,20 +234,24 @@ def demo_cmd(
     console.print(result_table(result, run_dir))
 
 
-def find_sequences(root: Path) -> list[Path]:
-    """Sub-folders of ``root`` (one level) that a reader recognises, sorted by name."""
+def find_sequences(root: Path) -> tuple[list[Path], list[tuple[Path, str]]]:
+    """Sub-folders of ``root`` (one level) that a reader recognises, sorted by name; and the others with why
+    not (each warned about: a folder left out is never silent). Hidden folders are not looked at."""
     if not root.is_dir():
         raise XpressSlamError(f"{root}: not a folder")
-    found = []
+    found, skipped = [], []
     for p in sorted(root.iterdir()):
         if not p.is_dir() or p.name.startswith("."):
             continue
         try:
             guess_format(p)
-        except XpressSlamError:
+        except XpressSlamError as exc:
+            why = str(exc).removeprefix(f"{p}: ")
+            log.warning("%s: skipped, not a sequence folder (%s)", p, why)
+            skipped.append((p, why))
             continue
         found.append(p)
-    return found
+    return found, skipped
 
 
 def summary_row(result: SlamResult, run_dir: Path) -> dict[str, Any]:
@@ -366,7 +370,7 @@ def batch_cmd(
       xpress-slam batch data --scheduler tcp://head-node:8786    # an existing Dask cluster
     """
     cfg = load_config(config, frame_overrides(frames, jump))
-    sequences = find_sequences(root)
+    sequences, skipped = find_sequences(root)
     if not sequences:
         raise XpressSlamError(f"{root}: no sequence folders found")
     tasks = [Task(p.name, slam_task, (p.resolve(), cfg, out.resolve(), format, jump), {"sequence": p.name})
@@ -374,7 +378,9 @@ def batch_cmd(
     with make_executor(workers, scheduler, task_memory) as executor:  # the cluster is up (or reached) first
         batch_dir = create_run_dir(out, "batch", kind="batch")
         outcomes = run_tasks(executor, tasks, f"batch {root}")
-    rows = [outcome_row(o) for o in outcomes]
+    rows = sorted([outcome_row(o) for o in outcomes]
+                  + [{"sequence": p.name, "status": "skipped", "error": f"not a sequence folder: {why}"}
+                     for p, why in skipped], key=lambda r: r["sequence"])
     # the summary rows are final here: every writer of the batch folder takes them from this point
     paths = write_batch_summary(batch_dir, rows, title=f"batch: {root.name}")
 

@@ -49,7 +49,7 @@ def sweep_cmd(
     grid = load_grid(grid_file)
     overrides = frame_overrides(frames, jump)
     load_config(config, overrides)  # the base config is valid before anything runs
-    sequences = find_sequences(root)
+    sequences, _ = find_sequences(root)  # the folders left out are warned about
     if not sequences:
         raise XpressSlamError(f"{root}: no sequence folders found")
     settings = grid.settings()

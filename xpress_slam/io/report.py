@@ -422,9 +422,12 @@ def write_batch_report(batch_dir: str | Path, rows: Sequence[dict[str, Any]], ti
             cells.append("" if r.get("status") != "ok" else fmt(v, digits) if v is not None else NOT_AVAILABLE)
         cells.append(r.get("error", "") or "")
         table_rows.append(cells)
-    n_ok = sum(r.get("status") == "ok" for r in rows)
-    verdict = f"{n_ok} of {len(rows)} sequences ran" + (
-        "." if n_ok == len(rows) else f"; {len(rows) - n_ok} failed (see the error column).")
+    status = Counter(r.get("status") for r in rows)
+    n_ok, n_skipped = status["ok"], status["skipped"]
+    n_not_ok = len(rows) - n_ok - n_skipped
+    verdict = f"{n_ok} of {len(rows) - n_skipped} sequences ran" + (
+        f"; {n_not_ok} failed (see the error column)" if n_not_ok else "") + (
+        f"; {n_skipped} folder{'s' if n_skipped != 1 else ''} skipped, not a sequence" if n_skipped else "") + "."
     tables = [{"title": "Sequences", "header": ["sequence", "status", *[h for _, h, _ in BATCH_COLUMNS], "error"],
                "rows": table_rows}]
     return render_report(batch_dir / "report.html", title, verdict, tables)
