@@ -246,6 +246,40 @@ def _resume_with_a_sequence(env: Env) -> list[str]:
     return ["run", str(env.seq), "--resume", str(env.out)]
 
 
+def _same_stamp_other_image(env: Env) -> list[str]:
+    frames = _frames(env.seq)
+    shutil.copyfile(frames[4], frames[3].with_name("0" + frames[3].name))  # int() reads both as one stamp
+    return ["info", str(env.seq)]
+
+
+def _same_stamp_same_image(env: Env) -> list[str]:
+    frames = _frames(env.seq)
+    shutil.copyfile(frames[3], frames[3].with_name("0" + frames[3].name))
+    return ["info", str(env.seq)]
+
+
+def _underscore_in_a_moana_name(env: Env) -> list[str]:
+    p = _frames(env.seq)[3]
+    p.rename(p.with_name(p.stem[:4] + "_" + p.stem[4:] + ".png"))
+    return ["info", str(env.seq)]
+
+
+def _other_digits_in_a_folder_name(env: Env) -> list[str]:
+    lay = write_folder(env.tmp / "plain")
+    p = sorted((lay.path / "images").iterdir())[1]
+    p.rename(p.with_name("".join(chr(0x0660 + int(c)) for c in p.stem) + ".png"))  # Arabic-Indic digits
+    return ["info", str(lay.path)]
+
+
+def _underscore_in_a_gps_stamp(env: Env) -> list[str]:
+    lay = write_folder(env.tmp / "plain")
+    gps = lay.path / "gps.csv"
+    rows = gps.read_text().splitlines()
+    rows[2] = rows[2][:4] + "_" + rows[2][4:]
+    gps.write_text("\n".join(rows) + "\n")
+    return ["info", str(lay.path)]
+
+
 @dataclass
 class Case:
     setup: Callable[[Env], list[str]]
@@ -279,6 +313,14 @@ CASES = {
     "data_stamp.csv 1 ms off the names": Case(_stamps_a_millisecond_off, 0, "12 listed X_band_radar stamps differ"),
     "--resume without a checkpoint": Case(_resume_without_checkpoint, 1, "the run was not interrupted"),
     "--resume with a sequence": Case(_resume_with_a_sequence, 1, "give no DATASET_DIR"),
+    # issue 28 item 4: a repeated stamp named, the names read strictly
+    "two images, one stamp, different images": Case(_same_stamp_other_image, 1,
+                                                     "have the same file name stamp"),
+    "two images, one stamp, the same image": Case(_same_stamp_same_image, 0, "and the same image;"),
+    "'_' in a MOANA file name": Case(_underscore_in_a_moana_name, 1, "timestamps (digits only)"),
+    "other scripts' digits in a file name": Case(_other_digits_in_a_folder_name, 1,
+                                                 "image file names must be timestamps"),
+    "'_' in a GPS stamp": Case(_underscore_in_a_gps_stamp, 1, "gps.csv:3: stamp_ns is not a number"),
 }
 
 

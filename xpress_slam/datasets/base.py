@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import re
 import zlib
 from dataclasses import replace
 from decimal import Decimal, InvalidOperation
@@ -249,8 +250,15 @@ def warn_unless_ns(stamps_ns: np.ndarray, where: Path | str, what: str) -> None:
     log.warning("%s: %s look like %s, not Unix nanoseconds (largest %d)", where, what, looks, top)
 
 
+DECIMAL_STAMP = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
+"""A timestamp as text: ASCII digits, a point, an exponent; no '_' separators, other scripts' digits or
+spaces inside, which Python's number parsers would accept."""
+
+
 def stamp_to_ns(text: str, unit: str, path: Path | str, line: int | None, what: str = "timestamp") -> int:
     """A decimal timestamp string in ``unit`` -> integer nanoseconds, exactly (no float rounding)."""
+    if not DECIMAL_STAMP.fullmatch(text.strip()):
+        raise DataError(f"{what} is not a number: {text!r}", path, line)
     try:
         value = Decimal(text.strip())
     except InvalidOperation:
@@ -273,10 +281,27 @@ def stamps_to_ns(texts: list[str], unit: str, path: Path | str, lines: list[int]
 
 
 def _approx(text: str, path: Path | str, line: int | None, what: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise DataError(f"{what} is not a number: {text!r}", path, line) from None
+    if not DECIMAL_STAMP.fullmatch(text.strip()):
+        raise DataError(f"{what} is not a number: {text!r}", path, line)
+    return float(text)
+
+
+def drop_repeated_images(files: list[Path], stamps_ns: np.ndarray, what: str = "file name") -> tuple[list[Path],
+                                                                                                   np.ndarray]:
+    """Images (sorted by stamp) that another image's name gives the same stamp: when both hold the same bytes,
+    the first is kept and the pair named in a warning; when they differ, which is the frame cannot be told,
+    so a DataError names both."""
+    stamps_ns = np.asarray(stamps_ns, np.int64)
+    keep = np.ones(len(files), bool)
+    for k in np.flatnonzero(np.diff(stamps_ns) == 0) + 1:
+        first = files[int(np.flatnonzero(stamps_ns == stamps_ns[k])[0])]
+        if first.read_bytes() != files[k].read_bytes():
+            raise DataError(f"{first.name} and {files[k].name} have the same {what} stamp {stamps_ns[k]} but "
+                            "different images; remove the wrong one", files[k].parent)
+        log.warning("%s: %s has the same %s stamp as %s and the same image; %s is used", files[k].parent,
+                    files[k].name, what, first.name, first.name)
+        keep[k] = False
+    return [f for f, k in zip(files, keep) if k], stamps_ns[keep]
 
 
 def check_sorted(stamps_ns: np.ndarray, path: Path, lines: list[int] | None = None, what: str = "timestamps",

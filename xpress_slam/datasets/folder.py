@@ -30,9 +30,10 @@ import numpy as np
 
 from ..errors import DataError
 from ..types import GpsTrack, RadarSettings
-from .base import (RADAR_CHOICES, RADAR_NUMBERS, RADAR_OVERRIDES, STAMP_FACTORS_NS, ImageFolderSequence,
-                   check_gps_overlap, check_lat_lon, check_radar_numbers, check_ranges, check_sorted,
-                   first_image_size, is_number, limit_frames, orientation_from, read_header_table, read_yaml_mapping,
+from .base import (DECIMAL_STAMP, RADAR_CHOICES, RADAR_NUMBERS, RADAR_OVERRIDES, STAMP_FACTORS_NS,
+                   ImageFolderSequence, check_gps_overlap, check_lat_lon, check_radar_numbers, check_ranges,
+                   check_sorted, drop_repeated_images, first_image_size, is_number, limit_frames, orientation_from,
+                   read_header_table, read_yaml_mapping,
                    sorted_gps, stamp_to_ns, stamps_to_ns, to_float)
 from .config import DatasetConfig
 
@@ -164,14 +165,14 @@ class FolderSequence(ImageFolderSequence):
         else:
             if not on_disk:
                 raise DataError(f"no images ({', '.join(IMAGE_SUFFIXES)})", image_dir)
-            bad = [p for p in on_disk if not is_number(p.stem)]
+            bad = [p for p in on_disk if not DECIMAL_STAMP.fullmatch(p.stem)]
             if bad:
                 raise DataError(f"image file names must be timestamps (or add {STAMPS_FILE}); e.g. {bad[0].name}",
                                 image_dir)
             stamps, unit = stamps_to_ns([p.stem for p in on_disk], opts["stamp_unit"], image_dir, None,
                                         "file-name stamp")
-            keep = check_sorted(stamps, image_dir, None, "file-name stamps")
-            stamps, files = stamps[keep], [on_disk[i] for i in keep]
+            order = np.argsort(stamps, kind="stable")
+            files, stamps = drop_repeated_images([on_disk[i] for i in order], stamps[order])
             source = "file names"
         present = [p for p in files if p.is_file()]
         if not present:

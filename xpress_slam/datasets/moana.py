@@ -36,8 +36,9 @@ import yaml
 from ..errors import DataError, XpressSlamError
 from ..types import GpsTrack, RadarSettings, Trajectory
 from .base import (ImageFolderSequence, apply_overrides, check_gps_overlap, check_lat_lon, check_radar_numbers,
-                   check_ranges, check_sorted, first_image_size, limit_frames, match_stamps, orientation_from,
-                   parse_rows, read_yaml_mapping, sorted_gps, stamp_to_ns, to_float, warn_unless_ns)
+                   check_ranges, check_sorted, drop_repeated_images, first_image_size, limit_frames, match_stamps,
+                   orientation_from, parse_rows, read_yaml_mapping, sorted_gps, stamp_to_ns, to_float,
+                   warn_unless_ns)
 from .config import DatasetConfig
 
 log = logging.getLogger(__name__)
@@ -64,10 +65,9 @@ def is_moana(path: Path) -> bool:
 
 
 def _stamp_of(path: Path) -> int:
-    try:
-        return int(path.stem)
-    except ValueError:
-        raise DataError("MOANA radar file names must be integer nanosecond timestamps", path) from None
+    if not path.stem.isascii() or not path.stem.isdigit():
+        raise DataError("MOANA radar file names must be integer nanosecond timestamps (digits only)", path)
+    return int(path.stem)
 
 
 def read_gt_pose(path: Path) -> GpsTrack:
@@ -164,8 +164,8 @@ def _image_files(radar_dir: Path) -> tuple[list[Path], np.ndarray]:
         raise DataError("no .png radar frames", radar_dir)
     stamps = np.array([_stamp_of(p) for p in files], np.int64)
     warn_unless_ns(stamps, radar_dir, "file names")
-    order = check_sorted(stamps, radar_dir, None, "frame stamps")
-    return [files[i] for i in order], stamps[order]
+    order = np.argsort(stamps, kind="stable")
+    return drop_repeated_images([files[i] for i in order], stamps[order])
 
 
 def _listed_frames(stamp_file: Path, files: list[Path], stamps: np.ndarray, radar_dir: Path,
