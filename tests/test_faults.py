@@ -372,7 +372,7 @@ def test_interrupted_odometry_keeps_its_frames(tiny_dir, tmp_path, monkeypatch):
     monkeypatch.setattr(odometry_cli, "graceful_interrupt", stop_at_frame_4)
     out = tmp_path / "out"
     assert main(["odometry", str(tiny_dir), "--out", str(out)]) == 130
-    run = out / tiny_dir.name / "odometry" / "latest"
+    (run,) = [p for p in (out / tiny_dir.name / "odometry").iterdir() if not p.is_symlink()]
     assert json.loads((run / "metrics.json").read_text())["interrupted"] is True
     assert len((run / "odometry.tum").read_text().splitlines()) == 5
 
@@ -539,3 +539,34 @@ def test_batch_names_the_folder_it_skips(tiny_dir, tmp_path, capfd):
     rows = summary["rows"] if isinstance(summary, dict) else summary
     assert [(r["sequence"], r["status"]) for r in rows] == [("a", "ok"), ("notes", "skipped")]
     assert "1 folder skipped, not a sequence" in (out / "batch" / "batch" / "latest" / "report.html").read_text()
+
+
+def _stop_at_frame(monkeypatch, module, frame: int) -> None:
+    """Ctrl-C (the stop flag of ``graceful_interrupt``) after ``frame`` in the CLI module ``module``."""
+    from contextlib import contextmanager
+
+    @contextmanager
+    def stop_at():
+        yield lambda i=None: i == frame
+
+    monkeypatch.setattr(module, "graceful_interrupt", stop_at)
+
+
+@pytest.mark.parametrize("command", ["run", "odometry"])
+def test_interrupted_run_leaves_latest_and_says_so(command, tiny_dir, tmp_path, monkeypatch):
+    """Item 5: an interrupted run moved 'latest' to its partial folder, and its report.html did not say it was
+    interrupted. Now 'latest' stays on the last complete run and the report's first words say it."""
+    import xpress_slam.cli.odometry as odometry_cli
+    import xpress_slam.cli.slam as slam_cli
+
+    out = tmp_path / "out"
+    args = [command, str(tiny_dir), "--out", str(out), "--config", str(_fast_config(tmp_path))]
+    assert main(args) == 0
+    kind = out / tiny_dir.name / command
+    complete = (kind / "latest").resolve()
+    _stop_at_frame(monkeypatch, slam_cli if command == "run" else odometry_cli, 4)
+    assert main(args) == 130
+    assert (kind / "latest").resolve() == complete
+    (partial,) = [p for p in kind.iterdir() if not p.is_symlink() and p != complete]
+    verdict = " ".join((partial / "report.html").read_text().split())
+    assert 'class="verdict">Interrupted after 5 frames: this run is not complete.' in verdict

@@ -121,7 +121,10 @@ def test_cli_ctrl_c_then_resume_equals_an_uninterrupted_run(small_sequence_dir, 
     assert main(["run", *args, "--out", str(out)]) == 130
     err = " ".join(capsys.readouterr().err.split())
     assert "Ctrl-C: stopping after this frame" in err and "continue with: xpress-slam run --resume" in err
-    run = (out / small_sequence_dir.name / "run" / "latest").resolve()
+    kind = out / small_sequence_dir.name / "run"
+    assert not (kind / "latest").exists()  # 'latest' names complete runs only
+    (run,) = [p for p in kind.iterdir() if p.is_dir()]
+    assert f"--resume {run}" in err
     metrics = json.loads((run / "metrics.json").read_text())
     assert metrics["interrupted"] and metrics["resumable"] and 9 <= metrics["n_frames"] <= 12
     assert (run / "checkpoint.pkl").is_file()
@@ -129,6 +132,7 @@ def test_cli_ctrl_c_then_resume_equals_an_uninterrupted_run(small_sequence_dir, 
 
     assert main(["run", "--resume", str(run)]) == 0
     assert not (run / "checkpoint.pkl").exists()
+    assert (kind / "latest").resolve() == run
     full = (tmp_path / "full" / small_sequence_dir.name / "run" / "latest").resolve()
     for name in ("odometry.tum", "optimized.tum"):
         a, b = np.loadtxt(full / name), np.loadtxt(run / name)

@@ -141,7 +141,7 @@ def run_cmd(
 
       xpress-slam run data/single_island --jump 100 --frames 200 --config my.yaml
 
-      xpress-slam run --resume results/single_island/run/latest
+      xpress-slam run --resume results/single_island/run/2026-01-31_12-00-00
 
       xpress-slam run data/island_expedition data/single_island data/twins_island --out results
     """

@@ -70,10 +70,17 @@ def reason_tally(candidates: Iterable[Any]) -> list[tuple[str, str, int]]:
     return [(d, r, n) for (d, r), n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))]
 
 
+INTERRUPTED_AFTER = "Interrupted after {n} frames: this run is not complete."
+
+
 def slam_verdict(result: Any) -> str:
-    """What loop closure did in a SLAM run, in a sentence; and over how many frames the ATE is when the
-    GPS does not cover them all."""
+    """What loop closure did in a SLAM run, in a sentence; over how many frames the ATE is when the GPS
+    does not cover them all; first of all whether the run was interrupted (and how to continue it)."""
     text = _loop_closure_verdict(result)
+    if getattr(result, "interrupted", False):
+        resume = (" Continue it with xpress-slam run --resume on this folder." if result.checkpoint is not None
+                  else "")
+        text = f"{INTERRUPTED_AFTER.format(n=result.n_frames)}{resume} Of those frames, {text}"
     m = result.metrics_optimized
     if m is not None and getattr(m, "n_frames_without_gps", 0):
         text += f" The ATE is over the {m.n_frames_used} of {m.n_frames} frames with GPS."
@@ -341,8 +348,8 @@ def odometry_verdict(metrics: Any, n_frames: int) -> str:
 
 
 def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict[str, Any], metrics: Any = None,
-                          ground_truth_metrics: Any = None, config: Any = None) -> Path:
-    """``report.html`` of an odometry run folder."""
+                          ground_truth_metrics: Any = None, config: Any = None, interrupted: bool = False) -> Path:
+    """``report.html`` of an odometry run folder (``interrupted``: the run was stopped, and the page says so)."""
     run_dir = Path(run_dir)
     rows = [("frames", str(summary.get("n_frames"))), ("frames degenerate", str(summary.get("n_degenerate"))),
             ("frames skipped (unreadable)", str(summary.get("n_skipped")))]
@@ -352,8 +359,11 @@ def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict
                      (f"{label}: drift (%)", fmt(m.drift_pct)),
                      (f"{label}: drift (deg/100 m)", fmt(m.drift_deg_per_100m, 3))]
     tables = [{"title": "Summary", "header": ["quantity", "value"], "rows": rows}, *gps_table(metrics)]
-    return render_report(run_dir / "report.html", f"odometry run: {sequence_name}",
-                         odometry_verdict(metrics, int(summary.get("n_frames") or 0)), tables,
+    n_frames = int(summary.get("n_frames") or 0)
+    verdict = odometry_verdict(metrics, n_frames)
+    if interrupted:
+        verdict = f"{INTERRUPTED_AFTER.format(n=n_frames)} Of those, {verdict}"
+    return render_report(run_dir / "report.html", f"odometry run: {sequence_name}", verdict, tables,
                          [run_dir / "trajectory.png", run_dir / "error_over_distance.png"],
                          config_text=_config_text(config))
 

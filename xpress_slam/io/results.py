@@ -114,7 +114,8 @@ def write_odometry_run(out_root: str | Path, sequence: Sequence, result: Any, co
                        metrics: Any | None = None, ground_truth_metrics: Any | None = None,
                        origin: tuple[float, float] | None = None, folder: RunFolder | None = None) -> Path:
     """Write an odometry run (``OdometryResult`` + optional ``TrajectoryMetrics``) into ``folder`` (default:
-    a new run folder under ``out_root/<sequence>/odometry/``), staged and renamed in together."""
+    a new run folder under ``out_root/<sequence>/odometry/``), staged and renamed in together; ``latest`` moves
+    unless the run was interrupted."""
     from .geo import write_tracks
 
     folder = folder or RunFolder.create(out_root, sequence.name, "odometry")
@@ -146,5 +147,6 @@ def write_odometry_run(out_root: str | Path, sequence: Sequence, result: Any, co
     write_json(run_dir / "metrics.json", data)
     from .report import write_odometry_report
 
-    write_odometry_report(run_dir, sequence.name, data["odometry"], metrics, ground_truth_metrics, config)
-    return folder.commit()
+    write_odometry_report(run_dir, sequence.name, data["odometry"], metrics, ground_truth_metrics, config,
+                          interrupted=data["interrupted"])
+    return folder.commit(move_latest=not data["interrupted"])

@@ -69,7 +69,8 @@ def write_g2o(path: str | Path, graph: Any, poses: np.ndarray | None = None) -> 
 
 def write_slam_run(out_root: str | Path, result: Any, config: Any, folder: RunFolder | None = None) -> Path:
     """Write a ``SlamResult`` into ``folder`` (default: a new run folder under ``out_root/<sequence>/run/``);
-    the files are staged and renamed in together, then ``latest`` moves. Returns the run folder.
+    the files are staged and renamed in together, then ``latest`` moves (not for an interrupted run: ``latest``
+    names complete runs). Returns the run folder.
 
     Steps: the run's files in its own frame (``write_slam_files``); metrics.json; report.html last (it
     embeds the figures and lists the files).
@@ -83,7 +84,7 @@ def write_slam_run(out_root: str | Path, result: Any, config: Any, folder: RunFo
     data["files"] = {k: Path(v).name for k, v in files.items()}
     write_json(run_dir / "metrics.json", data)
     write_slam_report(run_dir, result, config)
-    return folder.commit()
+    return folder.commit(move_latest=not result.interrupted)
 
 
 def write_slam_files(run_dir: Path, result: Any, poses: Any, config: Any, graph: bool = True) -> dict[str, Path]:
