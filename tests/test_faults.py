@@ -361,15 +361,9 @@ def test_failed_runs_leave_no_run_folder(tiny_dir, tmp_path):
 
 def test_interrupted_odometry_keeps_its_frames(tiny_dir, tmp_path, monkeypatch):
     """Ctrl-C (the stop flag) after frame 4: the trajectory of frames 0..4, marked interrupted, exit 130."""
-    from contextlib import contextmanager
-
     import xpress_slam.cli.odometry as odometry_cli
 
-    @contextmanager
-    def stop_at_frame_4():
-        yield lambda i=None: i == 4
-
-    monkeypatch.setattr(odometry_cli, "graceful_interrupt", stop_at_frame_4)
+    _stop_at_frame(monkeypatch, odometry_cli, 4)
     out = tmp_path / "out"
     assert main(["odometry", str(tiny_dir), "--out", str(out)]) == 130
     (run,) = [p for p in (out / tiny_dir.name / "odometry").iterdir() if not p.is_symlink()]
@@ -543,11 +537,20 @@ def test_batch_names_the_folder_it_skips(tiny_dir, tmp_path, capfd):
 
 def _stop_at_frame(monkeypatch, module, frame: int) -> None:
     """Ctrl-C (the stop flag of ``graceful_interrupt``) after ``frame`` in the CLI module ``module``."""
+    import signal
     from contextlib import contextmanager
+
+    from xpress_slam.cli.app import StopFlag
+
+    class StopAt(StopFlag):
+        def __call__(self, i=None):
+            if i == frame:
+                self.signum = signal.SIGINT
+            return self.signum is not None
 
     @contextmanager
     def stop_at():
-        yield lambda i=None: i == frame
+        yield StopAt()
 
     monkeypatch.setattr(module, "graceful_interrupt", stop_at)
 
@@ -570,3 +573,67 @@ def test_interrupted_run_leaves_latest_and_says_so(command, tiny_dir, tmp_path, 
     (partial,) = [p for p in kind.iterdir() if not p.is_symlink() and p != complete]
     verdict = " ".join((partial / "report.html").read_text().split())
     assert 'class="verdict">Interrupted after 5 frames: this run is not complete.' in verdict
+
+
+def _signal_at_frame(monkeypatch, signum: int, frame: int) -> None:
+    """Send ``signum`` to this process while frame ``frame`` is read (a real signal, as a user or scheduler)."""
+    import signal as _signal  # noqa: F401
+
+    from xpress_slam.datasets.base import ImageFolderSequence
+
+    real = ImageFolderSequence.__getitem__
+
+    def read(self, index):
+        if index == frame:
+            os.kill(os.getpid(), signum)
+        return real(self, index)
+
+    monkeypatch.setattr(ImageFolderSequence, "__getitem__", read)
+
+
+def test_second_ctrl_c_while_writing_keeps_the_run_folder(tiny_dir, tmp_path, monkeypatch, capfd):
+    """Item 6: a second Ctrl-C after the frame loop (while the run folder was written) deleted the run folder."""
+    import signal
+
+    import xpress_slam.io.slam_results as slam_results
+
+    _signal_at_frame(monkeypatch, signal.SIGINT, 5)
+    real = slam_results.write_loops_csv
+
+    def ctrl_c_again(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGINT)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(slam_results, "write_loops_csv", ctrl_c_again)
+    out = tmp_path / "out"
+    assert main(["run", str(tiny_dir), "--out", str(out), "--config", str(_fast_config(tmp_path))]) == 130
+    (run,) = [p for p in (out / tiny_dir.name / "run").iterdir() if not p.is_symlink()]
+    assert json.loads((run / "metrics.json").read_text())["interrupted"] is True
+    assert (run / "checkpoint.pkl").is_file() and (run / "loops.csv").is_file() and not (run / ".partial").exists()
+    assert "writing the results; stopping once they are written" in " ".join(capfd.readouterr().err.split())
+
+
+@pytest.mark.parametrize("signum, code", [("SIGTERM", 143), ("SIGHUP", 129)])
+def test_sigterm_and_sighup_stop_like_ctrl_c_and_resume(signum, code, tiny_dir, tmp_path, monkeypatch, capfd):
+    """Item 7: SIGTERM and SIGHUP printed nothing, wrote no checkpoint and left an empty folder with .partial.
+    Now: a checkpoint, exit 128 + the signal, the resume command printed; --resume equals the uninterrupted run."""
+    import signal
+
+    import numpy as np
+
+    cfg = str(_fast_config(tmp_path))
+    assert main(["run", str(tiny_dir), "--out", str(tmp_path / "full"), "--config", cfg]) == 0
+    full = (tmp_path / "full" / tiny_dir.name / "run" / "latest").resolve()
+    _signal_at_frame(monkeypatch, getattr(signal, signum), 5)
+    out = tmp_path / "out"
+    assert main(["run", str(tiny_dir), "--out", str(out), "--config", cfg]) == code
+    err = " ".join(capfd.readouterr().err.split())
+    (run,) = [p for p in (out / tiny_dir.name / "run").iterdir() if not p.is_symlink()]
+    assert f"{signum}: stopping after this frame" in err and f"continue with: xpress-slam run --resume {run}" in err
+    assert (run / "checkpoint.pkl").is_file()
+    monkeypatch.undo()
+    assert main(["run", "--resume", str(run)]) == 0
+    for name in ("odometry.tum", "optimized.tum"):
+        a, b = np.loadtxt(full / name), np.loadtxt(run / name)
+        assert a.shape == b.shape == (TINY_FRAMES, 8)
+        np.testing.assert_allclose(a[:, 1:], b[:, 1:], atol=1e-6)

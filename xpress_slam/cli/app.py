@@ -95,32 +95,72 @@ def progress_bar(description: str, total: int | None, unit: str = "frames/s") ->
         yield lambda n=1, **fields: progress.update(task, advance=n, **fields)
 
 
+STOP_SIGNALS = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM", signal.SIGHUP: "SIGHUP"}
+"""The signals a long command stops on gracefully (a terminal's Ctrl-C, a batch scheduler's SIGTERM, a closed
+terminal's SIGHUP); the exit code is then 128 + the signal's number (130, 143, 129)."""
+
+
 class RunInterrupted(KeyboardInterrupt):
-    """Ctrl-C ended a command after it kept what was done; the message says where it is."""
+    """A signal ended a command after it kept what was done; the message says where it is."""
+
+    def __init__(self, message: str = "", signum: int | None = None):
+        super().__init__(message)
+        self.signum = signum
+
+
+class StopFlag:
+    """``stop(i=None) -> bool`` of a frame loop: True once one of ``STOP_SIGNALS`` arrived (``signum``), so the
+    loop ends after its current frame. While ``hold()`` is on (the run folder being written) a further signal
+    waits for the end of the writing instead of stopping at once."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.holding = False
+
+    def __call__(self, i: int | None = None) -> bool:
+        return self.signum is not None
+
+    @contextmanager
+    def hold(self) -> Iterator[None]:
+        self.holding = True
+        try:
+            yield
+        finally:
+            self.holding = False
+
+    def interrupted(self, message: str) -> RunInterrupted:
+        """The exception that ends the command after a stop (its exit code: 128 + the signal's number)."""
+        return RunInterrupted(message, self.signum)
+
+    def on_signal(self, signum: int, frame=None) -> None:
+        name = STOP_SIGNALS.get(signum, f"signal {signum}")
+        if self.holding:
+            self.signum = self.signum or signum
+            err_console.print(f"{name}: writing the results; stopping once they are written", highlight=False,
+                              markup=False)
+            return
+        if self.signum is not None:
+            raise RunInterrupted(f"{name} again: stopped at once, inside a frame", signum)
+        self.signum = signum
+        err_console.print(f"{name}: stopping after this frame and keeping what is done ({name} again to stop at "
+                          "once)", style="bold yellow", highlight=False, markup=False)
 
 
 @contextmanager
-def graceful_interrupt() -> Iterator[callable]:
-    """Yields ``stop(i=None) -> bool``: False until the first Ctrl-C, True after it (the loop then ends
-    after its current frame); the second Ctrl-C raises KeyboardInterrupt at once. Outside the main
-    thread (no signals there) ``stop`` is always False."""
-    requested = threading.Event()
+def graceful_interrupt() -> Iterator[StopFlag]:
+    """Yields a ``StopFlag`` set by the first of ``STOP_SIGNALS`` (the loop then ends after its current frame);
+    a second signal raises ``RunInterrupted`` at once, except while the flag holds. Outside the main
+    thread (no signals there) the flag is never set."""
+    flag = StopFlag()
     if threading.current_thread() is not threading.main_thread():
-        yield lambda i=None: False
+        yield flag
         return
-
-    def handler(signum, frame):
-        if requested.is_set():
-            raise KeyboardInterrupt
-        requested.set()
-        err_console.print("[bold yellow]Ctrl-C: stopping after this frame and keeping what is done "
-                          "(Ctrl-C again to stop at once)[/]", highlight=False)
-
-    previous = signal.signal(signal.SIGINT, handler)
+    previous = {s: signal.signal(s, flag.on_signal) for s in STOP_SIGNALS}
     try:
-        yield lambda i=None: requested.is_set()
+        yield flag
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def _interrupt_in(exc: BaseException) -> KeyboardInterrupt | None:
@@ -195,9 +235,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _report_interrupt(exc: KeyboardInterrupt) -> int:
+    """One line, and exit code 128 + the signal's number (130 for Ctrl-C)."""
     detail = f": {exc}" if str(exc) else ""
     err_console.print(f"[bold red]interrupted[/]{escape(detail)}", highlight=False, soft_wrap=True)
-    return 130
+    return 128 + int(getattr(exc, "signum", None) or signal.SIGINT)
 
 
 def run() -> None:

@@ -18,7 +18,7 @@ from ..io.results import write_json, write_odometry_run
 from ..io.run_folder import RunFolder
 from ..io.trajectory_files import read_tum
 from ..odometry import OdometryPipeline, OdometryResult, check_usable_frames
-from .app import RunInterrupted, app, console, frame_overrides, graceful_interrupt, open_window, progress_bar
+from .app import app, console, frame_overrides, graceful_interrupt, open_window, progress_bar
 from .options import (DEFAULT_OUT, ConfigOption, DatasetArgument, FormatOption, FramesOption, JumpOption,
                       OutOption)
 
@@ -59,26 +59,28 @@ def odometry_cmd(
     seq = with_clutter_filter(open_window(dataset_dir, cfg.dataset, format, jump), cfg.clutter_filter)
     folder = RunFolder.create(out, seq.name, "odometry")
     try:
-        result = _run_odometry(seq, cfg)
-        ev = evaluate_run({"odometry": result.trajectory}, seq.gps, seq.geodetic_origin, seq.ground_truth,
-                          cfg.evaluation)
-        for note in ev.notes:
-            console.print(f"[yellow]{note}[/]")
-        metrics, gt_metrics = ev.gps.get("odometry"), ev.truth.get("odometry")
-        run_dir = write_odometry_run(out, seq, result, cfg, metrics, gt_metrics, ev.geodetic_origin, folder)
+        with graceful_interrupt() as stop:
+            result = _run_odometry(seq, cfg, stop)
+            with stop.hold():
+                ev = evaluate_run({"odometry": result.trajectory}, seq.gps, seq.geodetic_origin, seq.ground_truth,
+                                  cfg.evaluation)
+                for note in ev.notes:
+                    console.print(note, style="yellow", markup=False, highlight=False)
+                metrics, gt_metrics = ev.gps.get("odometry"), ev.truth.get("odometry")
+                run_dir = write_odometry_run(out, seq, result, cfg, metrics, gt_metrics, ev.geodetic_origin, folder)
     except BaseException:
         folder.abandon()
         raise
     console.print(_odometry_table(seq.name, result, metrics, gt_metrics))
     console.print(f"results in [bold]{run_dir}[/]")
-    if result.interrupted:
-        raise RunInterrupted(f"{result.n_frames} of {len(seq)} frames done, results in {run_dir}")
+    if result.interrupted or stop():
+        raise stop.interrupted(f"{result.n_frames} of {len(seq)} frames done, results in {run_dir}")
 
 
-def _run_odometry(seq, cfg) -> OdometryResult:
-    """The odometry with a progress bar, stopped after the current frame by Ctrl-C; an error when too
-    many frames were unusable."""
-    with progress_bar(f"odometry {seq.name}", len(seq)) as advance, graceful_interrupt() as stop:
+def _run_odometry(seq, cfg, stop) -> OdometryResult:
+    """The odometry with a progress bar, stopped after the current frame by ``stop`` (Ctrl-C, SIGTERM,
+    SIGHUP); an error when too many frames were unusable."""
+    with progress_bar(f"odometry {seq.name}", len(seq)) as advance:
         result = OdometryPipeline(cfg).run(seq, progress=advance, stop=stop)
     check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
                         cfg.odometry.max_unusable_share, complete=not result.interrupted)

@@ -21,7 +21,7 @@ from ..io.slam_results import write_slam_run
 from ..io.tables import write_table
 from ..odometry import check_usable_frames
 from ..pipeline import SlamPipeline, SlamResult
-from .app import (RunInterrupted, app, console, err_console, frame_overrides, graceful_interrupt, open_window,
+from .app import (app, console, err_console, frame_overrides, graceful_interrupt, open_window,
                   progress_bar, run_tasks)
 from .options import (DEFAULT_OUT, ConfigOption, FormatOption, FramesOption, JumpOption, OutOption,
                       RootArgument, SchedulerOption, TaskMemoryOption, WorkersOption)
@@ -34,9 +34,10 @@ def run_one(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str | N
     """Open (from frame ``jump``), make the run folder (checked before any computation), run with a progress bar (frames/s, loops so far),
     write it.
 
-    Ctrl-C stops after the current frame: what is done and a checkpoint go into the run folder
-    (``metrics.json``: ``interrupted``), then ``RunInterrupted`` says how to resume. ``resume_dir``
-    continues such a run in its own folder.
+    Ctrl-C (or SIGTERM, SIGHUP) stops after the current frame: what is done and a checkpoint go into the run
+    folder (``metrics.json``: ``interrupted``), then ``RunInterrupted`` says how to resume. While the run folder
+    is written a further signal waits for the end of the writing. ``resume_dir`` continues such a run in its
+    own folder.
     """
     seq = open_window(dataset_dir, cfg.dataset, format, jump)
     if resume_dir is not None:
@@ -45,31 +46,36 @@ def run_one(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str | N
     else:
         folder, checkpoint = RunFolder.create(out, seq.name, "run"), None
     try:
-        with progress_bar(f"slam {seq.name}", len(seq)) as advance, graceful_interrupt() as stop:
-            if checkpoint is not None:
-                advance(int(checkpoint[1]))
-            pipeline = SlamPipeline(cfg)
-            result = pipeline.run(seq, progress=lambda n=1: advance(n, loops=pipeline.n_loops_so_far), stop=stop,
-                                  resume=checkpoint[0] if checkpoint is not None else None)
-        result.source = {"path": str(Path(dataset_dir).resolve()), "format": format}
-        check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
-                            cfg.odometry.max_unusable_share, complete=not result.interrupted)
-        run_dir = write_slam_run(out, result, cfg, folder)
+        with graceful_interrupt() as stop:
+            with progress_bar(f"slam {seq.name}", len(seq)) as advance:
+                if checkpoint is not None:
+                    advance(int(checkpoint[1]))
+                pipeline = SlamPipeline(cfg)
+                result = pipeline.run(seq, progress=lambda n=1: advance(n, loops=pipeline.n_loops_so_far),
+                                      stop=stop, resume=checkpoint[0] if checkpoint is not None else None)
+            result.source = {"path": str(Path(dataset_dir).resolve()), "format": format}
+            check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
+                                cfg.odometry.max_unusable_share, complete=not result.interrupted)
+            with stop.hold():
+                run_dir = write_slam_run(out, result, cfg, folder)
+                if result.checkpoint is not None:
+                    write_atomically(run_dir / CHECKPOINT_FILE, result.checkpoint)
+                elif not result.interrupted:
+                    folder.remove_file(CHECKPOINT_FILE)
     except BaseException:
         if resume_dir is None:
             folder.abandon()
         else:
             folder.discard_staging()
         raise
-    if result.checkpoint is not None:
-        write_atomically(run_dir / CHECKPOINT_FILE, result.checkpoint)
-    elif not result.interrupted:
-        folder.remove_file(CHECKPOINT_FILE)
     if result.interrupted:
         how = (f"; continue with: xpress-slam run --resume {run_dir}" if result.checkpoint is not None
                else " (stopped inside a frame: no checkpoint)")
         console.print(result_table(result, run_dir))
-        raise RunInterrupted(f"{result.n_frames} of {len(seq)} frames done, results in {run_dir}{how}")
+        raise stop.interrupted(f"{result.n_frames} of {len(seq)} frames done, results in {run_dir}{how}")
+    if stop():
+        console.print(result_table(result, run_dir))
+        raise stop.interrupted(f"the run was complete and is written: results in {run_dir}")
     return result, run_dir
 
 
