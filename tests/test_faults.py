@@ -280,6 +280,21 @@ def _underscore_in_a_gps_stamp(env: Env) -> list[str]:
     return ["info", str(lay.path)]
 
 
+def _name_climbing_out(env: Env) -> list[str]:
+    lay = write_folder(env.tmp / "plain", extra_yaml="name: ../../../escaped\n")
+    return ["odometry", str(lay.path), "--out", str(env.out)]
+
+
+def _name_absolute(env: Env) -> list[str]:
+    lay = write_folder(env.tmp / "plain", extra_yaml=f"name: {env.tmp / 'abs'}\n")
+    return ["odometry", str(lay.path), "--out", str(env.out)]
+
+
+def _name_a_number(env: Env) -> list[str]:
+    lay = write_folder(env.tmp / "plain", extra_yaml="name: 42\n")
+    return ["odometry", str(lay.path), "--out", str(env.out)]
+
+
 @dataclass
 class Case:
     setup: Callable[[Env], list[str]]
@@ -320,6 +335,10 @@ CASES = {
     "'_' in a MOANA file name": Case(_underscore_in_a_moana_name, 1, "timestamps (digits only)"),
     "other scripts' digits in a file name": Case(_other_digits_in_a_folder_name, 1,
                                                  "image file names must be timestamps"),
+    # item 8: a dataset's own text never chooses a path outside --out (and item 11: a name that is not text)
+    "radar.yaml name: ../../../x": Case(_name_climbing_out, 1, "radar.yaml: name must be a plain folder name"),
+    "radar.yaml name: an absolute path": Case(_name_absolute, 1, "radar.yaml: name must be a plain folder name"),
+    "radar.yaml name: 42": Case(_name_a_number, 1, "radar.yaml: name must be text"),
     "'_' in a GPS stamp": Case(_underscore_in_a_gps_stamp, 1, "gps.csv:3: stamp_ns is not a number"),
 }
 
@@ -347,6 +366,7 @@ def test_fault(name, tiny_dir, earlier_out, tmp_path, monkeypatch, capfd):
     assert not [k for k in after if ".partial" in k or k.endswith(".tmp")], "half-written files left"
     if case.code == 1:  # a failed run leaves no (empty) run folder behind
         assert _run_folders(out) <= folders_before
+    assert not [p for p in tmp_path.rglob("*") if "escaped" in p.name or p.name == "abs"], "written outside --out"
 
 
 def test_failed_runs_leave_no_run_folder(tiny_dir, tmp_path):
@@ -637,3 +657,13 @@ def test_sigterm_and_sighup_stop_like_ctrl_c_and_resume(signum, code, tiny_dir, 
         a, b = np.loadtxt(full / name), np.loadtxt(run / name)
         assert a.shape == b.shape == (TINY_FRAMES, 8)
         np.testing.assert_allclose(a[:, 1:], b[:, 1:], atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["../x", "a/b", "..", ".hidden", "/tmp/x"])
+def test_run_folder_names_stay_inside_out(name, tmp_path):
+    """Item 8: whatever a reader names a sequence, the run folder is made under --out or not at all."""
+    from xpress_slam.io.run_folder import OutputError, RunFolder
+
+    with pytest.raises(OutputError, match="plain folder name"):
+        RunFolder.create(tmp_path / "out", name, "run")
+    assert [p.name for p in tmp_path.iterdir()] in ([], ["out"])

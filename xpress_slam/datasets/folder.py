@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataError
+from ..io.run_folder import is_plain_name
 from ..types import GpsTrack, RadarSettings
 from .base import (DECIMAL_STAMP, RADAR_CHOICES, RADAR_NUMBERS, RADAR_OVERRIDES, STAMP_FACTORS_NS,
                    ImageFolderSequence, check_gps_overlap, check_lat_lon, check_radar_numbers, check_ranges,
@@ -81,7 +82,7 @@ def settings_from_side_file(path: Path | None, config: DatasetConfig | None,
         raise DataError(f"flip_lr must be true or false, got {data['flip_lr']!r}", path)
     rotate, flip = orientation_from(config, int(rotate), bool(data.get("flip_lr", False)))
     options = {"rotate_deg": rotate, "flip_lr": flip, "radar_topic": data.get("radar_topic"),
-               "gps_topic": data.get("gps_topic"), "name": data.get("name"),
+               "gps_topic": data.get("gps_topic"), "name": plain_name(data.get("name"), path),
                "stamp_unit": (config.stamp_unit if config is not None and config.stamp_unit != "auto"
                               else data.get("stamp_unit", "auto"))}
     if options["stamp_unit"] not in ("auto", *STAMP_FACTORS_NS):
@@ -92,6 +93,19 @@ def settings_from_side_file(path: Path | None, config: DatasetConfig | None,
             raise DataError("geodetic_origin must be [lat, lon]", path)
         options["geodetic_origin"] = (float(origin[0]), float(origin[1]))
     return settings, options
+
+
+def plain_name(value: Any, path: Path | None) -> str | None:
+    """radar.yaml's ``name`` (it names the run folders under --out): text that is one plain folder name, never
+    a path (``../x``, ``/tmp/x``) that would put the results outside the output folder."""
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value.strip():
+        raise DataError(f"name must be text (the sequence's folder name in the results), got {value!r}", path)
+    if not is_plain_name(value):
+        raise DataError(f"name must be a plain folder name, without '/', '\\', '..' or a leading '.', got "
+                        f"{value!r}: it names the run folders under --out", path)
+    return value
 
 
 _TIME_COLUMNS = {f"stamp_{u}": u for u in STAMP_FACTORS_NS} | {f"time_{u}": u for u in STAMP_FACTORS_NS}

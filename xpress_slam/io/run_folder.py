@@ -91,6 +91,13 @@ def write_atomically(path: str | Path, data: bytes | str) -> Path:
     return path
 
 
+def is_plain_name(name: str) -> bool:
+    """Whether ``name`` is one plain folder name (no separator, not '.' or '..', not hidden): a sequence name
+    that cannot put a run folder outside the output root."""
+    return (isinstance(name, str) and bool(name) and not name.startswith(".") and "/" not in name
+            and "\\" not in name and "\0" not in name and Path(name).name == name)
+
+
 def _point_latest(base: Path, run: Path) -> None:
     latest = base / "latest"
     tmp = base / f".latest.{os.getpid()}"
@@ -112,6 +119,9 @@ class RunFolder:
         second gets a ``_1``, ``_2`` ... suffix. OutputError (one line naming the path) if it cannot be."""
         if kind not in RUN_KINDS:
             raise ValueError(f"unknown run kind {kind!r}")
+        if name and not is_plain_name(name):  # ('': a sequence opened as '.', whose runs go under <out>/<kind>)
+            raise OutputError(f"{name!r}: a sequence name must be a plain folder name (it names the run folders "
+                              "under --out)")
         root = check_out_root(out_root)
         base = root / name / kind
         if base.exists() and not base.is_dir():
