@@ -68,7 +68,7 @@ def _snapshot(root: Path) -> dict[str, str]:
 
 def _run_folders(out: Path) -> set[Path]:
     """The run folders (<sequence>/<kind>/<time>) under an output root."""
-    return {p for p in out.glob("*/*/*") if p.is_dir() and not p.is_symlink()}
+    return {p for p in out.glob("*/*/*") if p.is_dir() and not p.is_symlink() and p.name != "latest"}
 
 
 @dataclass
@@ -295,6 +295,13 @@ def _name_a_number(env: Env) -> list[str]:
     return ["odometry", str(lay.path), "--out", str(env.out)]
 
 
+def _latest_a_real_folder(env: Env) -> list[str]:
+    latest = env.out / env.seq.name / "run" / "latest"
+    latest.mkdir(parents=True)
+    (latest / "mine.txt").write_text("the user's own file")
+    return ["run", str(env.seq), "--out", str(env.out), "--config", str(env.config(FAST))]
+
+
 @dataclass
 class Case:
     setup: Callable[[Env], list[str]]
@@ -339,6 +346,8 @@ CASES = {
     "radar.yaml name: ../../../x": Case(_name_climbing_out, 1, "radar.yaml: name must be a plain folder name"),
     "radar.yaml name: an absolute path": Case(_name_absolute, 1, "radar.yaml: name must be a plain folder name"),
     "radar.yaml name: 42": Case(_name_a_number, 1, "radar.yaml: name must be text"),
+    # item 9: checked before any computation, not after it
+    "a real folder named latest": Case(_latest_a_real_folder, 1, "latest: a real folder, not the link"),
     "'_' in a GPS stamp": Case(_underscore_in_a_gps_stamp, 1, "gps.csv:3: stamp_ns is not a number"),
 }
 

@@ -126,6 +126,10 @@ class RunFolder:
         base = root / name / kind
         if base.exists() and not base.is_dir():
             raise OutputError(f"{base}: a file is in the way of the run folders")
+        latest = base / "latest"
+        if (latest.exists() or latest.is_symlink()) and not latest.is_symlink():
+            raise OutputError(f"{latest}: a real {'folder' if latest.is_dir() else 'file'}, not the link to the newest "
+                              "run that xpress_slam keeps there; rename or move it")
         with output_errors(base):
             base.mkdir(parents=True, exist_ok=True)
             stamp = datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
