@@ -676,3 +676,52 @@ def test_run_folder_names_stay_inside_out(name, tmp_path):
     with pytest.raises(OutputError, match="plain folder name"):
         RunFolder.create(tmp_path / "out", name, "run")
     assert [p.name for p in tmp_path.iterdir()] in ([], ["out"])
+
+
+class _Crafted:
+    """Pickles as a call of os.system: what a crafted checkpoint would run on loading."""
+
+    def __init__(self, command: str):
+        self.command = command
+
+    def __reduce__(self):
+        return os.system, (self.command,)
+
+
+def test_crafted_checkpoint_is_refused_before_it_runs(tiny_dir, tmp_path, monkeypatch, capfd):
+    """Item 10: a checkpoint is a pickle; a crafted one ran its code before the version check, and the message
+    hid it. Now one line names the file and the refused global, and nothing of the pickle runs."""
+    import pickle
+
+    import xpress_slam.cli.slam as slam_cli
+
+    out = tmp_path / "out"
+    _stop_at_frame(monkeypatch, slam_cli, 4)
+    assert main(["run", str(tiny_dir), "--out", str(out), "--config", str(_fast_config(tmp_path))]) == 130
+    monkeypatch.undo()
+    (run,) = [p for p in (out / tiny_dir.name / "run").iterdir() if not p.is_symlink()]
+    marker = tmp_path / "ran"
+    (run / "checkpoint.pkl").write_bytes(pickle.dumps({"version": 2, "state": _Crafted(f"touch {marker}")}))
+    capfd.readouterr()
+    assert main(["run", "--resume", str(run)]) == 1
+    err = " ".join(capfd.readouterr().err.split())
+    assert f"{run / 'checkpoint.pkl'}: refused to load: the pickle names {os.system.__module__}.system" in err
+    assert not marker.exists() and "Traceback" not in err
+
+
+@pytest.mark.parametrize("payload", [
+    b"cos\nsystem\n(S'true'\ntR.",  # protocol 0 GLOBAL
+    b"\x80\x04\x8c\x02os\x94\x8c\x06system\x94\x93\x94.",  # protocol 4 STACK_GLOBAL, memoized names
+    b"\x80\x04\x8c\x02os\x94\x8c\x06system\x94\x8c\x05numpy\x8c\x05dtype0\x93.",  # names hidden under a POP
+    b"\x80\x04\x8c\x08builtins\x8c\x04eval\x93.",
+    b"\x80\x04\x8c\x0bxpress_slam\x8c\x0fio.run_folder.x\x93.",  # a dotted attribute path
+])
+def test_checkpoint_loader_admits_only_its_allow_list(payload):
+    """Item 10 (unit): the opcode scan refuses every global outside the allow-list, however it is spelt, and
+    the loader refuses it before running anything."""
+    from xpress_slam.checkpoint import dumps_state, loads_state, refused_global
+
+    assert refused_global(payload) is not None
+    with pytest.raises(ValueError, match="refused"):
+        loads_state(payload)
+    assert refused_global(dumps_state({"a": [1, 2.0, {3}], "b": __import__("numpy").arange(3)})) is None

@@ -10,6 +10,7 @@ from typing import Any, Optional
 import typer
 from rich.table import Table
 
+from ..checkpoint import refused_global
 from ..config import XpressSlamConfig, load_config
 from ..datasets.registry import guess_format
 from ..errors import ConfigError, XpressSlamError
@@ -88,7 +89,15 @@ def read_checkpoint(run_dir: Path) -> tuple[bytes, int]:
         raise XpressSlamError(f"{run_dir}: no {CHECKPOINT_FILE} (not an interrupted run, or it was completed)")
     metrics = Path(run_dir) / "metrics.json"
     done = json.loads(metrics.read_text()).get("n_frames", 0) if metrics.is_file() else 0
-    return path.read_bytes(), int(done)
+    data = path.read_bytes()
+    try:
+        refused = refused_global(data)  # before anything of it runs
+    except ValueError as exc:
+        raise XpressSlamError(f"{path}: {exc}") from None
+    if refused is not None:
+        raise XpressSlamError(f"{path}: refused to load: the pickle names {refused}, which no checkpoint of "
+                              "xpress_slam holds (a crafted or foreign file?)")
+    return data, int(done)
 
 
 def resume_settings(run_dir: Path) -> tuple[Path, XpressSlamConfig, str | None]:
