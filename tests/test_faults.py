@@ -302,6 +302,47 @@ def _latest_a_real_folder(env: Env) -> list[str]:
     return ["run", str(env.seq), "--out", str(env.out), "--config", str(env.config(FAST))]
 
 
+def _origin_not_a_number(env: Env) -> list[str]:
+    lay = write_folder(env.tmp / "plain", extra_yaml="geodetic_origin: [north, 129.1]\n")
+    return ["info", str(lay.path)]
+
+
+def _origin_swapped(env: Env) -> list[str]:
+    lay = write_folder(env.tmp / "plain", extra_yaml="geodetic_origin: [129.1, 34.99]\n")
+    return ["info", str(lay.path)]
+
+
+def _moana_origin_swapped(env: Env) -> list[str]:
+    meta = env.seq / "radar_meta.yaml"
+    data = yaml.safe_load(meta.read_text())
+    data["geodetic_origin"] = data["geodetic_origin"][::-1]
+    meta.write_text(yaml.safe_dump(data))
+    return ["info", str(env.seq)]
+
+
+def _resolution_overflowing(env: Env) -> list[str]:
+    lay = write_folder(env.tmp / "plain", resolution_m=1e308)
+    return ["odometry", str(lay.path), "--out", str(env.out)]
+
+
+def _config_in_utf16(env: Env) -> list[str]:
+    cfg = env.tmp / "config.yaml"
+    cfg.write_bytes(yaml.safe_dump({"dataset": {"max_frames": 3}}).encode("utf-16"))
+    return ["info", str(env.seq), "--config", str(cfg)]
+
+
+def _radar_meta_in_utf16(env: Env) -> list[str]:
+    meta = env.seq / "radar_meta.yaml"
+    meta.write_bytes(meta.read_text().encode("utf-16"))
+    return ["info", str(env.seq)]
+
+
+def _config_in_latin1(env: Env) -> list[str]:
+    cfg = env.tmp / "config.yaml"
+    cfg.write_bytes("# r\xe9glages\ndataset:\n  max_frames: 3\n".encode("latin-1"))
+    return ["info", str(env.seq), "--config", str(cfg)]
+
+
 @dataclass
 class Case:
     setup: Callable[[Env], list[str]]
@@ -348,6 +389,16 @@ CASES = {
     "radar.yaml name: 42": Case(_name_a_number, 1, "radar.yaml: name must be text"),
     # item 9: checked before any computation, not after it
     "a real folder named latest": Case(_latest_a_real_folder, 1, "latest: a real folder, not the link"),
+    # item 11: one line, not a traceback
+    "radar.yaml geodetic_origin [north, 129.1]": Case(_origin_not_a_number, 1,
+                                                      "radar.yaml: geodetic_origin must be [lat, lon] in degrees"),
+    "radar.yaml geodetic_origin swapped": Case(_origin_swapped, 1, "radar.yaml: geodetic_origin [129.1, 34.99] is out "
+                                                                   "of range"),
+    "radar_meta.yaml geodetic_origin swapped": Case(_moana_origin_swapped, 1, "radar_meta.yaml: geodetic_origin"),
+    "radar.yaml resolution_m: 1e308": Case(_resolution_overflowing, 1, "resolution_m 1e+308 is beyond any marine"),
+    "a config in UTF-16": Case(_config_in_utf16, 0, "│ frames │ 3 │"),
+    "radar_meta.yaml in UTF-16": Case(_radar_meta_in_utf16, 0, "geodetic origin │ 34.99, 129.10"),
+    "a config in Latin-1": Case(_config_in_latin1, 1, "config.yaml:1: not UTF-8 text (byte 0xe9"),
     "'_' in a GPS stamp": Case(_underscore_in_a_gps_stamp, 1, "gps.csv:3: stamp_ns is not a number"),
 }
 

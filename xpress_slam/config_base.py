@@ -59,6 +59,26 @@ def _key_lines(node: yaml.Node, prefix: tuple[str, ...], out: dict[tuple[str, ..
             _key_lines(value, path, out)
 
 
+TEXT_BOMS = ((b"\xef\xbb\xbf", "utf-8-sig"), (b"\xff\xfe\x00\x00", "utf-32"), (b"\x00\x00\xfe\xff", "utf-32"),
+             (b"\xff\xfe", "utf-16"), (b"\xfe\xff", "utf-16"))
+"""Byte-order marks and the encodings they announce (a UTF-16 file saved by a Windows editor has one)."""
+
+
+def read_text(path: str | Path, error: type[XpressSlamError] = ConfigError) -> str:
+    """A text file (config, side file, table): UTF-8, or UTF-16/32 announced by a byte-order mark; ``error``
+    naming the file and line when it is neither, never a traceback or silently replaced characters."""
+    path = Path(path)
+    data = path.read_bytes()
+    encoding = next((enc for bom, enc in TEXT_BOMS if data.startswith(bom)), "utf-8")
+    try:
+        text = data.decode(encoding)
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1 if encoding == "utf-8" else None
+        raise error(f"not {encoding.upper()} text (byte 0x{data[exc.start]:02x} at offset {exc.start}); save it "
+                    "as UTF-8", path, line) from None
+    return text.lstrip("\ufeff")
+
+
 def read_yaml_mapping(path: str | Path, error: type[XpressSlamError] = ConfigError,
                       expected: str = "a mapping of section names") -> YamlMapping:
     """Read a YAML file whose top level is a mapping (an empty file is an empty one); ``error`` naming
@@ -66,7 +86,7 @@ def read_yaml_mapping(path: str | Path, error: type[XpressSlamError] = ConfigErr
     path = Path(path)
     if not path.is_file():
         raise error("file not found", path)
-    text = path.read_text()
+    text = read_text(path, error)
     try:
         data = yaml.safe_load(text)
         root = yaml.compose(text)

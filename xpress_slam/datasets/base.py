@@ -379,6 +379,22 @@ def check_lat_lon(lat: float, lon: float, path: Path | str, line: int | None) ->
         raise DataError(f"lat/lon out of range: {lat}, {lon} (columns swapped, or not in degrees?)", path, line)
 
 
+def geodetic_origin(value: Any, path: Path | str) -> tuple[float, float] | None:
+    """A side file's ``geodetic_origin: [lat, lon]`` as two floats in range (None when not given); DataError
+    naming the file otherwise."""
+    if value is None:
+        return None
+    if not (isinstance(value, (list, tuple)) and len(value) == 2):
+        raise DataError(f"geodetic_origin must be [lat, lon] in degrees, got {value!r}", path)
+    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+        raise DataError(f"geodetic_origin must be [lat, lon] in degrees (two numbers), got {list(value)!r}", path)
+    lat, lon = float(value[0]), float(value[1])
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise DataError(f"geodetic_origin {list(value)!r} is out of range: latitude within +-90, longitude "
+                        "within +-180 (swapped?)", path)
+    return lat, lon
+
+
 # ----------------------------------------------------------------------------------------------- settings
 
 def read_yaml_mapping(path: Path) -> dict[str, Any]:
@@ -388,6 +404,11 @@ def read_yaml_mapping(path: Path) -> dict[str, Any]:
 
 RADAR_NUMBERS = ("resolution_m", "max_range_m", "min_range_m", "rotation_rpm", "pulse_length_m")
 """The numeric ``RadarSettings`` fields a side file may set."""
+MAX_RADAR_RANGE_M = 200_000.0
+"""No marine radar sees beyond ~100 nautical miles (185 km): a distance setting above this is a typo or a wrong
+unit (and would overflow the polar grids)."""
+MAX_ROTATION_RPM = 600.0
+"""Marine antennas turn at 12-60 rpm (some 120-250); above this the setting is not an antenna speed."""
 RADAR_CHOICES = {"rotation_direction": ROTATION_DIRECTIONS, "stamp_moment": tuple(STAMP_MOMENTS)}
 """The ``RadarSettings`` fields a side file may set to one of a few names (the antenna's turn)."""
 
@@ -406,6 +427,10 @@ def check_radar_numbers(settings: dict[str, Any], where: Path | str) -> dict[str
             raise DataError(f"{key} must be a number, got {out[key]!r}", where) from None
         if out[key] < 0 or (key in ("resolution_m", "rotation_rpm") and out[key] == 0):
             raise DataError(f"{key} must be positive, got {out[key]}", where)
+        limit = MAX_ROTATION_RPM if key == "rotation_rpm" else MAX_RADAR_RANGE_M
+        if not out[key] <= limit:  # (NaN too)
+            raise DataError(f"{key} {out[key]:g} is beyond any marine radar's (at most {limit:g}); a typo or a wrong "
+                            "unit?", where)
     for key, allowed in RADAR_CHOICES.items():
         if out.get(key) is not None and out[key] not in allowed:
             raise DataError(f"{key} must be one of {', '.join(allowed)}, got {out[key]!r}", where)

@@ -33,7 +33,7 @@ from ..io.run_folder import is_plain_name
 from ..types import GpsTrack, RadarSettings
 from .base import (DECIMAL_STAMP, RADAR_CHOICES, RADAR_NUMBERS, RADAR_OVERRIDES, STAMP_FACTORS_NS,
                    ImageFolderSequence, check_gps_overlap, check_lat_lon, check_radar_numbers, check_ranges,
-                   check_sorted, drop_repeated_images, first_image_size, is_number, limit_frames, orientation_from,
+                   check_sorted, drop_repeated_images, first_image_size, geodetic_origin, is_number, limit_frames, orientation_from,
                    read_header_table, read_yaml_mapping,
                    sorted_gps, stamp_to_ns, stamps_to_ns, to_float)
 from .config import DatasetConfig
@@ -87,11 +87,7 @@ def settings_from_side_file(path: Path | None, config: DatasetConfig | None,
                               else data.get("stamp_unit", "auto"))}
     if options["stamp_unit"] not in ("auto", *STAMP_FACTORS_NS):
         raise DataError(f"stamp_unit must be auto, ns, us, ms or s, got {options['stamp_unit']!r}", path)
-    origin = data.get("geodetic_origin")
-    if origin is not None:
-        if not (isinstance(origin, (list, tuple)) and len(origin) == 2):
-            raise DataError("geodetic_origin must be [lat, lon]", path)
-        options["geodetic_origin"] = (float(origin[0]), float(origin[1]))
+    options["geodetic_origin"] = geodetic_origin(data.get("geodetic_origin"), path)
     return settings, options
 
 

@@ -36,7 +36,7 @@ import yaml
 from ..errors import DataError, XpressSlamError
 from ..types import GpsTrack, RadarSettings, Trajectory
 from .base import (ImageFolderSequence, apply_overrides, check_gps_overlap, check_lat_lon, check_radar_numbers,
-                   check_ranges, check_sorted, drop_repeated_images, first_image_size, limit_frames, match_stamps,
+                   check_ranges, check_sorted, drop_repeated_images, first_image_size, geodetic_origin, limit_frames, match_stamps,
                    orientation_from, parse_rows, read_yaml_mapping, sorted_gps, stamp_to_ns, to_float,
                    warn_unless_ns)
 from .config import DatasetConfig
@@ -250,7 +250,7 @@ class MoanaSequence(ImageFolderSequence):
             log.warning("%s: no %s; the run has no GPS reference", root, GT_FILE)
         check_gps_overlap(stamps, gps, root / GT_FILE)
         truth = read_true_pose(root / TRUE_POSE_FILE) if (root / TRUE_POSE_FILE).is_file() else None
-        origin = meta.get("geodetic_origin")
+        origin = geodetic_origin(meta.get("geodetic_origin"), root / META_FILE)
         n = limit_frames(config, len(files))
         files, stamps = files[:n], stamps[:n]
         metadata = {k: v for k, v in meta.items() if k != "radar"}
@@ -260,7 +260,7 @@ class MoanaSequence(ImageFolderSequence):
         metadata.update({"frame_order": order_source, "listed_without_image": n_missing, "sequence_type": kind,
                          "settings_source": source})
         super().__init__(root.name, files, stamps, settings, gps=gps, ground_truth=truth,
-                         geodetic_origin=tuple(origin) if origin else None, metadata=metadata,
+                         geodetic_origin=origin, metadata=metadata,
                          rotate_deg=rotate_deg, flip_lr=flip_lr)
 
 
