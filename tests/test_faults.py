@@ -343,6 +343,16 @@ def _config_in_latin1(env: Env) -> list[str]:
     return ["info", str(env.seq), "--config", str(cfg)]
 
 
+def _bad_value_at_line_100(env: Env) -> list[str]:
+    gt = env.seq / "gt_pose.csv"
+    rows = gt.read_text().splitlines()
+    f = rows[99].split(",")
+    f[1] = "north"
+    rows[99] = ",".join(f)
+    gt.write_text("\n".join(rows) + "\n")
+    return ["info", str(env.seq)]
+
+
 @dataclass
 class Case:
     setup: Callable[[Env], list[str]]
@@ -399,6 +409,8 @@ CASES = {
     "a config in UTF-16": Case(_config_in_utf16, 0, "│ frames │ 3 │"),
     "radar_meta.yaml in UTF-16": Case(_radar_meta_in_utf16, 0, "geodetic origin │ 34.99, 129.10"),
     "a config in Latin-1": Case(_config_in_latin1, 1, "config.yaml:1: not UTF-8 text (byte 0xe9"),
+    # item 12: file names and user text printed as they are (rich made ':100:' an emoji)
+    "an error at line 100": Case(_bad_value_at_line_100, 1, "gt_pose.csv:100: lat"),
     "'_' in a GPS stamp": Case(_underscore_in_a_gps_stamp, 1, "gps.csv:3: stamp_ns is not a number"),
 }
 
@@ -776,3 +788,10 @@ def test_checkpoint_loader_admits_only_its_allow_list(payload):
     with pytest.raises(ValueError, match="refused"):
         loads_state(payload)
     assert refused_global(dumps_state({"a": [1, 2.0, {3}], "b": __import__("numpy").arange(3)})) is None
+
+
+def test_an_error_with_a_newline_stays_one_line(tmp_path, capfd):
+    """Item 12: user text with a newline printed a second line that looked like the tool's own WARNING."""
+    assert main(["info", str(tmp_path / "seq\nWARNING  all frames are fine")]) == 1
+    err = capfd.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("error:") and "seq\\nWARNING" in err

@@ -21,7 +21,6 @@ from typing import Iterator
 import typer
 from rich.console import Console
 from rich.logging import RichHandler
-from rich.markup import escape
 from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn, Task, TextColumn,
                            TimeElapsedColumn, TimeRemainingColumn)
 from rich.text import Text
@@ -36,8 +35,21 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-console = Console()
-err_console = Console(stderr=True)
+console = Console(emoji=False)
+err_console = Console(stderr=True, emoji=False)
+"""No emoji codes: rich would turn ``gt_pose.csv:100:`` into a picture and lose the line number."""
+
+
+def plain(text: object) -> Text:
+    """File names and user text for the console as they are: no markup, no emoji, no highlighting, and a
+    newline or carriage return shown as ``\\n`` / ``\\r`` so that a message is one line (a value with a newline
+    cannot print a fake ``WARNING`` line)."""
+    return Text(str(text).replace("\r", "\\r").replace("\n", "\\n"))
+
+
+def say(target: Console, label: str, text: object, style: str = "bold red") -> None:
+    """One line: ``label`` in ``style``, then ``text`` as it is (``plain``)."""
+    target.print(Text.assemble((label, style), " ", plain(text)), highlight=False, soft_wrap=True)
 
 COMMAND_MODULES = ("config_cmd", "simulate", "odometry", "pr_eval", "info", "slam", "sweep", "multisession")
 
@@ -200,8 +212,7 @@ def run_tasks(executor, tasks: list, description: str) -> list:
         def update(done: int, running: int, failed: int, outcome) -> None:
             progress.update(bar, completed=done, state=f"running {running}, failed {failed}")
             if outcome is not None and not outcome.ok:
-                console.print(f"[bold red]{escape(outcome.task.describe())} skipped:[/] {escape(outcome.error)}",
-                              highlight=False)
+                say(console, f"{outcome.task.describe()} skipped:", outcome.error)
                 if outcome.traceback:
                     logging.getLogger(__name__).error("%s", outcome.traceback.rstrip())
 
@@ -219,10 +230,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         app(args=argv, prog_name="xpress-slam")
     except XpressSlamError as exc:
-        err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
+        say(err_console, "error:", exc)
         return 1
     except OSError as exc:
-        err_console.print(f"[bold red]error:[/] {escape(os_error_message(exc))}", highlight=False, soft_wrap=True)
+        say(err_console, "error:", os_error_message(exc))
         return 1
     except SystemExit as exc:
         interrupt = _interrupt_in(exc)
@@ -236,8 +247,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _report_interrupt(exc: KeyboardInterrupt) -> int:
     """One line, and exit code 128 + the signal's number (130 for Ctrl-C)."""
-    detail = f": {exc}" if str(exc) else ""
-    err_console.print(f"[bold red]interrupted[/]{escape(detail)}", highlight=False, soft_wrap=True)
+    say(err_console, "interrupted" + (":" if str(exc) else ""), exc)
     return 128 + int(getattr(exc, "signum", None) or signal.SIGINT)
 
 

@@ -11,7 +11,7 @@ from rich.table import Table
 
 from ..errors import DataError, FrameReadError
 from ..io.tables import fmt
-from .app import app, console, progress_bar
+from .app import app, console, progress_bar, say
 
 
 @app.command("info")
@@ -72,7 +72,7 @@ def info_command(
         table.add_row(key, value)
     console.print(table)
     for i, msg in bad[:10]:
-        console.print(f"[yellow]unreadable frame {i}:[/] {msg}", highlight=False)
+        say(console, f"unreadable frame {i}:", msg, style="yellow")
     _fail_on_unreadable(bad, len(sequence), dataset)
 
 

@@ -18,7 +18,7 @@ from ..io.results import write_json, write_odometry_run
 from ..io.run_folder import RunFolder
 from ..io.trajectory_files import read_tum
 from ..odometry import OdometryPipeline, OdometryResult, check_usable_frames
-from .app import app, console, frame_overrides, graceful_interrupt, open_window, progress_bar
+from .app import app, console, frame_overrides, graceful_interrupt, open_window, progress_bar, say
 from .options import (DEFAULT_OUT, ConfigOption, DatasetArgument, FormatOption, FramesOption, JumpOption,
                       OutOption)
 
@@ -65,14 +65,14 @@ def odometry_cmd(
                 ev = evaluate_run({"odometry": result.trajectory}, seq.gps, seq.geodetic_origin, seq.ground_truth,
                                   cfg.evaluation)
                 for note in ev.notes:
-                    console.print(note, style="yellow", markup=False, highlight=False)
+                    say(console, "note:", note, style="yellow")
                 metrics, gt_metrics = ev.gps.get("odometry"), ev.truth.get("odometry")
                 run_dir = write_odometry_run(out, seq, result, cfg, metrics, gt_metrics, ev.geodetic_origin, folder)
     except BaseException:
         folder.abandon()
         raise
     console.print(_odometry_table(seq.name, result, metrics, gt_metrics))
-    console.print(f"results in [bold]{run_dir}[/]")
+    say(console, "results in", run_dir, style="bold")
     if result.interrupted or stop():
         raise stop.interrupted(f"{result.n_frames} of {len(seq)} frames done, results in {run_dir}")
 

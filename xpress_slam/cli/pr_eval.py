@@ -26,7 +26,7 @@ from ..place_recognition.base import PlaceRecognizer
 from ..place_recognition.experiment import (SWEEP_GRID, PrExperiment, evaluate, run_inter_session,
                                             run_intra_session, summary_rows, sweep_rows, sweep_variants)
 from ..place_recognition.xpress import XpressRecognizer
-from .app import app, console, frame_overrides, open_window, progress_bar, run_tasks
+from .app import app, console, frame_overrides, open_window, progress_bar, run_tasks, say
 from .options import (DEFAULT_OUT, ConfigOption, FormatOption, FramesOption, JumpOption, OutOption,
                       SchedulerOption, TaskMemoryOption, WorkersOption)
 from .slam import make_executor
@@ -169,7 +169,7 @@ def pr_eval_cmd(
                       f"skipped frames: {exp.skipped_frames}")
     if sweep:
         console.print(markdown_table(srows, SWEEP_COLUMNS), markup=False, highlight=False)
-    console.print(f"results in [bold]{run_dir}[/] (open report.html)")
+    say(console, "results in", f"{run_dir} (open report.html)", style="bold")
 
 
 def _method_names(methods: str) -> list[str]:

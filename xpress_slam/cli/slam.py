@@ -23,7 +23,7 @@ from ..io.tables import write_table
 from ..odometry import check_usable_frames
 from ..pipeline import SlamPipeline, SlamResult
 from .app import (app, console, err_console, frame_overrides, graceful_interrupt, open_window,
-                  progress_bar, run_tasks)
+                  progress_bar, run_tasks, say)
 from .options import (DEFAULT_OUT, ConfigOption, FormatOption, FramesOption, JumpOption, OutOption,
                       RootArgument, SchedulerOption, TaskMemoryOption, WorkersOption)
 
@@ -408,5 +408,5 @@ def batch_cmd(
         raise typer.Exit(130)
     failed = [o.task.key for o in outcomes if o.status == "failed"]
     if failed:
-        err_console.print(f"[bold red]{len(failed)} of {len(outcomes)} sequences failed:[/] {', '.join(failed)}")
+        say(err_console, f"{len(failed)} of {len(outcomes)} sequences failed:", ", ".join(failed))
         raise typer.Exit(1)
