@@ -353,6 +353,53 @@ def _bad_value_at_line_100(env: Env) -> list[str]:
     return ["info", str(env.seq)]
 
 
+def _gps_in_utf16(env: Env) -> list[str]:
+    gt = env.seq / "gt_pose.csv"
+    gt.write_bytes(gt.read_text().encode("utf-16"))
+    return ["info", str(env.seq)]
+
+
+def _gps_with_semicolons(env: Env) -> list[str]:
+    gt = env.seq / "gt_pose.csv"
+    gt.write_text(gt.read_text().replace(",", ";"))
+    return ["info", str(env.seq)]
+
+
+def _gps_with_decimal_commas(env: Env) -> list[str]:
+    gt = env.seq / "gt_pose.csv"
+    gt.write_text(gt.read_text().replace(",", ";").replace(".", ","))
+    return ["info", str(env.seq)]
+
+
+def _gap_without_data_stamp(env: Env) -> list[str]:
+    (env.seq / "data_stamp.csv").unlink()
+    for p in _frames(env.seq)[4:8]:
+        p.unlink()
+    return ["run", str(env.seq), "--out", str(env.out), "--config", str(env.config(FAST))]
+
+
+def _colour_images(env: Env) -> list[str]:
+    import cv2
+    import numpy as np
+
+    for p in _frames(env.seq):
+        g = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        cv2.imwrite(str(p), np.dstack([g, g // 2, np.zeros_like(g)]))
+    return ["info", str(env.seq), "--check"]
+
+
+def _duplicate_config_key(env: Env) -> list[str]:
+    cfg = env.tmp / "config.yaml"
+    cfg.write_text("dataset:\n  max_frames: 3\n  max_frames: 30\n")
+    return ["info", str(env.seq), "--config", str(cfg)]
+
+
+def _hidden_resource_forks(env: Env) -> list[str]:
+    for p in _frames(env.seq)[:3]:
+        p.with_name("._" + p.name).write_bytes(b"\x00\x05\x16\x07 Mac OS X resource fork")
+    return ["info", str(env.seq), "--check"]
+
+
 @dataclass
 class Case:
     setup: Callable[[Env], list[str]]
@@ -411,6 +458,16 @@ CASES = {
     "a config in Latin-1": Case(_config_in_latin1, 1, "config.yaml:1: not UTF-8 text (byte 0xe9"),
     # item 12: file names and user text printed as they are (rich made ':100:' an emoji)
     "an error at line 100": Case(_bad_value_at_line_100, 1, "gt_pose.csv:100: lat"),
+    # item 13: what a file holds is read or said
+    "gt_pose.csv in UTF-16": Case(_gps_in_utf16, 0, "GPS fixes │ 198"),
+    "gt_pose.csv with ';'": Case(_gps_with_semicolons, 1, "gt_pose.csv:2: expected 4 or 13 fields, found 1 (the "
+                                                          "fields look separated by ';'"),
+    "gt_pose.csv with decimal commas": Case(_gps_with_decimal_commas, 1, "not a decimal comma"),
+    "a 12.5 s frame gap without data_stamp.csv": Case(_gap_without_data_stamp, 0, "1 gaps in the frame stamps"),
+    "colour images": Case(_colour_images, 0, "colour radar images"),
+    "a config key given twice": Case(_duplicate_config_key, 1, "config.yaml:3: 'dataset.max_frames' is given twice "
+                                                               "(lines 2 and 3)"),
+    "hidden ._ files beside the frames": Case(_hidden_resource_forks, 0, "unreadable frames │ 0"),
     "'_' in a GPS stamp": Case(_underscore_in_a_gps_stamp, 1, "gps.csv:3: stamp_ns is not a number"),
 }
 
@@ -795,3 +852,17 @@ def test_an_error_with_a_newline_stays_one_line(tmp_path, capfd):
     assert main(["info", str(tmp_path / "seq\nWARNING  all frames are fine")]) == 1
     err = capfd.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith("error:") and "seq\\nWARNING" in err
+
+
+def test_disk_full_without_a_file_name_names_the_run_folder(tiny_dir, tmp_path, monkeypatch, capfd):
+    """Item 13: an OS error without a file name (a library's write) said 'no space left on device' without a path."""
+    import xpress_slam.io.slam_results as slam_results
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(slam_results, "write_loops_csv", full)
+    out = tmp_path / "out"
+    assert main(["run", str(tiny_dir), "--out", str(out), "--config", str(_fast_config(tmp_path))]) == 1
+    err = " ".join(capfd.readouterr().err.split())
+    assert f"{out / tiny_dir.name / 'run'}/" in err and ": no space left on device" in err

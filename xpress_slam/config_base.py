@@ -51,12 +51,19 @@ class YamlMapping:
         return None
 
 
-def _key_lines(node: yaml.Node, prefix: tuple[str, ...], out: dict[tuple[str, ...], int]) -> None:
+def _key_lines(node: yaml.Node, prefix: tuple[str, ...], out: dict[tuple[str, ...], int],
+               repeated: list[tuple[tuple[str, ...], int, int]]) -> None:
+    """The line of every key path into ``out``; a key given twice in one mapping into ``repeated``."""
     if isinstance(node, yaml.MappingNode):
+        seen: dict[str, int] = {}
         for key, value in node.value:
             path = (*prefix, str(key.value))
-            out.setdefault(path, key.start_mark.line + 1)
-            _key_lines(value, path, out)
+            line = key.start_mark.line + 1
+            if str(key.value) in seen:
+                repeated.append((path, seen[str(key.value)], line))
+            seen[str(key.value)] = line
+            out.setdefault(path, line)
+            _key_lines(value, path, out, repeated)
 
 
 TEXT_BOMS = ((b"\xef\xbb\xbf", "utf-8-sig"), (b"\xff\xfe\x00\x00", "utf-32"), (b"\x00\x00\xfe\xff", "utf-32"),
@@ -99,6 +106,10 @@ def read_yaml_mapping(path: str | Path, error: type[XpressSlamError] = ConfigErr
     if not isinstance(data, dict):
         raise error(f"the top level must be {expected}", path)
     lines: dict[tuple[str, ...], int] = {}
+    repeated: list[tuple[tuple[str, ...], int, int]] = []
     if root is not None:
-        _key_lines(root, (), lines)
+        _key_lines(root, (), lines, repeated)
+    if repeated:  # YAML keeps the last silently: one of the two is a mistake
+        keys, first, again = repeated[0]
+        raise error(f"'{'.'.join(keys)}' is given twice (lines {first} and {again}); keep one", path, again)
     return YamlMapping(path, data, lines)

@@ -74,14 +74,32 @@ def decode_image_u8(data: bytes | np.ndarray, where: Path | str) -> np.ndarray:
         defect = png_defect(buf.tobytes())
         if defect is not None:
             raise FrameReadError(f"radar image is a {defect}", where)
-    image = cv2.imdecode(buf, cv2.IMREAD_ANYDEPTH | cv2.IMREAD_GRAYSCALE) if buf.size else None
+    image = cv2.imdecode(buf, cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR) if buf.size else None
     if image is None:
         raise FrameReadError("radar image is corrupt or not an image", where)
-    if image.ndim != 2:
-        image = image[..., 0]
-    image = to_u8(image)
+    image = to_u8(grey(image, where))
     check_square(image, where)
     return image
+
+
+_COLOUR_WARNED: set[str] = set()
+"""Folders already warned about colour images (once per folder)."""
+
+
+def grey(image: np.ndarray, where: Path | str) -> np.ndarray:
+    """A decoded image as one channel: a grey image stored as colour loses nothing; a colour one (a screen
+    capture with coloured echoes, an overlay) becomes its luminance, and the folder is warned about once."""
+    if image.ndim == 2:
+        return image
+    colour = image[..., :3]
+    if (colour == colour[..., :1]).all():
+        return np.ascontiguousarray(colour[..., 0])
+    folder = str(Path(where).parent)
+    if folder not in _COLOUR_WARNED:
+        _COLOUR_WARNED.add(folder)
+        log.warning("%s: colour radar images (first %s); read as grey (luminance): the echo strength of a "
+                    "coloured display may not map to brightness", folder, Path(where).name)
+    return cv2.cvtColor(np.ascontiguousarray(colour), cv2.COLOR_BGR2GRAY)
 
 
 def check_square(image: np.ndarray, where: Path | str) -> None:
@@ -153,19 +171,33 @@ def parse_rows(path: Path, n_cols: int | tuple[int, ...], delimiter: str | None 
         raise DataError("file not found", path)
     allowed = (n_cols,) if isinstance(n_cols, int) else tuple(n_cols)
     rows: list[tuple[int, list[str]]] = []
-    with path.open("r", encoding="utf-8-sig", errors="replace") as fh:  # -sig: a BOM is not part of the first row
-        for lineno, raw in enumerate(fh, start=1):
-            line = raw.strip()
-            if not line or line.startswith(comment):
-                continue
-            fields = [f.strip() for f in (line.split(delimiter) if delimiter else line.split())]
-            if not rows and allow_header and not is_number(fields[0]):
-                continue
-            if len(fields) not in allowed:
-                want = " or ".join(str(a) for a in allowed)
-                raise DataError(f"expected {want} fields, found {len(fields)}", path, lineno)
-            rows.append((lineno, fields))
+    first = True
+    for lineno, raw in enumerate(config_base.read_text(path, DataError).splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith(comment):
+            continue
+        fields = [f.strip() for f in (line.split(delimiter) if delimiter else line.split())]
+        if first and allow_header and not is_number(fields[0]):
+            first = False  # only the first line can be a header
+            continue
+        first = False
+        if len(fields) not in allowed:
+            want = " or ".join(str(a) for a in allowed)
+            raise DataError(f"expected {want} fields, found {len(fields)}{_separator_hint(line, delimiter)}",
+                            path, lineno)
+        rows.append((lineno, fields))
     return rows
+
+
+def _separator_hint(line: str, delimiter: str | None) -> str:
+    """Why a row may have split wrongly: fields separated by ';' or tabs (and decimal commas) instead of ','."""
+    if delimiter != ",":
+        return ""
+    for other, name in ((";", "';'"), ("\t", "tabs")):
+        if other in line:
+            return (f" (the fields look separated by {name}: write ',' between fields and '.' for decimals, "
+                    "not a decimal comma)")
+    return ""
 
 
 def read_header_table(path: Path, delimiter: str = ",") -> tuple[list[str], list[tuple[int, list[str]]]]:
@@ -175,20 +207,20 @@ def read_header_table(path: Path, delimiter: str = ",") -> tuple[list[str], list
         raise DataError("file not found", path)
     header: list[str] | None = None
     rows: list[tuple[int, list[str]]] = []
-    with path.open("r", encoding="utf-8-sig", errors="replace") as fh:
-        for lineno, raw in enumerate(fh, start=1):
-            line = raw.strip()
-            if not line or line.startswith("#"):
-                continue
-            fields = [f.strip() for f in line.split(delimiter)]
-            if header is None:
-                if is_number(fields[0]):
-                    raise DataError("the first line must be a header naming the columns", path, lineno)
-                header = [f.lower() for f in fields]
-                continue
-            if len(fields) != len(header):
-                raise DataError(f"expected {len(header)} fields (as in the header), found {len(fields)}", path, lineno)
-            rows.append((lineno, fields))
+    for lineno, raw in enumerate(config_base.read_text(path, DataError).splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        fields = [f.strip() for f in line.split(delimiter)]
+        if header is None:
+            if is_number(fields[0]):
+                raise DataError("the first line must be a header naming the columns", path, lineno)
+            header = [f.lower() for f in fields]
+            continue
+        if len(fields) != len(header):
+            raise DataError(f"expected {len(header)} fields (as in the header), found {len(fields)}"
+                            f"{_separator_hint(line, delimiter)}", path, lineno)
+        rows.append((lineno, fields))
     if header is None:
         raise DataError("empty file (expected a header line)", path)
     return header, rows
@@ -484,6 +516,22 @@ def limit_frames(config: DatasetConfig | None, n: int) -> int:
 
 # ----------------------------------------------------------------------------------------------- sequence
 
+def warn_frame_gaps(stamps_ns: np.ndarray, paths: list[Path]) -> None:
+    """Warn once when the frames' stamps have gaps (``info.frame_gaps``): turns missing that no stamp list
+    keeps a slot for, which the odometry bridges by constant velocity."""
+    from .info import FRAME_GAP_FACTOR, frame_gaps
+
+    gaps = frame_gaps(stamps_ns)
+    if not len(gaps):
+        return
+    dt = np.diff(np.asarray(stamps_ns, np.int64)) * 1e-9
+    k = int(gaps[np.argmax(dt[gaps])])
+    log.warning("%s: %d gaps in the frame stamps (over %g median intervals of %.2f s); the largest, %.1f s, between "
+                "%s and %s (frames %d and %d); the odometry bridges a gap by constant velocity", paths[k].parent,
+                len(gaps), FRAME_GAP_FACTOR, float(np.median(dt)), float(dt[k]), paths[k].name, paths[k + 1].name,
+                k, k + 1)
+
+
 class ImageFolderSequence:
     """A sequence of radar images on disk, read lazily; one timestamp per image.
 
@@ -516,6 +564,7 @@ class ImageFolderSequence:
         self._loader = loader
         self._digests: dict[int, bytes] = {}
         self._repeat_warned = False
+        warn_frame_gaps(self.stamps_ns, self.image_paths)
 
     def __len__(self) -> int:
         return len(self.image_paths)

@@ -146,7 +146,8 @@ class FolderSequence(ImageFolderSequence):
         side = root / SIDE_FILE
         settings, opts = settings_from_side_file(side if side.is_file() else None, config, root)
         image_dir = _image_dir(root)
-        on_disk = sorted(p for p in image_dir.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        on_disk = sorted(p for p in image_dir.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES
+                         and not p.name.startswith("."))  # not macOS's '._<name>' resource forks
         stamps_file = root / STAMPS_FILE
         n_missing = 0
         if stamps_file.is_file():

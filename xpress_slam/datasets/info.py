@@ -15,6 +15,16 @@ import numpy as np
 from ..types import GpsTrack, Sequence, SequenceInfo
 
 MAX_LISTED_GAPS = 5
+FRAME_GAP_FACTOR = 1.5
+"""Two frames further apart than this many median frame intervals have a gap between them (a turn or more
+missing)."""
+
+
+def frame_gaps(stamps_ns: np.ndarray) -> np.ndarray:
+    """Indices k of the frames followed by a gap (``stamps[k + 1] - stamps[k]`` over ``FRAME_GAP_FACTOR`` median
+    intervals)."""
+    dt = np.diff(np.asarray(stamps_ns, np.int64))
+    return np.flatnonzero(dt > FRAME_GAP_FACTOR * np.median(dt)) if len(dt) else np.zeros(0, np.int64)
 
 
 def _iso(stamp_ns: int) -> str:
@@ -69,7 +79,7 @@ def summarize(sequence: Sequence, format_name: str | None = None,
         "last_frame_utc": _iso(int(stamps[-1])) if n else None,
         "frame_interval_s": ({"median": float(np.median(dt)), "min": float(dt.min()), "max": float(dt.max())}
                              if len(dt) else None),
-        "frame_gaps": int(np.sum(dt > 1.5 * np.median(dt))) if len(dt) else 0,
+        "frame_gaps": int(len(frame_gaps(stamps))),
         "min_range_m": s.min_range_m,
         "inverted_on_load": s.inverted,
         "gps_rate_hz": gps["rate_hz"],

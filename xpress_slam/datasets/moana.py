@@ -159,7 +159,8 @@ def default_settings(root: Path, image_size_px: int, kind: str | None = None) ->
 
 def _image_files(radar_dir: Path) -> tuple[list[Path], np.ndarray]:
     """The radar PNGs of ``radar_dir`` and the stamps their names give, in stamp order."""
-    files = sorted(p for p in radar_dir.iterdir() if p.suffix.lower() == ".png")
+    files = sorted(p for p in radar_dir.iterdir() if p.suffix.lower() == ".png" and not p.name.startswith("."))
+    # (hidden files: '._<name>' are macOS's resource forks beside the real images, not frames)
     if not files:
         raise DataError("no .png radar frames", radar_dir)
     stamps = np.array([_stamp_of(p) for p in files], np.int64)

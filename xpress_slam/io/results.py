@@ -30,7 +30,7 @@ import numpy as np
 from ..config import save_config
 from ..config_base import Section
 from ..types import Sequence, Trajectory
-from .run_folder import RunFolder, write_atomically
+from .run_folder import RunFolder, output_errors, write_atomically
 from .trajectory_files import write_kitti, write_tum
 
 
@@ -119,34 +119,35 @@ def write_odometry_run(out_root: str | Path, sequence: Sequence, result: Any, co
     from .geo import write_tracks
 
     folder = folder or RunFolder.create(out_root, sequence.name, "odometry")
-    run_dir = folder.staging
-    truth = ground_truth_metrics.reference if ground_truth_metrics is not None else None
-    kitti = common_stamps(result.trajectory, metrics.reference if metrics is not None else None, truth)
-    files: dict[str, Any] = {"odometry": write_trajectory(run_dir, "odometry", result.trajectory, kitti)["tum"]}
-    if metrics is not None:
-        files["gps_reference"] = write_trajectory(run_dir, "gps_reference",
-                                                  metrics.reference_in_estimate_frame(), kitti)["tum"]
-        files.update(write_evaluation(run_dir, {"odometry": metrics}, title=f"{sequence.name}: radar odometry",
-                                      ground_truth=truth, kitti_stamps=kitti))
-        tracks = {"GPS": metrics.reference, "odometry": metrics.aligned}
+    with output_errors(folder.path):  # an OS error without a file name names the run folder
+        run_dir = folder.staging
+        truth = ground_truth_metrics.reference if ground_truth_metrics is not None else None
+        kitti = common_stamps(result.trajectory, metrics.reference if metrics is not None else None, truth)
+        files: dict[str, Any] = {"odometry": write_trajectory(run_dir, "odometry", result.trajectory, kitti)["tum"]}
+        if metrics is not None:
+            files["gps_reference"] = write_trajectory(run_dir, "gps_reference",
+                                                      metrics.reference_in_estimate_frame(), kitti)["tum"]
+            files.update(write_evaluation(run_dir, {"odometry": metrics}, title=f"{sequence.name}: radar odometry",
+                                          ground_truth=truth, kitti_stamps=kitti))
+            tracks = {"GPS": metrics.reference, "odometry": metrics.aligned}
+            if truth is not None:
+                tracks["ground truth"] = truth
+            files.update({f"tracks_{k}": v for k, v in write_tracks(run_dir, tracks, origin).items()})
         if truth is not None:
-            tracks["ground truth"] = truth
-        files.update({f"tracks_{k}": v for k, v in write_tracks(run_dir, tracks, origin).items()})
-    if truth is not None:
-        files["ground_truth"] = write_trajectory(run_dir, "ground_truth", truth, kitti)["tum"]
-    files["config"] = write_effective_config(run_dir, config)
-    data: dict[str, Any] = {"sequence": sequence.name, "n_frames": len(result.trajectory),
-                            "interrupted": bool(getattr(result, "interrupted", False)),
-                            "geodetic_origin": list(origin) if origin is not None else None,
-                            "odometry": result.summary(),
-                            "evaluation": {}, "files": {k: Path(v).name for k, v in files.items()}}
-    if metrics is not None:
-        data["evaluation"]["gps"] = metrics.to_dict()
-    if ground_truth_metrics is not None:
-        data["evaluation"]["ground_truth"] = ground_truth_metrics.to_dict()
-    write_json(run_dir / "metrics.json", data)
-    from .report import write_odometry_report
+            files["ground_truth"] = write_trajectory(run_dir, "ground_truth", truth, kitti)["tum"]
+        files["config"] = write_effective_config(run_dir, config)
+        data: dict[str, Any] = {"sequence": sequence.name, "n_frames": len(result.trajectory),
+                                "interrupted": bool(getattr(result, "interrupted", False)),
+                                "geodetic_origin": list(origin) if origin is not None else None,
+                                "odometry": result.summary(),
+                                "evaluation": {}, "files": {k: Path(v).name for k, v in files.items()}}
+        if metrics is not None:
+            data["evaluation"]["gps"] = metrics.to_dict()
+        if ground_truth_metrics is not None:
+            data["evaluation"]["ground_truth"] = ground_truth_metrics.to_dict()
+        write_json(run_dir / "metrics.json", data)
+        from .report import write_odometry_report
 
-    write_odometry_report(run_dir, sequence.name, data["odometry"], metrics, ground_truth_metrics, config,
-                          interrupted=data["interrupted"])
+        write_odometry_report(run_dir, sequence.name, data["odometry"], metrics, ground_truth_metrics, config,
+                              interrupted=data["interrupted"])
     return folder.commit(move_latest=not data["interrupted"])

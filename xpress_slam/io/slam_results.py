@@ -37,7 +37,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from .results import common_stamps, write_effective_config, write_json, write_trajectory
-from .run_folder import RunFolder
+from .run_folder import RunFolder, output_errors
 from .tables import csv_cell
 
 LOOP_FIELDS = ["query_frame", "match_frame", "query_stamp_ns", "match_stamp_ns", "rank", "source", "descriptor_score",
@@ -78,12 +78,13 @@ def write_slam_run(out_root: str | Path, result: Any, config: Any, folder: RunFo
     from .report import write_slam_report
 
     folder = folder or RunFolder.create(out_root, result.sequence_name, "run")
-    run_dir = folder.staging
-    files = write_slam_files(run_dir, result, result.run_poses(), config)
-    data = result.summary()
-    data["files"] = {k: Path(v).name for k, v in files.items()}
-    write_json(run_dir / "metrics.json", data)
-    write_slam_report(run_dir, result, config)
+    with output_errors(folder.path):  # an OS error without a file name names the run folder
+        run_dir = folder.staging
+        files = write_slam_files(run_dir, result, result.run_poses(), config)
+        data = result.summary()
+        data["files"] = {k: Path(v).name for k, v in files.items()}
+        write_json(run_dir / "metrics.json", data)
+        write_slam_report(run_dir, result, config)
     return folder.commit(move_latest=not result.interrupted)
 
 
