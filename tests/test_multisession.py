@@ -470,3 +470,21 @@ def test_true_loops_through_a_drifting_session_agree():
     cfg.multi_session.transform_tolerance_m = None
     loops, b, a = _straight_pair(14.0, bent=2)
     assert agreeing_pair(loops, b, a, cfg) is None and all(c.accepted for c in loops)
+
+
+def test_too_few_inter_session_loops_say_the_same_everywhere(sessions, config, caplog):
+    """Issue 28 item 14: the log said '1 of 86 inter-session loops verified and consistent' where the table said
+    '0 accepted of 86', and the report's reason column said 'only'."""
+    from xpress_slam.io.report import reason_tally
+
+    strict = config.model_copy(deep=True)
+    strict.multi_session.min_loops = 10_000  # more than any pair has: every verified loop is too few
+    with caplog.at_level("INFO", logger="xpress_slam.multisession.core"):
+        ms = _map(sessions, ["small_loop", "small_loop_day2"], strict)
+    assert ms.accepted == []
+    n = len(ms.candidates)
+    assert f"small_loop_day2 -> small_loop: 0 of {n} candidates accepted" in caplog.text
+    too_few = [c for c in ms.candidates if c.result.gate == "too few"]
+    assert too_few, "the pair had verified loops to refuse"
+    kinds = {r for d, r, _ in reason_tally(ms.candidates)}
+    assert "too few consistent loops between the two sessions" in kinds and "only" not in kinds

@@ -408,15 +408,18 @@ class MultiSessionMapper:
                 agreeing_pair(pair, sessions[q], sessions[m], cfg)
                 candidates += pair
                 kept = [c for c in pair if c.accepted]
-                log.info("%s -> %s: %d of %d inter-session loops verified and consistent", sessions[q].sequence_name,
-                         sessions[m].sequence_name, len(kept), len(pair))
                 if len(kept) >= cfg.multi_session.min_loops:
                     links[(q, m)] = kept
+                    log.info("%s -> %s: %d of %d candidates accepted as inter-session loops",
+                             sessions[q].sequence_name, sessions[m].sequence_name, len(kept), len(pair))
                 else:  # too few to trust: none goes into the graph
                     for c in kept:
                         c.result.accepted, c.result.gate = False, "too few"
-                        c.result.reason = (f"only {len(kept)} consistent loop(s) between the two sessions "
-                                           f"(< {cfg.multi_session.min_loops})")
+                        c.result.reason = (f"too few consistent loops between the two sessions: {len(kept)} < "
+                                           f"multi_session.min_loops = {cfg.multi_session.min_loops}")
+                    log.info("%s -> %s: 0 of %d candidates accepted (%d verified and consistent, fewer than "
+                             "multi_session.min_loops = %d)", sessions[q].sequence_name, sessions[m].sequence_name,
+                             len(pair), len(kept), cfg.multi_session.min_loops)
         self._judge(candidates, sessions)
         to_common = _anchor(n, links, sessions)
         anchored = [t is not None for t in to_common]
