@@ -866,3 +866,15 @@ def test_disk_full_without_a_file_name_names_the_run_folder(tiny_dir, tmp_path, 
     assert main(["run", str(tiny_dir), "--out", str(out), "--config", str(_fast_config(tmp_path))]) == 1
     err = " ".join(capfd.readouterr().err.split())
     assert f"{out / tiny_dir.name / 'run'}/" in err and ": no space left on device" in err
+
+
+def test_progress_bar_counts_the_loops(small_sequence_dir, tmp_path, capfd):
+    """Item 15: the progress bar's loop counter stayed at 0 while loops were accepted (and was cut at 80 columns)."""
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(yaml.safe_dump({"backend": {"candidates": {"recent_window_frames": 30}, "verification_workers": 0}}))
+    out = tmp_path / "out"
+    assert main(["run", str(small_sequence_dir), "--out", str(out), "--config", str(cfg)]) == 0
+    n = json.loads((out / small_sequence_dir.name / "run" / "latest" / "metrics.json").read_text())["n_loops_accepted"]
+    assert n > 0
+    bar = [line for line in capfd.readouterr().err.splitlines() if "80/80" in line][-1]
+    assert f"{n} loops" in bar, bar

@@ -94,14 +94,18 @@ class RateColumn(ProgressColumn):
         elapsed = task.elapsed or 0.0
         rate = f"{task.completed / elapsed:5.1f} {self.unit}" if elapsed > 0 and task.completed else f"  -   {self.unit}"
         loops = task.fields.get("loops")
-        return Text(rate + (f"  {loops} loops" if loops is not None else ""), style="progress.data.speed")
+        return Text(rate + (f", {loops} loops" if loops is not None else ""), style="progress.data.speed")
+
+
+PROGRESS_BAR_WIDTH = 12
+"""Characters of the bar itself: narrow enough that the counts beside it fit on an 80-column terminal."""
 
 
 @contextmanager
 def progress_bar(description: str, total: int | None, unit: str = "frames/s") -> Iterator[callable]:
     """A rich progress bar with the rate so far; yields ``advance(n=1, **fields)`` (e.g. ``loops=3``)."""
-    columns = [TextColumn("[bold blue]{task.description}"), BarColumn(), MofNCompleteColumn(), RateColumn(unit),
-               TimeElapsedColumn(), TimeRemainingColumn()]
+    columns = [TextColumn("[bold blue]{task.description}"), BarColumn(bar_width=PROGRESS_BAR_WIDTH),
+               MofNCompleteColumn(), RateColumn(unit), TimeElapsedColumn(), TimeRemainingColumn()]
     with Progress(*columns, console=err_console, transient=False) as progress:
         task = progress.add_task(description, total=total)
         yield lambda n=1, **fields: progress.update(task, advance=n, **fields)

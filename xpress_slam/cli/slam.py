@@ -54,6 +54,7 @@ def run_one(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str | N
                 pipeline = SlamPipeline(cfg)
                 result = pipeline.run(seq, progress=lambda n=1: advance(n, loops=pipeline.n_loops_so_far),
                                       stop=stop, resume=checkpoint[0] if checkpoint is not None else None)
+                advance(0, loops=len(result.accepted))  # the loops settled after the last frame too
             result.source = {"path": str(Path(dataset_dir).resolve()), "format": format}
             check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
                                 cfg.odometry.max_unusable_share, complete=not result.interrupted)
