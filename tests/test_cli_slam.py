@@ -48,8 +48,9 @@ def test_batch_skips_a_broken_sequence(small_sequence_dir, fast_config, tmp_path
     summaries = [p for p in (out / "batch" / "batch").glob("*/summary.csv") if p.parent.name != "latest"]
     assert len(summaries) == 1 and summaries[0].with_suffix(".md").is_file()
     rows = {r["sequence"]: r for r in csv.DictReader(summaries[0].open())}
-    assert set(rows) == {"a_good", "b_broken"}
+    assert set(rows) == {"a_good", "b_broken", "not_a_sequence"}  # a folder left out is named (issue 28 item 3)
     assert rows["a_good"]["status"] == "ok" and rows["b_broken"]["status"] == "failed"
+    assert rows["not_a_sequence"]["status"] == "skipped"
     assert "gt_pose.csv" in rows["b_broken"]["error"]
     assert (out / "a_good" / "run" / "latest" / "metrics.json").is_file()
     assert "b_broken skipped" in capsys.readouterr().out

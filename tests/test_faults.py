@@ -878,3 +878,40 @@ def test_progress_bar_counts_the_loops(small_sequence_dir, tmp_path, capfd):
     assert n > 0
     bar = [line for line in capfd.readouterr().err.splitlines() if "80/80" in line][-1]
     assert f"{n} loops" in bar, bar
+
+
+@pytest.mark.parametrize("width", [80, 120])
+def test_batch_table_stays_readable(width):
+    """Item 16: at 80 and 120 columns the batch table cut names to 'sma...' and cut values; loop recall is a
+    percentage there as everywhere."""
+    from rich.console import Console
+
+    from xpress_slam.cli.slam import summary_table
+
+    rows = [{"sequence": name, "status": "ok", "frames": 1600, "loops_accepted": 12, "wrong_loops": 1,
+             "loop_recall_pct": 87.5, "ate_odometry_m": 123.45, "ate_loop_closed_m": 12.34, "ate_reduction_pct": 90.0}
+            for name in ("small_loop_day2", "island_expedition")]
+    rows.append({"sequence": "broken_one", "status": "failed", "error": "no usable frame"})
+    console = Console(width=width, record=True, color_system=None)
+    console.print(summary_table("batch: data", rows))
+    text = console.export_text()
+    assert max(len(line) for line in text.splitlines()) <= width
+    for value in ("small_loop_day2", "island_expedition", "broken_one", "1600", "123.45", "12.34", "87.5", "90.0",
+                  "failed"):
+        assert value in text, (value, text)
+
+
+def test_localize_and_run_print_their_folder_whole(tmp_path, capfd):
+    """Item 16: 'localize' (and the run tables) split their output path mid-token in a table caption."""
+    from types import SimpleNamespace
+
+    from xpress_slam.cli.app import console, say
+
+    run_dir = tmp_path / ("a_rather_long_sequence_name_" * 3) / "localize" / "2026-12-24_03-00-00"
+    say(console, "results in", run_dir, style="bold")
+    out = capfd.readouterr().out
+    assert str(run_dir) in out.replace("\n", "") and str(run_dir) in out
+    import xpress_slam.cli.multisession as multisession_cli
+
+    ms = SimpleNamespace(sessions=[1], session_rows=lambda: [], accepted=[], candidates=[], n_wrong=None)
+    assert "results in" not in (multisession_cli.multisession_table(ms).caption or "")

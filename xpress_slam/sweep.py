@@ -28,7 +28,7 @@ from .config_base import read_yaml_mapping
 from .errors import ConfigError
 
 HEADLINE_METRICS = ("ate_loop_closed_m", "ate_odometry_m", "ate_reduction_pct", "drift_loop_closed_pct",
-                    "loops_accepted", "wrong_loops", "loop_recall", "fps")
+                    "loops_accepted", "wrong_loops", "loop_recall_pct", "fps")
 """The summary-row columns averaged over the sequences of a setting."""
 
 PER_SEQUENCE_METRIC = "ate_loop_closed_m"

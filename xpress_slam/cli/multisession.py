@@ -13,7 +13,7 @@ from ..config import XpressSlamConfig, load_config
 from ..errors import XpressSlamError
 from ..io.report import fmt
 from ..pipeline import SlamPipeline
-from .app import app, console, frame_overrides, open_window, progress_bar
+from .app import app, console, frame_overrides, open_window, progress_bar, say
 from .options import DEFAULT_OUT, ConfigOption, FormatOption, FramesOption, JumpOption, OutOption
 
 log = logging.getLogger(__name__)
@@ -58,11 +58,12 @@ def run_multi_session(paths: list[Path], cfg: XpressSlamConfig, out: Path, forma
     except BaseException:
         folder.abandon()
         raise
-    console.print(multisession_table(ms, run_dir))
+    console.print(multisession_table(ms))
+    say(console, "results in", f"{run_dir} (open report.html)", style="bold")
     return run_dir
 
 
-def multisession_table(ms, run_dir: Path | None = None) -> Table:
+def multisession_table(ms) -> Table:
     table = Table(title=f"multi-session map of {len(ms.sessions)} sessions", header_style="bold")
     cols = ("session", "frames", "keyframes", "anchored", "inter-session loops", "intra loops", "ATE alone (m)",
             "ATE in map (m)")
@@ -74,8 +75,7 @@ def multisession_table(ms, run_dir: Path | None = None) -> Table:
                       fmt(r["ate_in_map_m"]))
     wrong = ms.n_wrong
     table.caption = (f"inter-session loops: {len(ms.accepted)} accepted of {len(ms.candidates)} candidates, "
-                     f"{fmt(wrong)} wrong; ATE in map after aligning the first session alone"
-                     + (f"; results in {run_dir}" if run_dir is not None else ""))
+                     f"{fmt(wrong)} wrong; ATE in map after aligning the first session alone")
     return table
 
 
@@ -136,6 +136,6 @@ def localize_cmd(
                        ("error max (m)", "error_max_m"), ("error to the map, median (m)", "map_error_median_m"),
                        ("error to the map, max (m)", "map_error_max_m")):
         table.add_row(label, fmt(s[key]))
-    table.caption = f"results in {run_dir}"
     console.print(table)
+    say(console, "results in", run_dir, style="bold")
 

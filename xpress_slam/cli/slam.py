@@ -23,7 +23,7 @@ from ..io.tables import write_table
 from ..odometry import check_usable_frames
 from ..pipeline import SlamPipeline, SlamResult
 from .app import (app, console, err_console, frame_overrides, graceful_interrupt, open_window,
-                  progress_bar, run_tasks, say)
+                  plain, progress_bar, run_tasks, say)
 from .options import (DEFAULT_OUT, ConfigOption, FormatOption, FramesOption, JumpOption, OutOption,
                       RootArgument, SchedulerOption, TaskMemoryOption, WorkersOption)
 
@@ -73,10 +73,10 @@ def run_one(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str | N
     if result.interrupted:
         how = (f"; continue with: xpress-slam run --resume {run_dir}" if result.checkpoint is not None
                else " (stopped inside a frame: no checkpoint)")
-        console.print(result_table(result, run_dir))
+        print_result(result, run_dir)
         raise stop.interrupted(f"{result.n_frames} of {len(seq)} frames done, results in {run_dir}{how}")
     if stop():
-        console.print(result_table(result, run_dir))
+        print_result(result, run_dir)
         raise stop.interrupted(f"the run was complete and is written: results in {run_dir}")
     return result, run_dir
 
@@ -118,7 +118,7 @@ def resume_settings(run_dir: Path) -> tuple[Path, XpressSlamConfig, str | None]:
     return Path(source["path"]), load_config(config), source.get("format")
 
 
-def result_table(result: SlamResult, run_dir: Path | None = None) -> Table:
+def result_table(result: SlamResult) -> Table:
     """Odometry-only against loop-closed, plus the loop and timing counts; one value per cell."""
     table = Table(title=f"SLAM: {result.sequence_name}", header_style="bold")
     table.add_column("quantity")
@@ -126,9 +126,13 @@ def result_table(result: SlamResult, run_dir: Path | None = None) -> Table:
     table.add_column("loop-closed", justify="right")
     for row in slam_summary_rows(result):
         table.add_row(*row)
-    if run_dir is not None:
-        table.caption = f"results in {run_dir} (open report.html)"
     return table
+
+
+def print_result(result: SlamResult, run_dir: Path) -> None:
+    """The result table, then where the results are on a line of its own (a path is never wrapped mid-name)."""
+    console.print(result_table(result))
+    say(console, "results in", f"{run_dir} (open report.html)", style="bold")
 
 
 @app.command("run")
@@ -180,7 +184,7 @@ def run_cmd(
             raise XpressSlamError("give a sequence folder (DATASET_DIR) or --resume RUN_DIR")
         cfg = load_config(config, frame_overrides(frames, jump))
         result, run_dir = run_one(dataset_dir, cfg, out, format, jump)
-    console.print(result_table(result, run_dir))
+    print_result(result, run_dir)
 
 
 DEMO_CACHE_VERSION = 3
@@ -247,7 +251,7 @@ def demo_cmd(
     folder = ensure_demo_sequence(demo_cache_dir(seed, frames), seed, frames)
     cfg = load_config(config)
     result, run_dir = run_one(folder, cfg, out)
-    console.print(result_table(result, run_dir))
+    print_result(result, run_dir)
 
 
 def find_sequences(root: Path) -> tuple[list[Path], list[tuple[Path, str]]]:
@@ -278,7 +282,7 @@ def summary_row(result: SlamResult, run_dir: Path) -> dict[str, Any]:
         "skipped": result.n_skipped, "degenerate": result.n_degenerate,
         "fps": result.frames_per_second, "loops_accepted": len(result.accepted),
         "candidates": len(result.candidates), "wrong_loops": result.n_wrong_loops,
-        "loop_recall": result.loop_recall,
+        "loop_recall_pct": None if result.loop_recall is None else 100.0 * result.loop_recall,
         "ate_odometry_m": mo.ate_rmse_m if mo else None, "ate_loop_closed_m": mc.ate_rmse_m if mc else None,
         "ate_reduction_pct": result.ate_reduction_pct,
         "drift_odometry_pct": mo.drift_pct if mo else None, "drift_loop_closed_pct": mc.drift_pct if mc else None,
@@ -335,21 +339,24 @@ def make_executor(workers: int | None, scheduler: str | None, task_memory: str |
     return Executor(workers=workers, scheduler=scheduler, threads_per_task=int(threads), task_memory_bytes=memory)
 
 
+SUMMARY_COLUMNS = (("frames", "frames", 0), ("loops_accepted", "loops", 0), ("wrong_loops", "wrong", 0),
+                   ("loop_recall_pct", "recall\n%", 1), ("ate_odometry_m", "ATE\nodo m", 2),
+                   ("ate_loop_closed_m", "ATE\nclosed m", 2), ("ate_reduction_pct", "ATE\ncut %", 1))
+"""The console table's numbers (key, header, digits); every column of a row is in summary.csv. Few, with
+two-line headers, so that names and values stay whole on an 80-column terminal (no cell is ever cut)."""
+
+
 def summary_table(title: str, rows: list[dict[str, Any]]) -> Table:
     """The batch results table: status, frames, loops, loop recall and ATE of every sequence; one value per cell."""
-    table = Table(title=title, header_style="bold")
-    cols = ("sequence", "status", "frames", "skipped", "degen.", "loops", "candidates", "wrong", "recall (%)",
-            "ATE odo (m)", "ATE closed (m)", "reduction (%)")
-    for col in cols:
-        table.add_column(col, justify="left" if col in ("sequence", "status") else "right")
+    table = Table(title=title, header_style="bold", box=None, padding=(0, 1, 0, 0))
+    table.add_column("sequence", overflow="fold")  # a long name folds onto a second line, never cut
+    table.add_column("status", no_wrap=True)
+    for _, header, _ in SUMMARY_COLUMNS:
+        table.add_column(header, justify="right", no_wrap=True)
     for r in rows:
         ok = r["status"] == "ok"
-        cell = (lambda key, digits=2: fmt(r.get(key), digits)) if ok else (lambda key, digits=2: "")
-        recall = r.get("loop_recall")
-        table.add_row(r["sequence"], r["status"], cell("frames", 0), cell("skipped", 0), cell("degenerate", 0),
-                      cell("loops_accepted", 0), cell("candidates", 0), cell("wrong_loops", 0),
-                      fmt(100 * recall, 1) if ok and recall is not None else "",
-                      cell("ate_odometry_m"), cell("ate_loop_closed_m"), cell("ate_reduction_pct", 1))
+        table.add_row(plain(r["sequence"]), r["status"],
+                      *[fmt(r.get(key), digits) if ok else "" for key, _, digits in SUMMARY_COLUMNS])
     return table
 
 

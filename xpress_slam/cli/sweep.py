@@ -99,8 +99,7 @@ def _settings_table(title: str, per_setting: list[dict]) -> Table:
     for col in ("setting", "ok / failed", "ATE closed (m)", "ATE odo (m)", "loops", "wrong", "recall (%)"):
         table.add_column(col, justify="left" if col == "setting" else "right")
     for r in per_setting:
-        recall = r.get("mean_loop_recall")
         table.add_row(r["setting"], f"{r['sequences_ok']} / {r['sequences_failed']}", fmt(r["mean_ate_loop_closed_m"]),
                       fmt(r["mean_ate_odometry_m"]), fmt(r["mean_loops_accepted"], 1),
-                      fmt(r["mean_wrong_loops"], 1), fmt(100 * recall if recall is not None else None, 1))
+                      fmt(r["mean_wrong_loops"], 1), fmt(r.get("mean_loop_recall_pct"), 1))
     return table

@@ -411,7 +411,7 @@ def write_pr_report(run_dir: str | Path, title: str, rows: Sequence[dict[str, An
 
 BATCH_COLUMNS = [("frames", "frames", 0), ("loops_accepted", "loops", 0), ("candidates", "candidates", 0),
                  ("wrong_loops", "wrong loops", 0),
-                 ("loop_recall", "loop recall", 2), ("ate_odometry_m", "ATE odometry (m)", 2),
+                 ("loop_recall_pct", "loop recall (%)", 1), ("ate_odometry_m", "ATE odometry (m)", 2),
                  ("ate_loop_closed_m", "ATE loop-closed (m)", 2), ("ate_reduction_pct", "ATE reduction (%)", 1)]
 
 
