@@ -788,7 +788,7 @@ def test_sigterm_and_sighup_stop_like_ctrl_c_and_resume(signum, code, tiny_dir, 
         np.testing.assert_allclose(a[:, 1:], b[:, 1:], atol=1e-6)
 
 
-@pytest.mark.parametrize("name", ["../x", "a/b", "..", ".hidden", "/tmp/x"])
+@pytest.mark.parametrize("name", ["../x", "a/b", "..", ".hidden", "/var/x"])
 def test_run_folder_names_stay_inside_out(name, tmp_path):
     """Item 8: whatever a reader names a sequence, the run folder is made under --out or not at all."""
     from xpress_slam.io.run_folder import OutputError, RunFolder
@@ -915,3 +915,39 @@ def test_localize_and_run_print_their_folder_whole(tmp_path, capfd):
 
     ms = SimpleNamespace(sessions=[1], session_rows=lambda: [], accepted=[], candidates=[], n_wrong=None)
     assert "results in" not in (multisession_cli.multisession_table(ms).caption or "")
+
+
+def test_report_wording():
+    """Item 18: 'drifted n/a % of the distance', 'after 1 keyframes', '1 revisit stretch(es)', files listed
+    without a description."""
+    from types import SimpleNamespace
+
+    from xpress_slam.io.report import _describe, odometry_verdict
+    from xpress_slam.io.tables import counted
+
+    short = SimpleNamespace(drift_pct=float("nan"), path_length_m=150.0, ate_rmse_m=1.5, alignment="umeyama",
+                            n_frames_used=12, segments=[SimpleNamespace(length_m=200.0)])
+    text = odometry_verdict(short, 12)
+    assert "n/a" not in text and "drift is not known" in text and "shortest drift segment (200 m)" in text
+    assert counted(1, "keyframe") == "1 keyframe" and counted(3, "keyframe") == "3 keyframes"
+    assert counted(1, "revisit stretch", "revisit stretches") == "1 revisit stretch"
+    for name in ("summary.md", "summary.csv", "results.csv", "results.json", "sweep.csv", "runs.md", "settings.csv",
+                 "localized.tum", "localized_enu.kitti", "errors.csv", "candidates.csv", "localization_error.png",
+                 "grid.yaml", "sweep.png", "queries_xpress.csv"):
+        assert _describe(name), name
+
+
+def test_info_says_each_fact_once(tiny_dir, capfd):
+    """Item 18: 'info' repeated 'format', and gave the GPS fixes and gaps twice in two styles."""
+    assert main(["info", str(tiny_dir)]) == 0
+    rows = [" ".join(line.strip("│ ").split()) for line in capfd.readouterr().out.splitlines() if "│" in line]
+    names = [r.split(" │ ")[0] for r in rows if " │ " in r]
+    assert names.count("format") == 1, names
+    assert not [n for n in names if n.startswith("gps ")], names  # only the 'GPS ...' rows
+    assert any(r.startswith("GPS fixes │ 198 (1.00 Hz), 28 during the frames") for r in rows), rows
+
+
+def test_gitignore_keeps_simulated_data_out():
+    """Item 18: the README simulates into data/, which .gitignore did not list (results/ it did)."""
+    ignored = (Path(__file__).resolve().parents[1] / ".gitignore").read_text().split()
+    assert "data/" in ignored and "results/" in ignored

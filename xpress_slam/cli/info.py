@@ -59,13 +59,16 @@ def info_command(
         ("image size", f"{info.image_size_px} x {info.image_size_px} px"),
         ("resolution", f"{info.resolution_m:.4g} m/px"),
         ("max range", f"{info.max_range_m:.0f} m"),
-        ("GPS fixes", f"{info.n_gps} ({info.extra['gps_rate_hz']:.2f} Hz)"),
+        ("GPS fixes", f"{info.n_gps} ({info.extra['gps_rate_hz']:.2f} Hz), {info.extra['gps_fixes_inside']} "
+                      "during the frames"),
         ("GPS coverage", f"{100 * info.gps_coverage:.1f} % of frames"),
         ("GPS max gap", f"{info.gps_max_gap_s:.1f} s ({info.extra['gps_n_gaps']} gaps > "
-                        f"{fmt(info.extra['gps_gap_threshold_s'])} s)"),
+                        f"{fmt(info.extra['gps_gap_threshold_s'])} s)"
+                        + "".join(f"; {g['length_s']:.1f} s at +{g['start_s']:.1f} s" for g in info.extra["gps_gaps"])),
     ]
+    shown = {"gps_rate_hz", "gps_n_gaps", "gps_gap_threshold_s", "gps_fixes_inside", "gps_gaps"}
     for key, value in info.extra.items():
-        if key in ("gps_rate_hz", "gps_n_gaps", "gps_gap_threshold_s"):
+        if key in shown or (key == "format" and value == info.format):  # each fact once, in one style
             continue
         rows.append((key.replace("_", " "), fmt(value)))
     for key, value in rows:

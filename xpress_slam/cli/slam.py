@@ -19,7 +19,7 @@ from ..executor import (DEFAULT_TASK_MEMORY_BYTES, TASK_THREADS_ENV, Executor, T
 from ..io.report import fmt, slam_summary_rows, write_batch_report
 from ..io.run_folder import CHECKPOINT_FILE, RunFolder, create_run_dir, write_atomically
 from ..io.slam_results import write_slam_run
-from ..io.tables import write_table
+from ..io.tables import counted, write_table
 from ..odometry import check_usable_frames
 from ..pipeline import SlamPipeline, SlamResult
 from .app import (app, console, err_console, frame_overrides, graceful_interrupt, open_window,
@@ -412,7 +412,7 @@ def batch_cmd(
     console.print(table)
     if executor.interrupted:
         done = sum(o.ok for o in outcomes)
-        err_console.print(f"[bold red]interrupted:[/] {done} finished sequence(s) kept, the rest cancelled")
+        say(err_console, "interrupted:", f"{counted(done, 'finished sequence')} kept, the rest cancelled")
         raise typer.Exit(130)
     failed = [o.task.key for o in outcomes if o.status == "failed"]
     if failed:

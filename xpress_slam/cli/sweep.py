@@ -14,10 +14,10 @@ from ..config_base import deep_merge
 from ..errors import XpressSlamError
 from ..executor import Task
 from ..io.run_folder import create_run_dir
-from ..io.tables import write_table
+from ..io.tables import counted, write_table
 from ..sweep import load_grid, setting_table
 from ..io.report import fmt
-from .app import app, console, err_console, frame_overrides, run_tasks
+from .app import app, console, err_console, frame_overrides, run_tasks, say
 from .options import (DEFAULT_OUT, FormatOption, FramesOption, JumpOption, OutOption, RootArgument,
                       SchedulerOption, TaskMemoryOption, WorkersOption)
 from .slam import find_sequences, make_executor, outcome_row, slam_task
@@ -75,7 +75,7 @@ def sweep_cmd(
                     f"plot: {png}"
     console.print(table)
     if executor.interrupted:
-        err_console.print(f"[bold red]interrupted:[/] {sum(o.ok for o in outcomes)} finished run(s) kept")
+        say(err_console, "interrupted:", f"{counted(sum(o.ok for o in outcomes), 'finished run')} kept")
         raise typer.Exit(130)
     failed = [o for o in outcomes if o.status == "failed"]
     if failed:

@@ -93,7 +93,7 @@ def settings_from_side_file(path: Path | None, config: DatasetConfig | None,
 
 def plain_name(value: Any, path: Path | None) -> str | None:
     """radar.yaml's ``name`` (it names the run folders under --out): text that is one plain folder name, never
-    a path (``../x``, ``/tmp/x``) that would put the results outside the output folder."""
+    a path (``../x``, ``/srv/x``) that would put the results outside the output folder."""
     if value is None:
         return None
     if not isinstance(value, str) or not value.strip():

@@ -38,7 +38,7 @@ from .report import write_multisession_report, write_slam_report
 from .results import write_effective_config, write_json, write_trajectory
 from .run_folder import RunFolder, output_errors
 from .slam_results import write_g2o, write_loops_csv, write_slam_files
-from .tables import csv_cell
+from .tables import counted, csv_cell
 
 MAP_FILE = "map.npz"
 INTER_LOOP_FIELDS = ["query_session", "match_session", "query_frame", "match_frame", "rank", "descriptor_score",
@@ -179,7 +179,8 @@ def write_localization_run(out_root: str | Path, result: Any, config: Any, map_d
                                                 for t, e in zip(time_s, result.errors_m)], ["time_s", "error_m"])
         fixes = [time_s[f - result.first_fix_frame] for f in result.fixes if f >= result.first_fix_frame]
         plot_localization_error(run_dir / "localization_error.png", time_s, result.errors_m, np.array(fixes),
-                                f"{result.name} in the map: first fix after {result.first_fix_keyframe} keyframes")
+                                f"{result.name} in the map: first fix after "
+                                f"{counted(result.first_fix_keyframe, 'keyframe')}")
     write_effective_config(run_dir, config)
     write_json(run_dir / "metrics.json", data)
     return folder.commit()

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 from ..evaluation.gps_check import MAX_SHIP_SPEED_M_S
-from .tables import NOT_AVAILABLE, fmt
+from .tables import NOT_AVAILABLE, counted, fmt
 
 FILE_DESCRIPTIONS = {
     "odometry": "odometry-only poses (frame 'odom': first pose = origin)",
@@ -46,6 +46,13 @@ FILE_DESCRIPTIONS = {
     "pr_curve.png": "precision-recall curves", "roc_curve.png": "ROC curves",
     "curves.json": "the curves' points", "summary.csv": "one row per sequence (also .md, .json)",
     "summary.json": "the summary's rows (place recognition: and the query counts)", "sweep.md": "the ablation table (also .csv, .json)",
+    # the same tables in their other formats (by stem), and the files of the other commands' folders
+    "summary": "one row per sequence, the same table as summary.csv", "results": "the place-recognition table",
+    "sweep": "the ablation table", "runs": "one row per (setting, sequence)", "settings": "one row per setting: "
+    "the mean headline metrics", "sweep.png": "the headline metrics per setting", "grid.yaml": "the grid swept",
+    "localized": "the session placed in the map (frame 'map')", "localized_enu": "the same in local east-north metres",
+    "errors.csv": "per frame: time and position error against GPS", "candidates.csv": "every loop candidate to the "
+    "map: scores, decision, reason", "localization_error.png": "position error over time, the fixes marked",
 }
 
 
@@ -99,7 +106,7 @@ def _loop_closure_verdict(result: Any) -> str:
         why = ", ".join(f"{r} ({n})" for r, n in rejected[:3])
         return f"no loop accepted: {n_cand} candidates rejected as {why}" + (
             f"; the odometry stands (ATE {mo.ate_rmse_m:.2f} m)." if mo is not None else ".")
-    loops = f"{n_acc} loop{'s' if n_acc != 1 else ''}"
+    loops = counted(n_acc, "loop")
     wrong = result.n_wrong_loops
     tail = "" if wrong is None else f" ({wrong} of them wrong against the ground truth)" if wrong else \
         " (none wrong against the ground truth)"
@@ -254,7 +261,7 @@ def write_slam_report(run_dir: str | Path, result: Any, config: Any = None,
                        "note": "every candidate with its numbers: loops.csv"})
     return render_report(run_dir / "report.html", title, verdict,
                          tables, [run_dir / f for f in SLAM_FIGURES],
-                         subtitle=f"{result.n_frames} frames, {result.n_keyframes} keyframes",
+                         subtitle=f"{counted(result.n_frames, 'frame')}, {counted(result.n_keyframes, 'keyframe')}",
                          config_text=_config_text(config), descriptions=descriptions)
 
 
@@ -341,10 +348,15 @@ def write_multisession_report(run_dir: str | Path, result: Any, config: Any = No
 def odometry_verdict(metrics: Any, n_frames: int) -> str:
     """One sentence on an odometry run against GPS."""
     if metrics is None:
-        return f"{n_frames} frames of odometry; no GPS, so the drift is not known."
-    return (f"the odometry drifted {fmt(metrics.drift_pct)} % of the distance over "
-            f"{metrics.path_length_m / 1000.0:.2f} km (ATE {fmt(metrics.ate_rmse_m)} m, {metrics.alignment} "
-            f"alignment, {metrics.n_frames_used} of {n_frames} frames with GPS).")
+        return f"{counted(n_frames, 'frame')} of odometry; no GPS, so the drift is not known."
+    ate = (f"ATE {fmt(metrics.ate_rmse_m)} m, {metrics.alignment} alignment, {metrics.n_frames_used} of "
+           f"{counted(n_frames, 'frame')} with GPS")
+    km = f"{metrics.path_length_m / 1000.0:.2f} km"
+    if metrics.drift_pct is None or not math.isfinite(metrics.drift_pct):
+        shortest = min((s.length_m for s in metrics.segments), default=float("nan"))
+        return (f"the odometry's drift is not known: its {km} are shorter than the shortest drift segment "
+                f"({shortest:g} m); {ate}.")
+    return f"the odometry drifted {fmt(metrics.drift_pct)} % of the distance over {km} ({ate})."
 
 
 def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict[str, Any], metrics: Any = None,
@@ -437,7 +449,7 @@ def write_batch_report(batch_dir: str | Path, rows: Sequence[dict[str, Any]], ti
     n_not_ok = len(rows) - n_ok - n_skipped
     verdict = f"{n_ok} of {len(rows) - n_skipped} sequences ran" + (
         f"; {n_not_ok} failed (see the error column)" if n_not_ok else "") + (
-        f"; {n_skipped} folder{'s' if n_skipped != 1 else ''} skipped, not a sequence" if n_skipped else "") + "."
+        f"; {counted(n_skipped, 'folder')} skipped, not a sequence" if n_skipped else "") + "."
     tables = [{"title": "Sequences", "header": ["sequence", "status", *[h for _, h, _ in BATCH_COLUMNS], "error"],
                "rows": table_rows}]
     return render_report(batch_dir / "report.html", title, verdict, tables)

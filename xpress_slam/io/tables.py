@@ -15,6 +15,11 @@ from .results import write_json
 NOT_AVAILABLE = "n/a"
 
 
+def counted(n: int, noun: str, plural: str | None = None) -> str:
+    """``1 keyframe``, ``3 keyframes``, ``2 revisit stretches``: a count with its noun in the right number."""
+    return f"{n} {noun if n == 1 else plural or noun + 's'}"
+
+
 def fmt(value: Any, digits: int = 2) -> str:
     """A value for a table cell: ``n/a`` when it is undefined (None, NaN, inf), never 0.00.
 

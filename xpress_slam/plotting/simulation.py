@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
+from ..io.tables import counted
 from ..simulation.simulator import SimulatedSequence
 from .figure import save_figure
 from .palette import TRACK_COLORS
@@ -96,7 +97,7 @@ def plot_simulation_preview(path: str | Path, sim: SimulatedSequence, frames: Se
     st = sim.stats
     weather = _weather_line(sim)
     ax.set_title(f"{sim.name} (seed {sim.seed}): {len(sim)} frames, {st.length_m / 1000:.1f} km, "
-                 f"{st.laps:.1f} laps, {st.revisits} revisit stretch(es)" + (f"\n{weather}" if weather else ""),
+                 f"{st.laps:.1f} laps, {counted(st.revisits, 'revisit stretch', 'revisit stretches')}" + (f"\n{weather}" if weather else ""),
                  fontsize=10)
     ax.legend(loc="lower left", fontsize=8, framealpha=0.8)
     spots = [(0, 1), (0, 2), (1, 1), (1, 2)]
