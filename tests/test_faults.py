@@ -554,8 +554,10 @@ def test_utf8_bom_keeps_the_first_gps_row(tiny_dir, tmp_path):
 # ---------------------------------------------------------------------------------------------- issue 28
 # Each test below failed on the code before its fix (issue 28's item number in the docstring).
 
-def _bad_gps(gt: Path, far_line: int = 10, zero_lines: tuple[int, ...] = (15, 16, 17)) -> None:
-    """One fix ~5 km north (0.045 deg of latitude) and three 0, 0 no-fix rows, by line number (1-based)."""
+def _bad_gps(gt: Path, far_line: int = 13, zero_lines: tuple[int, ...] = (15, 16, 17)) -> None:
+    """One fix ~5 km north (0.045 deg of latitude) and three 0, 0 no-fix rows, by line number (1-based; fixes at
+    1 Hz from line 1, frames every 2.5 s: the frame at 12.5 s lies between the fixes of lines 13 and 14, the one at
+    15 s on that of line 16)."""
     rows = gt.read_text().splitlines()
     f = rows[far_line - 1].split(",")
     f[1] = repr(float(f[1]) + 0.045)
@@ -618,14 +620,14 @@ def test_gps_outliers_do_not_judge(tiny_dir, earlier_out, tmp_path):
     m_clean = json.loads((clean / "metrics.json").read_text())["evaluation"]["gps"]
     m = json.loads((run / "metrics.json").read_text())["evaluation"]["gps"]
     assert m["ate_rmse_m"] <= 1.2 * m_clean["ate_rmse_m"]
-    assert sorted(r["line"] for r in m["gps_fixes_rejected"]) == [10, 15, 16, 17]
+    assert sorted(r["line"] for r in m["gps_fixes_rejected"]) == [13, 15, 16, 17]
     assert all(r["file"].endswith("gt_pose.csv") and r["reason"] for r in m["gps_fixes_rejected"])
     for name in ("odometry_enu.tum", "gps_reference_enu.tum"):
         assert np.abs(_read_tum_xy(run / name) - _read_tum_xy(clean / name)).max() < 5.0, name  # interpolated over the rejected fixes
     track = lambda p: np.array(json.loads(p.read_text())["features"][0]["geometry"]["coordinates"])  # noqa: E731
     assert np.abs(track(run / "tracks.geojson") - track(clean / "tracks.geojson")).max() < 5e-5  # ~5 m
     report = (run / "report.html").read_text()
-    assert "gt_pose.csv:10" in report and "gt_pose.csv:15" in report
+    assert "gt_pose.csv:13" in report and "gt_pose.csv:15" in report
 
 
 def test_gps_outliers_named_in_the_log(tiny_dir, tmp_path, caplog):
@@ -641,7 +643,7 @@ def test_gps_outliers_named_in_the_log(tiny_dir, tmp_path, caplog):
     with caplog.at_level("WARNING"):
         m = evaluate_trajectory(truth, s.gps, s.geodetic_origin)
     assert m.ate_rmse_m < 10.0
-    assert "4 of" in caplog.text and "gt_pose.csv:10:" in caplog.text and "gt_pose.csv:17:" in caplog.text
+    assert "4 of" in caplog.text and "gt_pose.csv:13:" in caplog.text and "gt_pose.csv:17:" in caplog.text
 
 
 def test_partial_gps_is_said(tiny_dir, tmp_path):
