@@ -953,3 +953,15 @@ def test_gitignore_keeps_simulated_data_out():
     """Item 18: the README simulates into data/, which .gitignore did not list (results/ it did)."""
     ignored = (Path(__file__).resolve().parents[1] / ".gitignore").read_text().split()
     assert "data/" in ignored and "results/" in ignored
+
+
+def test_help_text_wraps_at_the_terminal_not_the_docstring(monkeypatch, capsys):
+    """Item 18: help text kept the docstring's hard line breaks, so a 100-column terminal showed short lines
+    ('metrics.json,' alone on one) between its own wraps."""
+    monkeypatch.setenv("COLUMNS", "100")
+    assert main(["odometry", "--help"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert not [line for line in lines if line.strip() in ("metrics.json,", "'latest'", "interrupted).")], lines
+    assert any("metrics.json, the effective config" in line for line in lines)
+    assert any(line.strip() == "xpress-slam odometry data/single_island --out results" or
+               "Example: xpress-slam odometry data/single_island --out results" in line for line in lines)

@@ -10,6 +10,7 @@ is done), a second one stops at once.
 from __future__ import annotations
 
 import importlib
+import inspect
 import logging
 import signal
 import sys
@@ -223,9 +224,20 @@ def run_tasks(executor, tasks: list, description: str) -> list:
         return executor.run(tasks, update)
 
 
+def reflow(doc: str) -> str:
+    """A command's docstring as help text: the lines of a paragraph joined, so that the terminal wraps them
+    at its own width (typer keeps the docstring's line breaks); indented lines (examples) stay as they are."""
+    paragraphs = inspect.cleandoc(doc).split("\n\n")
+    return "\n\n".join(p if any(line.startswith(" ") for line in p.splitlines()) else " ".join(p.split())
+                       for p in paragraphs)
+
+
 def _load_commands() -> None:
     for name in COMMAND_MODULES:
         importlib.import_module(f"{__package__}.{name}")
+    for command in app.registered_commands:
+        if command.help is None and command.callback is not None and command.callback.__doc__:
+            command.help = reflow(command.callback.__doc__)
 
 
 def main(argv: list[str] | None = None) -> int:
