@@ -55,7 +55,7 @@ def _batch(root: Path, out: Path, frames: int | None, workers: int, config: Path
     if proc.returncode != 0:
         sys.stderr.write(proc.stdout[-3000:] + proc.stderr[-3000:])
         raise SystemExit(f"batch --workers {workers} failed with exit code {proc.returncode}")
-    rows = list(csv.DictReader((out / "batch" / "batch" / "latest" / "summary.csv").open()))
+    rows = list(csv.DictReader((out / Path(root).resolve().name / "batch" / "latest" / "summary.csv").open()))
     return wall, rows
 
 

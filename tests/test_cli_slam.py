@@ -45,7 +45,7 @@ def test_batch_skips_a_broken_sequence(small_sequence_dir, fast_config, tmp_path
     out = tmp_path / "out"
     code = main(["batch", str(root), "--config", str(fast_config), "--out", str(out), "-n", "30"])
     assert code == 1  # a failed sequence is skipped, the others run, and the exit code says so
-    summaries = [p for p in (out / "batch" / "batch").glob("*/summary.csv") if p.parent.name != "latest"]
+    summaries = [p for p in (out / "root" / "batch").glob("*/summary.csv") if p.parent.name != "latest"]
     assert len(summaries) == 1 and summaries[0].with_suffix(".md").is_file()
     rows = {r["sequence"]: r for r in csv.DictReader(summaries[0].open())}
     assert set(rows) == {"a_good", "b_broken", "not_a_sequence"}  # a folder left out is named (issue 28 item 3)

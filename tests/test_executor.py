@@ -112,8 +112,8 @@ def test_sweep_runs_every_setting_on_every_sequence(small_sequence_dir, slam_con
     mine = [float(r["ate_loop_closed_m"]) for r in rows if r["setting"] == first["setting"]]
     assert float(first["mean_ate_loop_closed_m"]) == pytest.approx(sum(mine) / 2, rel=1e-4)
     assert float(first["ate_loop_closed_m[north]"]) == pytest.approx(mine[0], rel=1e-4)
-    assert (out / "sweep" / "sweep" / "latest" / "sweep.png").stat().st_size > 0
-    assert (out / "sweep" / "sweep" / "latest" / "settings.md").is_file()
+    assert (out / "grid" / "sweep" / "latest" / "sweep.png").stat().st_size > 0
+    assert (out / "grid" / "sweep" / "latest" / "settings.md").is_file()
 
 
 def test_a_failing_task_is_reported_with_its_sequence_and_setting(small_sequence_dir, slam_config, cluster,

@@ -531,7 +531,7 @@ def test_run_and_batch_of_a_sequence_named_batch_keep_their_own_latest(tiny_dir,
     assert main(["run", str(root / "batch"), "--out", str(out), "-n", "6", "--config", str(cfg)]) == 0
     assert main(["batch", str(root), "--out", str(out), "-n", "6", "--config", str(cfg)]) == 0
     assert (out / "batch" / "run" / "latest" / "metrics.json").is_file()
-    assert (out / "batch" / "batch" / "latest" / "summary.csv").is_file()
+    assert (out / "root" / "batch" / "latest" / "summary.csv").is_file()
     assert len([p for p in (out / "batch" / "run").iterdir() if not p.is_symlink()]) == 2
 
 
@@ -680,10 +680,11 @@ def test_batch_names_the_folder_it_skips(tiny_dir, tmp_path, capfd):
     assert main(["batch", str(root), "--out", str(out), "-n", "4", "--workers", "1",
                  "--config", str(_fast_config(tmp_path))]) == 0
     assert "notes:skipped,notasequencefolder" in "".join(capfd.readouterr().err.split())
-    summary = json.loads((out / "batch" / "batch" / "latest" / "summary.json").read_text())
+    assert not (out / "batch").exists()  # item 18: the summary under <out>/<root>/batch/, not <out>/batch/batch/
+    summary = json.loads((out / "root" / "batch" / "latest" / "summary.json").read_text())
     rows = summary["rows"] if isinstance(summary, dict) else summary
     assert [(r["sequence"], r["status"]) for r in rows] == [("a", "ok"), ("notes", "skipped")]
-    assert "1 folder skipped, not a sequence" in (out / "batch" / "batch" / "latest" / "report.html").read_text()
+    assert "1 folder skipped, not a sequence" in (out / "root" / "batch" / "latest" / "report.html").read_text()
 
 
 def _stop_at_frame(monkeypatch, module, frame: int) -> None:

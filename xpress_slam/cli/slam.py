@@ -378,7 +378,7 @@ def batch_cmd(
 ) -> None:
     """The SLAM pipeline on every sequence folder under ROOT, in parallel (one task per sequence, each
     writing its own run folder), then one summary (CSV, Markdown and report.html linking each sequence's
-    report, in a new folder under <out>/batch/batch/).
+    report, in a new folder under <out>/<ROOT's name>/batch/).
 
     The table is the same whatever --workers / --scheduler: same rows in the same (name) order, same
     numbers (but frames per second). A broken sequence is reported and skipped, and the exit code is
@@ -399,7 +399,7 @@ def batch_cmd(
     tasks = [Task(p.name, slam_task, (p.resolve(), cfg, out.resolve(), format, jump), {"sequence": p.name})
              for p in sequences]
     with make_executor(workers, scheduler, task_memory) as executor:  # the cluster is up (or reached) first
-        batch_dir = create_run_dir(out, "batch", kind="batch")
+        batch_dir = create_run_dir(out, root.resolve().name, kind="batch")  # <out>/<root>/batch/<time>
         outcomes = run_tasks(executor, tasks, f"batch {root}")
     rows = sorted([outcome_row(o) for o in outcomes]
                   + [{"sequence": p.name, "status": "skipped", "error": f"not a sequence folder: {why}"}

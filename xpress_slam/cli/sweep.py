@@ -36,7 +36,7 @@ def sweep_cmd(
     """The full SLAM pipeline for every setting of a parameter grid (the cross product of its value lists)
     on every sequence under ROOT: one task per (setting, sequence), in parallel as in `batch`.
 
-    Writes into <out>/sweep/sweep/<time>/ (plus a latest link): runs.csv/.md (one row per setting and sequence), settings.csv/.md
+    Writes into <out>/<grid file's name>/sweep/<time>/ (plus a latest link): runs.csv/.md (one row per setting and sequence), settings.csv/.md
     (per setting: the mean headline metrics and the loop-closed ATE of each sequence), sweep.png,
     grid.yaml, and every run folder under runs/<setting>/<sequence>/. Exit code 1 when a task failed.
 
@@ -55,7 +55,7 @@ def sweep_cmd(
     settings = grid.settings()
     configs = [load_config(config, deep_merge(overrides or {}, s.overrides())) for s in settings]
     with make_executor(workers, scheduler, task_memory) as executor:  # the cluster is up (or reached) first
-        sweep_dir = create_run_dir(out, "sweep", kind="sweep")
+        sweep_dir = create_run_dir(out, grid_file.stem, kind="sweep")  # <out>/<grid>/sweep/<time>
         shutil.copyfile(grid_file, sweep_dir / "grid.yaml")
         tasks = _sweep_tasks(sweep_dir, settings, configs, sequences, format, jump)
         console.print(f"{len(settings)} settings x {len(sequences)} sequences = {len(tasks)} runs")
