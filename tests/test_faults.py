@@ -510,9 +510,7 @@ def test_failed_runs_leave_no_run_folder(tiny_dir, tmp_path):
 
 def test_interrupted_odometry_keeps_its_frames(tiny_dir, tmp_path, monkeypatch):
     """Ctrl-C (the stop flag) after frame 4: the trajectory of frames 0..4, marked interrupted, exit 130."""
-    import xpress_slam.cli.odometry as odometry_cli
-
-    _stop_at_frame(monkeypatch, odometry_cli, 4)
+    _stop_at_frame(monkeypatch, 4)
     out = tmp_path / "out"
     assert main(["odometry", str(tiny_dir), "--out", str(out)]) == 130
     (run,) = [p for p in (out / tiny_dir.name / "odometry").iterdir() if not p.is_symlink()]
@@ -687,11 +685,12 @@ def test_batch_names_the_folder_it_skips(tiny_dir, tmp_path, capfd):
     assert "1 folder skipped, not a sequence" in (out / "root" / "batch" / "latest" / "report.html").read_text()
 
 
-def _stop_at_frame(monkeypatch, module, frame: int) -> None:
-    """Ctrl-C (the stop flag of ``graceful_interrupt``) after ``frame`` in the CLI module ``module``."""
+def _stop_at_frame(monkeypatch, frame: int) -> None:
+    """Ctrl-C (the stop flag of ``graceful_interrupt``, as the CLI's monitor makes it) after ``frame``."""
     import signal
     from contextlib import contextmanager
 
+    import xpress_slam.cli.app as cli_app
     from xpress_slam.cli.app import StopFlag
 
     class StopAt(StopFlag):
@@ -701,25 +700,22 @@ def _stop_at_frame(monkeypatch, module, frame: int) -> None:
             return self.signum is not None
 
     @contextmanager
-    def stop_at():
+    def stop_at(flag=None):
         yield StopAt()
 
-    monkeypatch.setattr(module, "graceful_interrupt", stop_at)
+    monkeypatch.setattr(cli_app, "graceful_interrupt", stop_at)
 
 
 @pytest.mark.parametrize("command", ["run", "odometry"])
 def test_interrupted_run_leaves_latest_and_says_so(command, tiny_dir, tmp_path, monkeypatch):
     """Item 5: an interrupted run moved 'latest' to its partial folder, and its report.html did not say it was
     interrupted. Now 'latest' stays on the last complete run and the report's first words say it."""
-    import xpress_slam.cli.odometry as odometry_cli
-    import xpress_slam.cli.slam as slam_cli
-
     out = tmp_path / "out"
     args = [command, str(tiny_dir), "--out", str(out), "--config", str(_fast_config(tmp_path))]
     assert main(args) == 0
     kind = out / tiny_dir.name / command
     complete = (kind / "latest").resolve()
-    _stop_at_frame(monkeypatch, slam_cli if command == "run" else odometry_cli, 4)
+    _stop_at_frame(monkeypatch, 4)
     assert main(args) == 130
     assert (kind / "latest").resolve() == complete
     (partial,) = [p for p in kind.iterdir() if not p.is_symlink() and p != complete]
@@ -816,10 +812,8 @@ def test_crafted_checkpoint_is_refused_before_it_runs(tiny_dir, tmp_path, monkey
     hid it. Now one line names the file and the refused global, and nothing of the pickle runs."""
     import pickle
 
-    import xpress_slam.cli.slam as slam_cli
-
     out = tmp_path / "out"
-    _stop_at_frame(monkeypatch, slam_cli, 4)
+    _stop_at_frame(monkeypatch, 4)
     assert main(["run", str(tiny_dir), "--out", str(out), "--config", str(_fast_config(tmp_path))]) == 130
     monkeypatch.undo()
     (run,) = [p for p in (out / tiny_dir.name / "run").iterdir() if not p.is_symlink()]

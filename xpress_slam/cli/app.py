@@ -16,7 +16,6 @@ import signal
 import sys
 import threading
 from contextlib import contextmanager
-from pathlib import Path
 from typing import Iterator
 
 import typer
@@ -164,11 +163,11 @@ class StopFlag:
 
 
 @contextmanager
-def graceful_interrupt() -> Iterator[StopFlag]:
-    """Yields a ``StopFlag`` set by the first of ``STOP_SIGNALS`` (the loop then ends after its current frame);
-    a second signal raises ``RunInterrupted`` at once, except while the flag holds. Outside the main
-    thread (no signals there) the flag is never set."""
-    flag = StopFlag()
+def graceful_interrupt(flag: StopFlag | None = None) -> Iterator[StopFlag]:
+    """Yields ``flag`` (a new ``StopFlag`` if None), set by the first of ``STOP_SIGNALS`` (the loop then ends
+    after its current frame); a second signal raises ``RunInterrupted`` at once, except while the flag holds.
+    Outside the main thread (no signals there) the flag is never set."""
+    flag = flag if flag is not None else StopFlag()
     if threading.current_thread() is not threading.main_thread():
         yield flag
         return
@@ -196,12 +195,13 @@ def frame_overrides(frames: int | None, jump: int) -> dict | None:
     return {"dataset": {"max_frames": jump + frames}} if frames else None
 
 
-def open_window(path: Path, dataset_config, format: str | None, jump: int = 0):
-    """Open a sequence and start it at frame ``jump`` (the reader already stops at --jump + --frames)."""
-    from ..datasets.registry import open_sequence
-    from ..datasets.window import frame_window
+def cli_monitor(stop: StopFlag | None = None):
+    """The ``runs.Monitor`` of the CLI: rich progress bars, Ctrl-C / SIGTERM / SIGHUP as a stop request after
+    the current frame (into ``stop``, whose signal the command's exit code then gives), the task progress
+    bar that reports each failed task as it fails."""
+    from ..runs import Monitor
 
-    return frame_window(open_sequence(path, dataset_config, format), jump)
+    return Monitor(progress_bar, lambda: graceful_interrupt(stop), run_tasks)
 
 
 def run_tasks(executor, tasks: list, description: str) -> list:

@@ -8,17 +8,16 @@ from typing import Optional
 import typer
 from rich.table import Table
 
+from .. import runs
 from ..config import load_config
-from ..datasets.filtered import with_clutter_filter
 from ..datasets.registry import open_sequence
-from ..io.report import fmt
 from ..errors import DataError
-from ..evaluation.trajectory import EvaluationError, default_origin, evaluate_run, evaluate_trajectory
-from ..io.results import write_json, write_odometry_run
-from ..io.run_folder import RunFolder
+from ..evaluation.trajectory import EvaluationError, default_origin, evaluate_trajectory
+from ..io.report import fmt
+from ..io.tables import write_json
 from ..io.trajectory_files import read_tum
-from ..odometry import OdometryPipeline, OdometryResult, check_usable_frames
-from .app import app, console, frame_overrides, graceful_interrupt, open_window, progress_bar, say
+from ..odometry import OdometryResult
+from .app import StopFlag, app, cli_monitor, console, frame_overrides, say
 from .options import (DEFAULT_OUT, ConfigOption, DatasetArgument, FormatOption, FramesOption, JumpOption,
                       OutOption)
 
@@ -51,40 +50,21 @@ def odometry_cmd(
 
     Writes poses (TUM, KITTI), the GPS reference in the same frames, tracks (GeoJSON, GPX), metrics.json,
     the effective config, report.html and plots into <out>/<sequence>/odometry/<time>/ (plus a 'latest'
-    link). Ctrl-C stops after the current frame and writes the trajectory so far (metrics.json: interrupted).
+    link). Ctrl-C (or SIGTERM, SIGHUP) stops after the current frame and writes the trajectory so far
+    (metrics.json: interrupted).
 
     Example: xpress-slam odometry data/single_island --out results
     """
-    cfg = load_config(config, frame_overrides(frames, jump))
-    seq = with_clutter_filter(open_window(dataset_dir, cfg.dataset, format, jump), cfg.clutter_filter)
-    folder = RunFolder.create(out, seq.name, "odometry")
-    try:
-        with graceful_interrupt() as stop:
-            result = _run_odometry(seq, cfg, stop)
-            with stop.hold():
-                ev = evaluate_run({"odometry": result.trajectory}, seq.gps, seq.geodetic_origin, seq.ground_truth,
-                                  cfg.evaluation)
-                for note in ev.notes:
-                    say(console, "note:", note, style="yellow")
-                metrics, gt_metrics = ev.gps.get("odometry"), ev.truth.get("odometry")
-                run_dir = write_odometry_run(out, seq, result, cfg, metrics, gt_metrics, ev.geodetic_origin, folder)
-    except BaseException:
-        folder.abandon()
-        raise
-    console.print(_odometry_table(seq.name, result, metrics, gt_metrics))
-    say(console, "results in", run_dir, style="bold")
-    if result.interrupted or stop():
-        raise stop.interrupted(f"{result.n_frames} of {len(seq)} frames done, results in {run_dir}")
-
-
-def _run_odometry(seq, cfg, stop) -> OdometryResult:
-    """The odometry with a progress bar, stopped after the current frame by ``stop`` (Ctrl-C, SIGTERM,
-    SIGHUP); an error when too many frames were unusable."""
-    with progress_bar(f"odometry {seq.name}", len(seq)) as advance:
-        result = OdometryPipeline(cfg).run(seq, progress=advance, stop=stop)
-    check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
-                        cfg.odometry.max_unusable_share, complete=not result.interrupted)
-    return result
+    stop = StopFlag()
+    run = runs.odometry(dataset_dir, load_config(config, frame_overrides(frames, jump)), out, format, jump,
+                        cli_monitor(stop))
+    for note in run.notes:
+        say(console, "note:", note, style="yellow")
+    console.print(_odometry_table(run.sequence_name, run.result, run.metrics, run.truth_metrics))
+    say(console, "results in", run.run_dir, style="bold")
+    if run.result.interrupted or stop():
+        raise stop.interrupted(f"{run.result.n_frames} of {run.sequence_frames} frames done, results in "
+                               f"{run.run_dir}")
 
 
 def _odometry_table(name: str, result: OdometryResult, metrics, gt_metrics) -> Table:
