@@ -12,15 +12,16 @@ from .. import runs
 from ..config import load_config
 from ..io.report import fmt
 from ..multisession.core import MultiSessionResult
-from .app import app, cli_monitor, console, frame_overrides
+from .app import app, cli_monitor, console, frame_overrides, say
 from .options import DEFAULT_OUT, ConfigOption, FormatOption, FramesOption, JumpOption, OutOption
 
 
 def print_multi_session(run: runs.MultiSessionRun) -> None:
-    console.print(multisession_table(run.result, run.run_dir))
+    console.print(multisession_table(run.result))
+    say(console, "results in", f"{run.run_dir} (open report.html)", style="bold")
 
 
-def multisession_table(ms: MultiSessionResult, run_dir: Path | None = None) -> Table:
+def multisession_table(ms: MultiSessionResult) -> Table:
     table = Table(title=f"multi-session map of {len(ms.sessions)} sessions", header_style="bold")
     cols = ("session", "frames", "keyframes", "anchored", "inter-session loops", "intra loops", "ATE alone (m)",
             "ATE in map (m)")
@@ -32,8 +33,7 @@ def multisession_table(ms: MultiSessionResult, run_dir: Path | None = None) -> T
                       fmt(r["ate_in_map_m"]))
     wrong = ms.n_wrong
     table.caption = (f"inter-session loops: {len(ms.accepted)} accepted of {len(ms.candidates)} candidates, "
-                     f"{fmt(wrong)} wrong; ATE in map after aligning the first session alone"
-                     + (f"; results in {run_dir}" if run_dir is not None else ""))
+                     f"{fmt(wrong)} wrong; ATE in map after aligning the first session alone")
     return table
 
 
@@ -71,5 +71,5 @@ def localize_cmd(
     table.add_column("value", justify="right")
     for label, key in LOCALIZATION_ROWS:
         table.add_row(label, fmt(s[key]))
-    table.caption = f"results in {run.run_dir}"
     console.print(table)
+    say(console, "results in", run.run_dir, style="bold")

@@ -17,7 +17,7 @@ from ..io.report import fmt
 from ..io.tables import write_json
 from ..io.trajectory_files import read_tum
 from ..odometry import OdometryResult
-from .app import RunInterrupted, app, cli_monitor, console, frame_overrides
+from .app import StopFlag, app, cli_monitor, console, frame_overrides, say
 from .options import (DEFAULT_OUT, ConfigOption, DatasetArgument, FormatOption, FramesOption, JumpOption,
                       OutOption)
 
@@ -50,18 +50,21 @@ def odometry_cmd(
 
     Writes poses (TUM, KITTI), the GPS reference in the same frames, tracks (GeoJSON, GPX), metrics.json,
     the effective config, report.html and plots into <out>/<sequence>/odometry/<time>/ (plus a 'latest'
-    link). Ctrl-C stops after the current frame and writes the trajectory so far (metrics.json: interrupted).
+    link). Ctrl-C (or SIGTERM, SIGHUP) stops after the current frame and writes the trajectory so far
+    (metrics.json: interrupted).
 
     Example: xpress-slam odometry data/single_island --out results
     """
+    stop = StopFlag()
     run = runs.odometry(dataset_dir, load_config(config, frame_overrides(frames, jump)), out, format, jump,
-                        cli_monitor())
+                        cli_monitor(stop))
     for note in run.notes:
-        console.print(f"[yellow]{note}[/]")
+        say(console, "note:", note, style="yellow")
     console.print(_odometry_table(run.sequence_name, run.result, run.metrics, run.truth_metrics))
-    console.print(f"results in [bold]{run.run_dir}[/]")
-    if run.result.interrupted:
-        raise RunInterrupted(f"{run.result.n_frames} of {run.sequence_frames} frames done, results in {run.run_dir}")
+    say(console, "results in", run.run_dir, style="bold")
+    if run.result.interrupted or stop():
+        raise stop.interrupted(f"{run.result.n_frames} of {run.sequence_frames} frames done, results in "
+                               f"{run.run_dir}")
 
 
 def _odometry_table(name: str, result: OdometryResult, metrics, gt_metrics) -> Table:

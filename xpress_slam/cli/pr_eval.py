@@ -14,7 +14,7 @@ from ..io.pr_results import SWEEP_COLUMNS
 from ..io.report import fmt
 from ..io.tables import markdown_table
 from ..place_recognition import METHODS
-from .app import app, cli_monitor, console, frame_overrides
+from .app import app, cli_monitor, console, frame_overrides, say
 from .options import (DEFAULT_OUT, ConfigOption, FormatOption, FramesOption, JumpOption, OutOption,
                       SchedulerOption, TaskMemoryOption, WorkersOption)
 
@@ -66,7 +66,7 @@ def pr_eval_cmd(
                       f"skipped frames: {run.experiment.skipped_frames}")
     if grid is not None:
         console.print(markdown_table(run.sweep_rows, SWEEP_COLUMNS), markup=False, highlight=False)
-    console.print(f"results in [bold]{run.run_dir}[/] (open report.html)")
+    say(console, "results in", f"{run.run_dir} (open report.html)", style="bold")
 
 
 def _results_table(title: str, rows: list[dict]) -> Table:

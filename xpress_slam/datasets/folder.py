@@ -29,10 +29,12 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataError
+from ..io.run_folder import is_plain_name
 from ..types import GpsTrack, RadarSettings
-from .base import (RADAR_CHOICES, RADAR_NUMBERS, RADAR_OVERRIDES, STAMP_FACTORS_NS, ImageFolderSequence,
-                   check_gps_overlap, check_lat_lon, check_radar_numbers, check_ranges, check_sorted,
-                   first_image_size, is_number, limit_frames, orientation_from, read_header_table, read_yaml_mapping,
+from .base import (DECIMAL_STAMP, RADAR_CHOICES, RADAR_NUMBERS, RADAR_OVERRIDES, STAMP_FACTORS_NS,
+                   ImageFolderSequence, check_gps_overlap, check_lat_lon, check_radar_numbers, check_ranges,
+                   check_sorted, drop_repeated_images, first_image_size, geodetic_origin, is_number, limit_frames, orientation_from,
+                   read_header_table, read_yaml_mapping,
                    sorted_gps, stamp_to_ns, stamps_to_ns, to_float)
 from .config import DatasetConfig
 
@@ -80,17 +82,26 @@ def settings_from_side_file(path: Path | None, config: DatasetConfig | None,
         raise DataError(f"flip_lr must be true or false, got {data['flip_lr']!r}", path)
     rotate, flip = orientation_from(config, int(rotate), bool(data.get("flip_lr", False)))
     options = {"rotate_deg": rotate, "flip_lr": flip, "radar_topic": data.get("radar_topic"),
-               "gps_topic": data.get("gps_topic"), "name": data.get("name"),
+               "gps_topic": data.get("gps_topic"), "name": plain_name(data.get("name"), path),
                "stamp_unit": (config.stamp_unit if config is not None and config.stamp_unit != "auto"
                               else data.get("stamp_unit", "auto"))}
     if options["stamp_unit"] not in ("auto", *STAMP_FACTORS_NS):
         raise DataError(f"stamp_unit must be auto, ns, us, ms or s, got {options['stamp_unit']!r}", path)
-    origin = data.get("geodetic_origin")
-    if origin is not None:
-        if not (isinstance(origin, (list, tuple)) and len(origin) == 2):
-            raise DataError("geodetic_origin must be [lat, lon]", path)
-        options["geodetic_origin"] = (float(origin[0]), float(origin[1]))
+    options["geodetic_origin"] = geodetic_origin(data.get("geodetic_origin"), path)
     return settings, options
+
+
+def plain_name(value: Any, path: Path | None) -> str | None:
+    """radar.yaml's ``name`` (it names the run folders under --out): text that is one plain folder name, never
+    a path (``../x``, ``/srv/x``) that would put the results outside the output folder."""
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value.strip():
+        raise DataError(f"name must be text (the sequence's folder name in the results), got {value!r}", path)
+    if not is_plain_name(value):
+        raise DataError(f"name must be a plain folder name, without '/', '\\', '..' or a leading '.', got "
+                        f"{value!r}: it names the run folders under --out", path)
+    return value
 
 
 _TIME_COLUMNS = {f"stamp_{u}": u for u in STAMP_FACTORS_NS} | {f"time_{u}": u for u in STAMP_FACTORS_NS}
@@ -135,7 +146,8 @@ class FolderSequence(ImageFolderSequence):
         side = root / SIDE_FILE
         settings, opts = settings_from_side_file(side if side.is_file() else None, config, root)
         image_dir = _image_dir(root)
-        on_disk = sorted(p for p in image_dir.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        on_disk = sorted(p for p in image_dir.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES
+                         and not p.name.startswith("."))  # not macOS's '._<name>' resource forks
         stamps_file = root / STAMPS_FILE
         n_missing = 0
         if stamps_file.is_file():
@@ -164,14 +176,14 @@ class FolderSequence(ImageFolderSequence):
         else:
             if not on_disk:
                 raise DataError(f"no images ({', '.join(IMAGE_SUFFIXES)})", image_dir)
-            bad = [p for p in on_disk if not is_number(p.stem)]
+            bad = [p for p in on_disk if not DECIMAL_STAMP.fullmatch(p.stem)]
             if bad:
                 raise DataError(f"image file names must be timestamps (or add {STAMPS_FILE}); e.g. {bad[0].name}",
                                 image_dir)
             stamps, unit = stamps_to_ns([p.stem for p in on_disk], opts["stamp_unit"], image_dir, None,
                                         "file-name stamp")
-            keep = check_sorted(stamps, image_dir, None, "file-name stamps")
-            stamps, files = stamps[keep], [on_disk[i] for i in keep]
+            order = np.argsort(stamps, kind="stable")
+            files, stamps = drop_repeated_images([on_disk[i] for i in order], stamps[order])
             source = "file names"
         present = [p for p in files if p.is_file()]
         if not present:

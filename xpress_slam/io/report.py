@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING, Any, Iterable, Sequence
 import numpy as np
 
 from ..covariance import position_sigma_m
-from .tables import NOT_AVAILABLE, fmt
+from ..evaluation.gps_check import MAX_SHIP_SPEED_M_S
+from .tables import NOT_AVAILABLE, counted, fmt
 
 if TYPE_CHECKING:
     from ..backend.loop_closure import MatchCandidate
@@ -56,6 +57,13 @@ FILE_DESCRIPTIONS = {
     "pr_curve.png": "precision-recall curves", "roc_curve.png": "ROC curves",
     "curves.json": "the curves' points", "summary.csv": "one row per sequence (also .md, .json)",
     "summary.json": "the summary's rows (place recognition: and the query counts)", "sweep.md": "the ablation table (also .csv, .json)",
+    # the same tables in their other formats (by stem), and the files of the other commands' folders
+    "summary": "one row per sequence, the same table as summary.csv", "results": "the place-recognition table",
+    "sweep": "the ablation table", "runs": "one row per (setting, sequence)", "settings": "one row per setting: "
+    "the mean headline metrics", "sweep.png": "the headline metrics per setting", "grid.yaml": "the grid swept",
+    "localized": "the session placed in the map (frame 'map')", "localized_enu": "the same in local east-north metres",
+    "errors.csv": "per frame: time and position error against GPS", "candidates.csv": "every loop candidate to the "
+    "map: scores, decision, reason", "localization_error.png": "position error over time, the fixes marked",
 }
 
 
@@ -80,8 +88,24 @@ def reason_tally(candidates: Iterable[MatchCandidate]) -> list[tuple[str, str, i
     return [(d, r, n) for (d, r), n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))]
 
 
+INTERRUPTED_AFTER = "Interrupted after {n} frames: this run is not complete."
+
+
 def slam_verdict(result: SlamResult) -> str:
-    """One sentence on what loop closure did in a SLAM run."""
+    """What loop closure did in a SLAM run, in a sentence; over how many frames the ATE is when the GPS
+    does not cover them all; first of all whether the run was interrupted (and how to continue it)."""
+    text = _loop_closure_verdict(result)
+    if getattr(result, "interrupted", False):
+        resume = (" Continue it with xpress-slam run --resume on this folder." if result.checkpoint is not None
+                  else "")
+        text = f"{INTERRUPTED_AFTER.format(n=result.n_frames)}{resume} Of those frames, {text}"
+    m = result.metrics_optimized
+    if m is not None and getattr(m, "n_frames_without_gps", 0):
+        text += f" The ATE is over the {m.n_frames_used} of {m.n_frames} frames with GPS."
+    return text
+
+
+def _loop_closure_verdict(result: SlamResult) -> str:
     n_acc, n_cand = len(result.accepted), len(result.candidates)
     mo, mc = result.metrics_odometry, result.metrics_optimized
     if n_cand == 0:
@@ -93,7 +117,7 @@ def slam_verdict(result: SlamResult) -> str:
         why = ", ".join(f"{r} ({n})" for r, n in rejected[:3])
         return f"no loop accepted: {n_cand} candidates rejected as {why}" + (
             f"; the odometry stands (ATE {mo.ate_rmse_m:.2f} m)." if mo is not None else ".")
-    loops = f"{n_acc} loop{'s' if n_acc != 1 else ''}"
+    loops = counted(n_acc, "loop")
     wrong = result.n_wrong_loops
     tail = "" if wrong is None else f" ({wrong} of them wrong against the ground truth)" if wrong else \
         " (none wrong against the ground truth)"
@@ -150,6 +174,26 @@ def slam_summary_rows(result: SlamResult) -> list[tuple[str, str, str]]:
              ("time optimisation (s)", "", fmt(t.get("optimization"), 2)),
              ("frames per second", "", fmt(result.frames_per_second, 1))]
     return rows
+
+
+def gps_table(metrics: Any) -> list[dict[str, Any]]:
+    """The table "About the GPS" when the reference is not all the GPS of every frame: the fixes rejected
+    as implausible (each named with its file, line and reason) and the frames without a GPS position."""
+    if metrics is None or not (metrics.gps_rejected or metrics.n_frames_without_gps):
+        return []
+    rows = [("frames with a GPS position (the metrics are over these)",
+             f"{metrics.n_frames_used} of {metrics.n_frames}")]
+    rows += [(f"fix rejected: {r.where}", r.reason) for r in metrics.gps_rejected[:GPS_REJECTED_SHOWN]]
+    if len(metrics.gps_rejected) > GPS_REJECTED_SHOWN:
+        rows.append((f"and {len(metrics.gps_rejected) - GPS_REJECTED_SHOWN} more fixes rejected",
+                     "metrics.json: gps_fixes_rejected"))
+    return [{"title": "About the GPS", "header": ["", ""], "rows": rows,
+             "note": f"fixes inconsistent with their neighbours (a ship stays below {MAX_SHIP_SPEED_M_S:g} m/s), "
+                     "0, 0 no-fix rows and repeated stamps are left out of the reference"}]
+
+
+GPS_REJECTED_SHOWN = 20
+"""Rejected GPS fixes named in a report (all of them in metrics.json)."""
 
 
 def _figure(path: Path) -> dict[str, str]:
@@ -226,6 +270,7 @@ def write_slam_report(run_dir: str | Path, result: SlamResult, config: XpressSla
         verdict = f"{session_verdict(session, enu)} Alone, {verdict}"
         descriptions = session_file_descriptions(session["frame"], enu)
     tables += bridged_table(result.summary()["bridged_turns"])
+    tables += gps_table(result.metrics_optimized)
     tally = reason_tally(result.candidates)
     if tally:
         tables.append({"title": "Loop decisions by reason", "header": ["decision", "reason", "candidates"],
@@ -233,7 +278,7 @@ def write_slam_report(run_dir: str | Path, result: SlamResult, config: XpressSla
                        "note": "every candidate with its numbers: loops.csv"})
     return render_report(run_dir / "report.html", title, verdict,
                          tables, [run_dir / f for f in SLAM_FIGURES],
-                         subtitle=f"{result.n_frames} frames, {result.n_keyframes} keyframes",
+                         subtitle=f"{counted(result.n_frames, 'frame')}, {counted(result.n_keyframes, 'keyframe')}",
                          config_text=_config_text(config), descriptions=descriptions)
 
 
@@ -332,16 +377,21 @@ def bridged_table(bridged: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 def odometry_verdict(metrics: TrajectoryMetrics | None, n_frames: int) -> str:
     """One sentence on an odometry run against GPS."""
     if metrics is None:
-        return f"{n_frames} frames of odometry; no GPS, so the drift is not known."
-    return (f"the odometry drifted {fmt(metrics.drift_pct)} % of the distance over "
-            f"{metrics.path_length_m / 1000.0:.2f} km (ATE {fmt(metrics.ate_rmse_m)} m, {metrics.alignment} "
-            f"alignment, {metrics.n_frames_used} of {n_frames} frames with GPS).")
+        return f"{counted(n_frames, 'frame')} of odometry; no GPS, so the drift is not known."
+    ate = (f"ATE {fmt(metrics.ate_rmse_m)} m, {metrics.alignment} alignment, {metrics.n_frames_used} of "
+           f"{counted(n_frames, 'frame')} with GPS")
+    km = f"{metrics.path_length_m / 1000.0:.2f} km"
+    if metrics.drift_pct is None or not math.isfinite(metrics.drift_pct):
+        shortest = min((s.length_m for s in metrics.segments), default=float("nan"))
+        return (f"the odometry's drift is not known: its {km} are shorter than the shortest drift segment "
+                f"({shortest:g} m); {ate}.")
+    return f"the odometry drifted {fmt(metrics.drift_pct)} % of the distance over {km} ({ate})."
 
 
 def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict[str, Any],
                           metrics: TrajectoryMetrics | None = None, ground_truth_metrics: TrajectoryMetrics | None = None,
-                          config: XpressSlamConfig | None = None) -> Path:
-    """``report.html`` of an odometry run folder."""
+                          config: XpressSlamConfig | None = None, interrupted: bool = False) -> Path:
+    """``report.html`` of an odometry run folder (``interrupted``: the run was stopped, and the page says so)."""
     run_dir = Path(run_dir)
     rows = [("frames", str(summary.get("n_frames"))), ("frames degenerate", str(summary.get("n_degenerate"))),
             ("frames skipped (unreadable)", str(summary.get("n_skipped")))]
@@ -350,10 +400,13 @@ def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict
             rows += [(f"{label}: ATE RMSE, {m.alignment} (m)", fmt(m.ate_rmse_m)),
                      (f"{label}: drift (%)", fmt(m.drift_pct)),
                      (f"{label}: drift (deg/100 m)", fmt(m.drift_deg_per_100m, 3))]
-    tables = [{"title": "Summary", "header": ["quantity", "value"], "rows": rows},
+    tables = [{"title": "Summary", "header": ["quantity", "value"], "rows": rows}, *gps_table(metrics),
               *bridged_table(summary.get("bridged_turns") or [])]
-    return render_report(run_dir / "report.html", f"odometry run: {sequence_name}",
-                         odometry_verdict(metrics, int(summary.get("n_frames") or 0)), tables,
+    n_frames = int(summary.get("n_frames") or 0)
+    verdict = odometry_verdict(metrics, n_frames)
+    if interrupted:
+        verdict = f"{INTERRUPTED_AFTER.format(n=n_frames)} Of those, {verdict}"
+    return render_report(run_dir / "report.html", f"odometry run: {sequence_name}", verdict, tables,
                          [run_dir / "trajectory.png", run_dir / "error_over_distance.png"],
                          config_text=_config_text(config))
 
@@ -401,7 +454,7 @@ def write_pr_report(run_dir: str | Path, title: str, rows: Sequence[dict[str, An
 
 BATCH_COLUMNS = [("frames", "frames", 0), ("loops_accepted", "loops", 0), ("candidates", "candidates", 0),
                  ("wrong_loops", "wrong loops", 0),
-                 ("loop_recall", "loop recall", 2), ("ate_odometry_m", "ATE odometry (m)", 2),
+                 ("loop_recall_pct", "loop recall (%)", 1), ("ate_odometry_m", "ATE odometry (m)", 2),
                  ("ate_loop_closed_m", "ATE loop-closed (m)", 2), ("ate_reduction_pct", "ATE reduction (%)", 1)]
 
 
@@ -422,9 +475,12 @@ def write_batch_report(batch_dir: str | Path, rows: Sequence[dict[str, Any]], ti
             cells.append("" if r.get("status") != "ok" else fmt(v, digits) if v is not None else NOT_AVAILABLE)
         cells.append(r.get("error", "") or "")
         table_rows.append(cells)
-    n_ok = sum(r.get("status") == "ok" for r in rows)
-    verdict = f"{n_ok} of {len(rows)} sequences ran" + (
-        "." if n_ok == len(rows) else f"; {len(rows) - n_ok} failed (see the error column).")
+    status = Counter(r.get("status") for r in rows)
+    n_ok, n_skipped = status["ok"], status["skipped"]
+    n_not_ok = len(rows) - n_ok - n_skipped
+    verdict = f"{n_ok} of {len(rows) - n_skipped} sequences ran" + (
+        f"; {n_not_ok} failed (see the error column)" if n_not_ok else "") + (
+        f"; {counted(n_skipped, 'folder')} skipped, not a sequence" if n_skipped else "") + "."
     tables = [{"title": "Sequences", "header": ["sequence", "status", *[h for _, h, _ in BATCH_COLUMNS], "error"],
                "rows": table_rows}]
     return render_report(batch_dir / "report.html", title, verdict, tables)

@@ -9,7 +9,7 @@ runs parallel tasks and returns their outcomes. ``QUIET`` shows nothing and neve
 
 from __future__ import annotations
 
-from contextlib import AbstractContextManager, contextmanager
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator
@@ -54,6 +54,13 @@ class Monitor:
 
 QUIET = Monitor()
 """No display, no early stop, tasks run as the executor runs them."""
+
+
+def held(stop: Stop) -> AbstractContextManager[None]:
+    """While a run folder is written: a stop request that can wait (one with ``hold()``, as the CLI's signal
+    flag) waits for the writing to end instead of stopping it half-way."""
+    hold = getattr(stop, "hold", None)
+    return hold() if hold is not None else nullcontext()
 
 
 def as_config(config: ConfigLike) -> XpressSlamConfig:

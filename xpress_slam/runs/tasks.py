@@ -71,16 +71,19 @@ class SweepRun(TaskRun):
 def batch(root: str | Path, config: ConfigLike = None, out: str | Path = DEFAULT_OUT, format: str | None = None,
           jump: int = 0, executor: Executor | None = None, monitor: Monitor = QUIET) -> BatchRun:
     """SLAM on every sequence folder under ``root`` (one task each, in name order), then one summary
-    (CSV, Markdown, JSON and report.html) in a new folder under ``out/batch/batch/``. ``executor``
-    (default: one local worker process per core) is entered here; a broken sequence is a failed row."""
+    (CSV, Markdown, JSON and report.html) in a new folder under ``out/<root's name>/batch/``. ``executor``
+    (default: one local worker process per core) is entered here; a broken sequence is a failed row, a
+    sub-folder that is not a sequence a ``skipped`` one."""
     root, out, cfg = Path(root), Path(out), as_config(config)
-    sequences = _sequences(root)
+    sequences, skipped = _sequences(root)
     tasks = [Task(p.name, slam_task, (p.resolve(), cfg, out.resolve(), format, jump), {"sequence": p.name})
              for p in sequences]
     with executor or make_executor() as ex:  # the cluster is up (or reached) first
-        batch_dir = create_run_dir(out, "batch", kind="batch")
+        batch_dir = create_run_dir(out, root.resolve().name, kind="batch")  # <out>/<root>/batch/<time>
         outcomes = monitor.run_tasks(ex, tasks, f"batch {root}")
-    rows = [outcome_row(o) for o in outcomes]
+    rows = sorted([outcome_row(o) for o in outcomes]
+                  + [{"sequence": p.name, "status": "skipped", "error": f"not a sequence folder: {why}"}
+                     for p, why in skipped], key=lambda r: r["sequence"])
     # the summary rows are final here: every writer of the batch folder takes them from this point
     files = write_table(batch_dir / "summary", rows)
     write_batch_report(batch_dir, rows, title=f"batch: {root.name}")
@@ -93,15 +96,15 @@ def sweep(grid_file: str | Path, root: str | Path, config: str | Path | None = N
     """SLAM for every setting of the grid in ``grid_file`` (the cross product of its value lists, each
     overriding the YAML file ``config`` and then ``overrides``) on every sequence under ``root``; writes
     runs.csv/.md, settings.csv/.md, sweep.png, grid.yaml and every run folder (runs/<setting>/<sequence>/)
-    into a new folder under ``out/sweep/sweep/``."""
+    into a new folder under ``out/<grid file's name>/sweep/``."""
     grid_file, root, out = Path(grid_file), Path(root), Path(out)
     grid = load_grid(grid_file)
     load_config(config, overrides)  # the base config is valid before anything runs
-    sequences = _sequences(root)
+    sequences, _ = _sequences(root)  # (the folders left out are warned about)
     settings = grid.settings()
     configs = [load_config(config, deep_merge(overrides or {}, s.overrides())) for s in settings]
     with executor or make_executor() as ex:  # the cluster is up (or reached) first
-        sweep_dir = create_run_dir(out, "sweep", kind="sweep")
+        sweep_dir = create_run_dir(out, grid_file.stem, kind="sweep")  # <out>/<grid>/sweep/<time>
         shutil.copyfile(grid_file, sweep_dir / "grid.yaml")
         tasks = _sweep_tasks(sweep_dir, settings, configs, sequences, format, jump)
         log.info("%d settings x %d sequences = %d runs", len(settings), len(sequences), len(tasks))
@@ -128,27 +131,31 @@ def _sweep_tasks(sweep_dir: Path, settings: list[Setting], configs: list[XpressS
             for s, cfg in zip(settings, configs) for p in sequences]
 
 
-def find_sequences(root: Path) -> list[Path]:
-    """Sub-folders of ``root`` (one level) that a reader recognises, sorted by name."""
+def find_sequences(root: Path) -> tuple[list[Path], list[tuple[Path, str]]]:
+    """Sub-folders of ``root`` (one level) that a reader recognises, sorted by name; and the others with why
+    not (each warned about: a folder left out is never silent). Hidden folders are not looked at."""
     if not root.is_dir():
         raise XpressSlamError(f"{root}: not a folder")
-    found = []
+    found, skipped = [], []
     for p in sorted(root.iterdir()):
         if not p.is_dir() or p.name.startswith("."):
             continue
         try:
             guess_format(p)
-        except XpressSlamError:
+        except XpressSlamError as exc:
+            why = str(exc).removeprefix(f"{p}: ")
+            log.warning("%s: skipped, not a sequence folder (%s)", p, why)
+            skipped.append((p, why))
             continue
         found.append(p)
-    return found
+    return found, skipped
 
 
-def _sequences(root: Path) -> list[Path]:
-    sequences = find_sequences(root)
+def _sequences(root: Path) -> tuple[list[Path], list[tuple[Path, str]]]:
+    sequences, skipped = find_sequences(root)
     if not sequences:
         raise XpressSlamError(f"{root}: no sequence folders found")
-    return sequences
+    return sequences, skipped
 
 
 def summary_row(result: SlamResult, run_dir: Path) -> dict[str, Any]:
@@ -159,7 +166,7 @@ def summary_row(result: SlamResult, run_dir: Path) -> dict[str, Any]:
         "skipped": result.n_skipped, "degenerate": result.n_degenerate,
         "fps": result.frames_per_second, "loops_accepted": len(result.accepted),
         "candidates": len(result.candidates), "wrong_loops": result.n_wrong_loops,
-        "loop_recall": result.loop_recall,
+        "loop_recall_pct": None if result.loop_recall is None else 100.0 * result.loop_recall,
         "ate_odometry_m": mo.ate_rmse_m if mo else None, "ate_loop_closed_m": mc.ate_rmse_m if mc else None,
         "ate_reduction_pct": result.ate_reduction_pct,
         "drift_odometry_pct": mo.drift_pct if mo else None, "drift_loop_closed_pct": mc.drift_pct if mc else None,
