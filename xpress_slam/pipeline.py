@@ -107,6 +107,8 @@ class SlamResult:
     resumed_from_frame: int | None = None
     source: dict[str, Any] | None = None
     """Where the frames came from ({'path', 'format'}), set by the caller for metrics.json and ``--resume``."""
+    timing: dict[str, Any] | None = None
+    """The radar's timing the run used, each item stated or found (``odometry.timed.timing_record``)."""
 
     @property
     def n_frames(self) -> int:
@@ -161,7 +163,7 @@ class SlamResult:
             "optimized": self.metrics_optimized.to_dict() if self.metrics_optimized else None,
             "notes": list(self.notes),
             "interrupted": self.interrupted, "resumable": self.checkpoint is not None,
-            "resumed_from_frame": self.resumed_from_frame, "source": self.source,
+            "resumed_from_frame": self.resumed_from_frame, "source": self.source, "timing": self.timing,
         }
         return out
 

@@ -28,6 +28,11 @@ TWO_PI = 2.0 * np.pi
 ROTATION_DIRECTIONS = ("clockwise", "counterclockwise")
 STAMP_MOMENTS = {"start": 0.0, "middle": 0.5, "end": 1.0}
 """Fraction of the antenna turn at which a frame's stamp lies."""
+TIMING_FIELDS = ("intra_scan_motion", "rotation_direction", "stamp_moment")
+"""The ``RadarSettings`` fields of the sensor's timing: stated by a dataset's files or the config, or else
+found from the data at the start of a run (``odometry.timing``)."""
+TIMING_STATED = "timing_stated"
+"""``Sequence.metadata`` key: the ``TIMING_FIELDS`` the dataset's own files state (the others are assumed)."""
 
 
 @dataclass(frozen=True)

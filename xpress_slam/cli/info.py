@@ -22,18 +22,24 @@ def info_command(
     check: bool = typer.Option(False, "--check", help="Read every frame and count the unreadable ones "
                                "(exit code 1 if there are any)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of a table."),
+    calibrate: bool = typer.Option(False, "--calibrate", help="Also find the radar's timing from the first turns "
+                                   "(intra-scan motion, rotation sense, stamp moment), as a run would."),
 ) -> None:
     """Show the detected format, frames, duration, frame rate, image size, resolution and GPS coverage.
 
     Examples:  xpress-slam info data/island01    xpress-slam info run.bag --format rosbag --check
+    xpress-slam info data/island01 --calibrate
     """
     from ..config import load_config
     from ..datasets import guess_format, open_sequence, summarize
 
-    cfg = load_config(config).dataset
+    full = load_config(config)
+    cfg = full.dataset
     name = format or (cfg.format if cfg.format != "auto" else None) or guess_format(dataset)
     sequence = open_sequence(dataset, cfg, format=name)
     info = summarize(sequence, name)
+    if calibrate:
+        info.extra.update(_timing_rows(sequence, full))
     bad: list[tuple[int, str]] = []
     if check:
         with progress_bar("reading frames", len(sequence)) as advance:
@@ -74,6 +80,23 @@ def info_command(
     for i, msg in bad[:10]:
         console.print(f"[yellow]unreadable frame {i}:[/] {msg}", highlight=False)
     _fail_on_unreadable(bad, len(sequence), dataset)
+
+
+def _timing_rows(sequence, config) -> dict[str, str]:
+    """What a run would use for the radar's timing: each item's value, source and confidence, and the line
+    the run logs."""
+    from ..odometry.timed import TIMING_KEY, with_found_timing
+
+    record = with_found_timing(sequence, config).metadata[TIMING_KEY]
+    cal = record["calibration"]
+    rows = {}
+    for item, source in record["source"].items():
+        conf = f", confidence {cal['confidence'][item]:.2f}" if cal else ""
+        rows[f"timing: {item}"] = f"{record[item]} ({source}{conf})"
+    if cal:
+        rows["timing: calibration"] = (f"shear gain {cal['scores']['shear_gain']:+.2f} +- "
+                                       f"{cal['scores']['shear_gain_se']:.2f} from {cal['n_turns']} turns")
+    return rows
 
 
 def _fail_on_unreadable(bad: list[tuple[int, str]], n: int, dataset: Path) -> None:

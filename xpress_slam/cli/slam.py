@@ -20,6 +20,7 @@ from ..io.run_folder import CHECKPOINT_FILE, RunFolder, create_run_dir, write_at
 from ..io.slam_results import write_slam_run
 from ..io.tables import write_table
 from ..odometry import check_usable_frames
+from ..odometry.timed import TIMING_KEY, timing_config, with_found_timing
 from ..pipeline import SlamPipeline, SlamResult
 from .app import (RunInterrupted, app, console, err_console, frame_overrides, graceful_interrupt, open_window,
                   progress_bar, run_tasks)
@@ -38,7 +39,8 @@ def run_one(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str | N
     (``metrics.json``: ``interrupted``), then ``RunInterrupted`` says how to resume. ``resume_dir``
     continues such a run in its own folder.
     """
-    seq = open_window(dataset_dir, cfg.dataset, format, jump)
+    seq = with_found_timing(open_window(dataset_dir, cfg.dataset, format, jump), cfg)
+    cfg = timing_config(cfg, seq)
     if resume_dir is not None:
         folder = RunFolder.reopen(resume_dir)
         checkpoint = read_checkpoint(resume_dir)
@@ -52,6 +54,7 @@ def run_one(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str | N
             result = pipeline.run(seq, progress=lambda n=1: advance(n, loops=pipeline.n_loops_so_far), stop=stop,
                                   resume=checkpoint[0] if checkpoint is not None else None)
         result.source = {"path": str(Path(dataset_dir).resolve()), "format": format}
+        result.timing = seq.metadata.get(TIMING_KEY)
         check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
                             cfg.odometry.max_unusable_share, complete=not result.interrupted)
         run_dir = write_slam_run(out, result, cfg, folder)

@@ -390,7 +390,7 @@ def check_radar_numbers(settings: dict[str, Any], where: Path | str) -> dict[str
 
 
 RADAR_OVERRIDES = ("resolution_m", "max_range_m", "min_range_m", "inverted", "pulse_length_m", "rotation_rpm",
-                   *RADAR_CHOICES)
+                   *RADAR_CHOICES, "intra_scan_motion")
 """The ``dataset`` config fields that override a reader's ``RadarSettings``."""
 
 

@@ -149,6 +149,6 @@ class ClutterFilteredSequence:
 
 def with_clutter_filter(sequence: Any, config: ClutterFilterConfig) -> Any:
     """The sequence through the front-end when ``config.enabled`` (never wrapped twice), else itself."""
-    if not config.enabled or isinstance(sequence, ClutterFilteredSequence):
+    if not config.enabled or "clutter_filter" in getattr(sequence, "metadata", {}):
         return sequence
     return ClutterFilteredSequence(sequence, config)

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataError
-from ..types import GpsTrack, RadarSettings
+from ..types import TIMING_FIELDS, TIMING_STATED, GpsTrack, RadarSettings
 from .base import (RADAR_CHOICES, RADAR_NUMBERS, RADAR_OVERRIDES, STAMP_FACTORS_NS, ImageFolderSequence,
                    check_gps_overlap, check_lat_lon, check_radar_numbers, check_ranges, check_sorted,
                    first_image_size, is_number, limit_frames, orientation_from, read_header_table, read_yaml_mapping,
@@ -44,7 +44,7 @@ STAMPS_FILE = "timestamps.csv"
 GPS_FILE = "gps.csv"
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff")
 
-_SETTING_KEYS = {*RADAR_NUMBERS, *RADAR_CHOICES, "inverted"}
+_SETTING_KEYS = {*RADAR_NUMBERS, *RADAR_CHOICES, "inverted", "intra_scan_motion"}
 _OPTION_KEYS = {"rotate_deg", "flip_lr", "stamp_unit", "geodetic_origin", "radar_topic", "gps_topic", "name"}
 
 
@@ -81,6 +81,7 @@ def settings_from_side_file(path: Path | None, config: DatasetConfig | None,
     rotate, flip = orientation_from(config, int(rotate), bool(data.get("flip_lr", False)))
     options = {"rotate_deg": rotate, "flip_lr": flip, "radar_topic": data.get("radar_topic"),
                "gps_topic": data.get("gps_topic"), "name": data.get("name"),
+               TIMING_STATED: [k for k in TIMING_FIELDS if data.get(k) is not None],
                "stamp_unit": (config.stamp_unit if config is not None and config.stamp_unit != "auto"
                               else data.get("stamp_unit", "auto"))}
     if options["stamp_unit"] not in ("auto", *STAMP_FACTORS_NS):
@@ -187,5 +188,6 @@ class FolderSequence(ImageFolderSequence):
         n = limit_frames(config, len(files))
         super().__init__(opts["name"] or root.name, files[:n], stamps[:n], radar, gps=gps,
                          geodetic_origin=opts.get("geodetic_origin"),
-                         metadata={"frame_order": source, "stamp_unit": unit, "listed_without_image": n_missing},
+                         metadata={"frame_order": source, "stamp_unit": unit, "listed_without_image": n_missing,
+                                   TIMING_STATED: opts[TIMING_STATED]},
                          rotate_deg=opts["rotate_deg"], flip_lr=opts["flip_lr"])

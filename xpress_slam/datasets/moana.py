@@ -34,7 +34,7 @@ import numpy as np
 import yaml
 
 from ..errors import DataError, XpressSlamError
-from ..types import GpsTrack, RadarSettings, Trajectory
+from ..types import TIMING_FIELDS, TIMING_STATED, GpsTrack, RadarSettings, Trajectory
 from .base import (ImageFolderSequence, apply_overrides, check_gps_overlap, check_lat_lon, check_radar_numbers,
                    check_ranges, check_sorted, first_image_size, limit_frames, match_stamps, orientation_from,
                    parse_rows, read_yaml_mapping, sorted_gps, stamp_to_ns, to_float, warn_unless_ns)
@@ -258,7 +258,7 @@ class MoanaSequence(ImageFolderSequence):
         if apply_overrides(RadarSettings(), config) != RadarSettings():
             source = f"config over {source}"
         metadata.update({"frame_order": order_source, "listed_without_image": n_missing, "sequence_type": kind,
-                         "settings_source": source})
+                         "settings_source": source, TIMING_STATED: [k for k in TIMING_FIELDS if k in radar_meta]})
         super().__init__(root.name, files, stamps, settings, gps=gps, ground_truth=truth,
                          geodetic_origin=tuple(origin) if origin else None, metadata=metadata,
                          rotate_deg=rotate_deg, flip_lr=flip_lr)

@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 
 from ..errors import DataError, FrameReadError
-from ..types import GpsTrack, RadarFrame, RadarSettings, frame_index
+from ..types import TIMING_STATED, GpsTrack, RadarFrame, RadarSettings, frame_index
 from .base import (check_gps_overlap, check_ranges, check_sorted, check_square, decode_image_u8, frame_image,
                    limit_frames, sorted_gps, to_u8)
 from .config import DatasetConfig
@@ -184,7 +184,8 @@ class RosbagSequence:
                          "radar_msgtype": self._image_conns[0].msgtype, "stamp_source": stamp_source,
                          "gps_topic": gps_conns[0].topic if gps_conns else None,
                          "settings_file": str(side) if side else None,
-                         "orientation": {"rotate_deg": self.rotate_deg, "flip_lr": self.flip_lr}}
+                         "orientation": {"rotate_deg": self.rotate_deg, "flip_lr": self.flip_lr},
+                         TIMING_STATED: side_opts.get(TIMING_STATED, [])}
         self.close()
 
     def _connect(self, radar_topic: str | None, gps_topic: str | None, bag: Path) -> tuple[Any, list]:

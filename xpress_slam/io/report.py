@@ -209,6 +209,8 @@ def write_slam_report(run_dir: str | Path, result: Any, config: Any = None,
         title = f"session {result.sequence_name} of the multi-session map {' + '.join(session['sessions'])}"
         verdict = f"{session_verdict(session, enu)} Alone, {verdict}"
         descriptions = session_file_descriptions(session["frame"], enu)
+    if getattr(result, "timing", None):
+        tables.append(timing_table(result.timing))
     tally = reason_tally(result.candidates)
     if tally:
         tables.append({"title": "Loop decisions by reason", "header": ["decision", "reason", "candidates"],
@@ -309,8 +311,20 @@ def odometry_verdict(metrics: Any, n_frames: int) -> str:
             f"alignment, {metrics.n_frames_used} of {n_frames} frames with GPS).")
 
 
+def timing_table(record: dict[str, Any]) -> dict[str, Any]:
+    """The report table of a run's radar timing (``odometry.timed.timing_record``): value, source, confidence."""
+    cal = record.get("calibration") or {}
+    rows = [(item, str(record[item]), record["source"][item],
+             fmt((cal.get("confidence") or {}).get(item), 2) if cal else "-")
+            for item in ("intra_scan_motion", "rotation_direction", "stamp_moment")]
+    return {"title": "Radar timing", "header": ["item", "value", "source", "confidence of the calibration"],
+            "rows": rows, "note": "files / config: stated; found: from the first turns; assumed: the reader's "
+                                  "default (docs/intra_scan_motion.md)"}
+
+
 def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict[str, Any], metrics: Any = None,
-                          ground_truth_metrics: Any = None, config: Any = None) -> Path:
+                          ground_truth_metrics: Any = None, config: Any = None,
+                          timing: dict[str, Any] | None = None) -> Path:
     """``report.html`` of an odometry run folder."""
     run_dir = Path(run_dir)
     rows = [("frames", str(summary.get("n_frames"))), ("frames degenerate", str(summary.get("n_degenerate"))),
@@ -321,6 +335,8 @@ def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict
                      (f"{label}: drift (%)", fmt(m.drift_pct)),
                      (f"{label}: drift (deg/100 m)", fmt(m.drift_deg_per_100m, 3))]
     tables = [{"title": "Summary", "header": ["quantity", "value"], "rows": rows}]
+    if timing:
+        tables.append(timing_table(timing))
     return render_report(run_dir / "report.html", f"odometry run: {sequence_name}",
                          odometry_verdict(metrics, int(summary.get("n_frames") or 0)), tables,
                          [run_dir / "trajectory.png", run_dir / "error_over_distance.png"],

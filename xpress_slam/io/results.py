@@ -138,6 +138,7 @@ def write_odometry_run(out_root: str | Path, sequence: Sequence, result: Any, co
                             "interrupted": bool(getattr(result, "interrupted", False)),
                             "geodetic_origin": list(origin) if origin is not None else None,
                             "odometry": result.summary(),
+                            "timing": getattr(sequence, "metadata", {}).get("timing"),
                             "evaluation": {}, "files": {k: Path(v).name for k, v in files.items()}}
     if metrics is not None:
         data["evaluation"]["gps"] = metrics.to_dict()
@@ -146,5 +147,6 @@ def write_odometry_run(out_root: str | Path, sequence: Sequence, result: Any, co
     write_json(run_dir / "metrics.json", data)
     from .report import write_odometry_report
 
-    write_odometry_report(run_dir, sequence.name, data["odometry"], metrics, ground_truth_metrics, config)
+    write_odometry_report(run_dir, sequence.name, data["odometry"], metrics, ground_truth_metrics, config,
+                          data["timing"])
     return folder.commit()

@@ -25,6 +25,7 @@ from ..errors import XpressSlamError
 from ..frames import FrameReader
 from ..types import RadarFrame, Sequence, Trajectory
 from .radar_odometry import OdometryStep, RadarOdometry, SettledFrame
+from .timed import with_found_timing
 
 if TYPE_CHECKING:
     from ..config import XpressSlamConfig
@@ -135,6 +136,7 @@ class OdometryPipeline:
                    resume: bytes | None = None) -> tuple[FrameLoopState, bytes | None]:
         """The loop over the frames: the state at its end, and a checkpoint when ``stop`` ended it."""
         sequence = with_clutter_filter(sequence, self.config.clutter_filter)  # before any stage sees a frame
+        sequence = with_found_timing(sequence, self.config)  # the radar's timing, stated or found
         stamps = np.asarray(sequence.stamps_ns, np.int64)
         state = self._restore(resume, sequence, stamps) if resume is not None else self._new_state(stamps)
         self.resumed_from_frame = state.next_index if resume is not None else None

@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..geodesy import LocalFrame
 from ..geometry import wrap_angle
-from ..types import GpsTrack, RadarFrame, RadarSettings, Trajectory, frame_index
+from ..types import TIMING_FIELDS, TIMING_STATED, GpsTrack, RadarFrame, RadarSettings, Trajectory, frame_index
 from .config import SimulationConfig
 from .gps import simulate_gps
 from .route import RouteStats, ShipMotion, default_frame_count, route_stats, simulate_motion
@@ -98,6 +98,7 @@ class SimulatedSequence:
                 "rotation_direction": sensor.rotation_direction, "stamp_moment": sensor.stamp_moment,
             },
             "simulation_config": config.model_dump(mode="json"),
+            TIMING_STATED: list(TIMING_FIELDS),
         }
 
     def __len__(self) -> int:
