@@ -1,0 +1,91 @@
+"""The radar timing calibration on the 7 timing cases of each island preset: found, truth, confidence.
+
+Renders (once; 100 turns of each case, the full-size preset unless ``--image-size``):
+
+    for p in single_island twins_island complex_island; do
+      for c in none clockwise_start ... counterclockwise_end; do
+        xpress-slam simulate $p --out ROOT/${p}_$c --frames 100 --config CASE.yaml   # sensor: {...}
+      done
+    done
+
+or let this script render them: ``--render`` writes the missing ones under ROOT first. Then
+
+    .venv/bin/python benchmarks/timing_calibration.py ROOT [--render] [--image-size 512] [--presets ...]
+
+Each case's first ``CALIBRATION_TURNS`` turns go through ``odometry.timing.calibrate_timing`` as a run whose
+files state nothing would read them; the table gives the found intra-scan motion / sense / stamp moment with
+each confidence and whether each would be applied (at ``MIN_CONFIDENCE``), against the truth.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from machine import describe_machine
+from xpress_slam.datasets import open_sequence
+from xpress_slam.odometry.timing import CALIBRATION_TURNS, MIN_CONFIDENCE, calibrate_timing
+
+PRESETS = ("single_island", "twins_island", "complex_island")
+CASES = {"none": {"intra_scan_motion": False},
+         **{f"{d}_{m}": {"rotation_direction": d, "stamp_moment": m}
+            for d in ("clockwise", "counterclockwise") for m in ("start", "middle", "end")}}
+
+
+def render(root: Path, preset: str, case: str, image_size: int | None) -> Path:
+    from xpress_slam.simulation import get_scenario, simulate, write_sequence
+
+    out = root / f"{preset}_{case}"
+    if (out / "radar_meta.yaml").is_file():
+        return out
+    overrides = {"sensor": dict(CASES[case])}
+    if image_size:
+        base = get_scenario(preset).sensor
+        overrides["sensor"].update(image_size_px=image_size,
+                                   resolution_m=base.resolution_m * base.image_size_px / image_size)
+    write_sequence(simulate(get_scenario(preset, overrides), seed=0, n_frames=100), out)
+    return out
+
+
+def verdict(cal, truth_case: str) -> tuple[str, str]:
+    """(found, what a run would apply): 'none' or 'sense_moment', '?' for items below MIN_CONFIDENCE."""
+    if not cal.intra_scan_motion:
+        found = "none"
+    else:
+        found = f"{cal.rotation_direction}_{cal.stamp_moment}"
+    parts = []
+    for item, value in (("intra_scan_motion", "motion" if cal.intra_scan_motion else "none"),
+                        ("rotation_direction", cal.rotation_direction), ("stamp_moment", cal.stamp_moment)):
+        parts.append(value if cal.settled(item) else "?")
+    applied = "none" if parts[0] == "none" else "_".join(parts[1:]) if parts[0] == "motion" else "?"
+    return found, applied
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("root", type=Path)
+    ap.add_argument("--render", action="store_true", help="render the missing cases under ROOT first")
+    ap.add_argument("--image-size", type=int, default=None)
+    ap.add_argument("--presets", nargs="+", default=list(PRESETS))
+    args = ap.parse_args()
+    print(describe_machine())
+    print(f"{'sequence':42s} {'truth':24s} {'found':24s} {'applied':24s} motion sense moment  gain+-se  s")
+    for preset in args.presets:
+        for case in CASES:
+            path = render(args.root, preset, case, args.image_size) if args.render else args.root / f"{preset}_{case}"
+            seq = open_sequence(path)
+            frames = [seq[i] for i in range(min(CALIBRATION_TURNS, len(seq)))]
+            t0 = time.process_time()
+            cal = calibrate_timing(frames)
+            cpu_s = time.process_time() - t0
+            found, applied = verdict(cal, case)
+            c = cal.confidence
+            print(f"{path.name:42s} {case:24s} {found:24s} {applied:24s} {c['intra_scan_motion']:6.2f} "
+                  f"{c['rotation_direction']:5.2f} {c['stamp_moment']:6.2f}  {cal.scores['shear_gain']:+.2f}+-"
+                  f"{cal.scores['shear_gain_se']:.2f} {cpu_s:4.1f}", flush=True)
+    print(f"applied: items found with confidence >= {MIN_CONFIDENCE} ('?': the reader's assumption stays)")
+
+
+if __name__ == "__main__":
+    main()
