@@ -45,7 +45,7 @@ from ..types import STAMP_MOMENTS, TIMING_FIELDS, GpsTrack, RadarFrame, RadarSet
 
 log = logging.getLogger(__name__)
 
-CALIBRATION_TURNS = 60
+CALIBRATION_TURNS = 100
 """Turns read at the start of a run (fewer if the sequence is shorter)."""
 WORK_SIZE_PX = 1024
 """Larger frames are area-averaged down to this size first (speed; a turn's shape stays a few pixels)."""
@@ -53,14 +53,17 @@ MIN_TURNS = 8
 MIN_CONFIDENCE = 0.9
 """An item found with less confidence is not applied: the assumed value stays."""
 MOTION_HYPOTHESES = ("none", "clockwise", "counterclockwise")
-SECTORS = 12
-"""Sectors of bearing (30 deg) whose shift from one turn to the next is measured."""
-SECTOR_LAG_BINS = 8
-"""Search of a sector's shift around the whole turn's shift, in azimuth bins."""
+SECTORS = 24
+"""Sectors of bearing (15 deg) whose shift from one turn to the next is measured."""
+SECTOR_LAG_BINS = 16
+"""Search of a sector's shift around the (median) whole turn's shift, in azimuth bins."""
 SECTOR_MIN_ENERGY = 0.05
 """Sectors with less echo energy than this share of the strongest sector's are left out (open sea)."""
 MAX_SHIFT_CHANGE_BINS = 10.0
 """Whole-turn shifts that change more than this from turn to turn (3.5 deg at 1024 bins) are not trusted."""
+SENSE_GAIN_RANGE = (0.5, 1.5)
+"""Gains a rotation sense gives (+ clockwise, - counterclockwise): 1 in theory; the noise of the pairs' yaw
+shifts moves it by some tenths (0.9-1.3 on the island presets)."""
 SE_INFLATION = 2.0
 """The gain's standard error is inflated by this much: neighbouring turns share their images, and sector
 shifts at the same bearing are correlated over a few turns."""
@@ -179,17 +182,33 @@ def stamp_moment_from_gps(poses: np.ndarray, stamps_ns: np.ndarray, period_s: fl
 
 
 # ---------------------------------------------------------------------------------------------- shape of a turn
-def _polar_signal(polar: np.ndarray) -> np.ndarray:
-    """A polar image as float, the near third of the range left out (there a translation moves bearings
-    most), each range column mean-removed, range bins summed in pairs."""
-    p = polar[:, polar.shape[1] // 3:].astype(np.float32)
-    p = p[:, : p.shape[1] // 2 * 2].reshape(p.shape[0], -1, 2).sum(axis=2)
-    return p - p.mean(axis=0, keepdims=True)
+@dataclass
+class _TurnSignal:
+    """What the shear measurement needs of one turn's polar image."""
+
+    signal: np.ndarray
+    """(n_azimuth, n_range - near) float32: the far three quarters of the range, each column mean-removed."""
+    energy: np.ndarray
+    """(SECTORS,) echo intensity above the point threshold per sector of bearing."""
+    inverse_range: np.ndarray
+    """(SECTORS,) echo-weighted mean of 1 / range (in range bins) per sector: how far a translation shifts
+    the sector's echoes in bearing."""
 
 
-def sector_shifts(a: np.ndarray, b: np.ndarray, centre_bins: int) -> tuple[np.ndarray, np.ndarray]:
+def turn_signal(polar: np.ndarray, threshold: float) -> _TurnSignal:
+    """The far three quarters of a polar image (near echoes move most in bearing with the ship's translation)."""
+    near = polar.shape[1] // 4
+    p = polar[:, near:].astype(np.float32)
+    per = p.shape[0] // SECTORS
+    echo = np.maximum(p[: per * SECTORS] - np.float32(threshold), 0.0).reshape(SECTORS, per, -1).sum(axis=1)
+    energy = echo.sum(axis=1)
+    inverse = (echo / (np.arange(near, polar.shape[1]) + 0.5)[None, :]).sum(axis=1) / np.maximum(energy, 1e-9)
+    return _TurnSignal(p - p.mean(axis=0, keepdims=True), energy, inverse)
+
+
+def sector_shifts(a: np.ndarray, b: np.ndarray, centre_bins: int) -> np.ndarray:
     """Azimuth shift (bins, sub-bin) of ``b``'s content against ``a``'s in each of ``SECTORS`` sectors of
-    bearing, searched within ``SECTOR_LAG_BINS`` of ``centre_bins``, and each sector's echo energy in ``a``."""
+    bearing, searched within ``SECTOR_LAG_BINS`` of ``centre_bins``."""
     n = a.shape[0]
     lags = np.arange(-SECTOR_LAG_BINS, SECTOR_LAG_BINS + 1) + centre_bins
     corr = np.stack([np.einsum("ij,ij->i", a, np.roll(b, -int(lag), axis=0)) for lag in lags], axis=1)
@@ -200,40 +219,73 @@ def sector_shifts(a: np.ndarray, b: np.ndarray, centre_bins: int) -> tuple[np.nd
     y0, y1, y2 = sec[rows, k - 1], sec[rows, k], sec[rows, k + 1]
     den = y0 - 2.0 * y1 + y2
     frac = np.where(np.abs(den) > 1e-9, 0.5 * (y0 - y2) / np.where(den == 0, 1.0, den), 0.0)
-    energy = np.einsum("ij,ij->i", a, a)[: per * SECTORS].reshape(SECTORS, per).sum(axis=1)
-    return lags[k] + np.clip(frac, -0.5, 0.5), energy
+    return lags[k] + np.clip(frac, -0.5, 0.5)
 
 
-def shear_gain(polars: list[np.ndarray], settings: RadarSettings) -> tuple[float, float, int]:
-    """How the yaw change from one turn to the next varies over the bearings of a turn, against how it
+def _pair_shifts(turns: list[_TurnSignal]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per consecutive pair of turns: the sector shifts (K, SECTORS), which sectors hold echoes, and the
+    sectors' parallax regressor sin(bearing) / range."""
+    n_az = turns[0].signal.shape[0]
+    spectra = [np.fft.rfft(t.signal, axis=0) for t in turns]
+    whole = np.array([rotation_from_spectra(spectra[k], spectra[k + 1], n_az).yaw_rad * n_az / (2 * np.pi)
+                      for k in range(len(turns) - 1)])
+    shifts = np.array([sector_shifts(turns[k].signal, turns[k + 1].signal,
+                                     int(round(np.median(whole[max(k - 2, 0): k + 3]))))
+                       for k in range(len(turns) - 1)])
+    energy = np.array([t.energy for t in turns[:-1]])
+    keep = (energy > 0) & (energy >= SECTOR_MIN_ENERGY * energy.max(axis=1, keepdims=True))
+    bearing = (np.arange(SECTORS) + 0.5) * (2 * np.pi / SECTORS)
+    parallax = np.sin(bearing)[None, :] * np.array([t.inverse_range for t in turns[:-1]])
+    return shifts, keep, parallax
+
+
+def _demeaned(values: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Each row minus its mean over the kept entries (NaN elsewhere, and in rows with fewer than two)."""
+    out = np.full(values.shape, np.nan)
+    for k in range(len(values)):
+        m = keep[k] & np.isfinite(values[k])
+        if m.sum() >= 2:
+            out[k, m] = values[k, m] - values[k, m].mean()
+    return out
+
+
+def _yaw_per_pair(shifts: np.ndarray, keep: np.ndarray, parallax: np.ndarray) -> np.ndarray:
+    """Each pair's yaw shift (bins) with the sectors' parallax from the ship's translation taken out (one
+    translation per turn for the whole calibration, fitted within the pairs)."""
+    px = _demeaned(parallax, keep)
+    per_turn = 0.0
+    for _ in range(3):
+        adjusted = np.where(keep, shifts - per_turn * parallax, np.nan)
+        residual = _demeaned(adjusted, keep)
+        ok = np.isfinite(residual) & np.isfinite(px)
+        if not ok.any():
+            break
+        per_turn += float(np.sum(residual[ok] * px[ok]) / max(np.sum(px[ok] ** 2), 1e-12))
+    adjusted = np.where(keep, shifts - per_turn * parallax, np.nan)
+    with np.errstate(all="ignore"):
+        return np.array([np.nanmedian(row) if np.isfinite(row).any() else np.nan for row in adjusted]), \
+            shifts - per_turn * parallax
+
+
+def shear_gain(turns: list[_TurnSignal], settings: RadarSettings) -> tuple[float, float, int]:
+    """How the yaw shift from one turn to the next varies over the bearings of a turn, against how it
     changes from turn to turn: the gain (1 clockwise, -1 counterclockwise, 0 without intra-scan motion),
     its standard error and the number of sector measurements used.
 
-    Between turns k and k+1 the content of the sector at bearing b shifts by the yaw over one turn from the
-    moment b is swept, ``Y(t_b + T) - Y(t_b)``; across a turn, that moment runs through the turn clockwise
-    or counterclockwise, so the sector shifts follow the change of the whole turn's shift (from turn k-1 to
-    k+1) with the sector's fraction of the turn, ``f(b) - 1/2``, or do not vary at all."""
-    n_az = polars[0].shape[0]
-    spectra = [np.fft.rfft(p, axis=0) for p in polars]
-    whole = np.array([rotation_from_spectra(spectra[k], spectra[k + 1], n_az).yaw_rad * n_az / (2 * np.pi)
-                      for k in range(len(polars) - 1)])
+    Between turns k and k+1 the echoes of the sector at bearing b shift by the yaw over one turn from the
+    moment b is swept, plus a parallax from the ship's translation (sin(b) / range, fitted once); across a
+    turn that moment runs clockwise or counterclockwise, so within a pair the sector shifts follow the
+    change of the pair's yaw shift from pair k-1 to k+1 times the sector's fraction of the turn, or do not
+    vary at all. The gain is fitted within the pairs (each pair's mean taken out)."""
+    shifts, keep, parallax = _pair_shifts(turns)
+    yaw, corrected = _yaw_per_pair(shifts, keep, parallax)
+    change = np.full(len(yaw), np.nan)
+    change[1:-1] = 0.5 * (yaw[2:] - yaw[:-2])
+    change[np.abs(change) > MAX_SHIFT_CHANGE_BINS] = np.nan  # a pair lost in clutter or open sea
     centres = (np.arange(SECTORS) + 0.5) * (2 * np.pi / SECTORS)
     fraction = replace(settings, rotation_direction="clockwise", stamp_moment="start").spoke_time_turns(centres)
-    xs, ys = [], []
-    for k in range(1, len(polars) - 2):
-        change = 0.5 * (whole[k + 1] - whole[k - 1])
-        steady = np.median(whole[max(k - 2, 0): k + 3])
-        if abs(change) > MAX_SHIFT_CHANGE_BINS or abs(whole[k] - steady) > MAX_SHIFT_CHANGE_BINS:
-            continue  # a whole-turn shift lost in clutter or open sea
-        shifts, energy = sector_shifts(polars[k], polars[k + 1], int(round(whole[k])))
-        keep = energy >= SECTOR_MIN_ENERGY * energy.max()
-        xs.append(np.where(keep, change * (fraction - 0.5), np.nan))
-        ys.append(np.where(keep, shifts - whole[k], np.nan))
-    if not xs:
-        return 0.0, float("inf"), 0
-    x, y = np.array(xs), np.array(ys)
-    seen = np.isfinite(y).any(axis=0)
-    y[:, seen] -= np.nanmedian(y[:, seen], axis=0)  # each sector's steady offset (the ship's translation)
+    x = _demeaned(change[:, None] * (fraction - 0.5)[None, :], keep)
+    y = _demeaned(corrected, keep)
     ok = np.isfinite(x) & np.isfinite(y)
     return _robust_gain(x[ok], y[ok])
 
@@ -255,13 +307,13 @@ def _robust_gain(x: np.ndarray, y: np.ndarray) -> tuple[float, float, int]:
 
 def motion_probabilities(gain: float, se: float) -> dict[str, float]:
     """Posterior of ``MOTION_HYPOTHESES`` (equal priors) for a measured shear gain: 0 without intra-scan
-    motion; for a sense, any gain between 0 and +-1 alike (noise in the turn-to-turn change the gain is
-    measured against attenuates it)."""
+    motion; for a sense, any gain in ``SENSE_GAIN_RANGE`` (or its negative) alike."""
     if not np.isfinite(se) or se <= 0:
         return {h: 1.0 / 3.0 for h in MOTION_HYPOTHESES}
     none = np.exp(-0.5 * (gain / se) ** 2) / (se * np.sqrt(2.0 * np.pi))
-    cw = float(ndtr((1.0 - gain) / se) - ndtr(-gain / se))  # the density averaged over gains in [0, 1]
-    ccw = float(ndtr((gain + 1.0) / se) - ndtr(gain / se))
+    lo, hi = SENSE_GAIN_RANGE  # the density averaged over the gains a sense gives
+    cw = float(ndtr((hi - gain) / se) - ndtr((lo - gain) / se)) / (hi - lo)
+    ccw = float(ndtr((hi + gain) / se) - ndtr((lo + gain) / se)) / (hi - lo)
     p = np.array([none, cw, ccw]) + 1e-300
     return dict(zip(MOTION_HYPOTHESES, (p / p.sum()).tolist()))
 
@@ -279,7 +331,8 @@ def calibrate_timing(frames: Seq[RadarFrame], points_config: PointsConfig | None
     if len(work) < MIN_TURNS:
         raise ValueError(f"timing calibration needs at least {MIN_TURNS} turns, got {len(work)}")
     settings = work[0].settings
-    gain, se, n_used = shear_gain([_polar_signal(polar_image(f, points_config)[0]) for f in work], settings)
+    signals = [turn_signal(polar_image(f, points_config)[0], points_config.threshold) for f in work]
+    gain, se, n_used = shear_gain(signals, settings)
     prob = motion_probabilities(gain, se)
     sense = max(("clockwise", "counterclockwise"), key=lambda h: prob[h])
     moving = prob["none"] < 0.5
