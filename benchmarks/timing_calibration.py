@@ -14,7 +14,8 @@ or let this script render them: ``--render`` writes the missing ones under ROOT 
 
 Each case's first ``CALIBRATION_TURNS`` turns go through ``odometry.timing.calibrate_timing`` as a run whose
 files state nothing would read them; the table gives the found intra-scan motion / sense / stamp moment with
-each confidence and whether each would be applied (at ``MIN_CONFIDENCE``), against the truth.
+each confidence and whether each would be applied (at ``MIN_CONFIDENCE``), against the truth; and what the
+GPS track could tell of the stamp moment at best (``stamp_moment_from_gps`` on the true poses).
 """
 
 from __future__ import annotations
@@ -25,7 +26,10 @@ from pathlib import Path
 
 from machine import describe_machine
 from xpress_slam.datasets import open_sequence
-from xpress_slam.odometry.timing import CALIBRATION_TURNS, MIN_CONFIDENCE, calibrate_timing
+import numpy as np
+
+from xpress_slam.odometry.timing import CALIBRATION_TURNS, MIN_CONFIDENCE, calibrate_timing, stamp_moment_from_gps
+from xpress_slam.types import STAMP_MOMENTS
 
 PRESETS = ("single_island", "twins_island", "complex_island")
 CASES = {"none": {"intra_scan_motion": False},
@@ -48,18 +52,26 @@ def render(root: Path, preset: str, case: str, image_size: int | None) -> Path:
     return out
 
 
-def verdict(cal, truth_case: str) -> tuple[str, str]:
-    """(found, what a run would apply): 'none' or 'sense_moment', '?' for items below MIN_CONFIDENCE."""
-    if not cal.intra_scan_motion:
-        found = "none"
-    else:
-        found = f"{cal.rotation_direction}_{cal.stamp_moment}"
-    parts = []
-    for item, value in (("intra_scan_motion", "motion" if cal.intra_scan_motion else "none"),
-                        ("rotation_direction", cal.rotation_direction), ("stamp_moment", cal.stamp_moment)):
-        parts.append(value if cal.settled(item) else "?")
-    applied = "none" if parts[0] == "none" else "_".join(parts[1:]) if parts[0] == "motion" else "?"
-    return found, applied
+def applied(cal) -> str:
+    """What a run whose files state nothing would apply: each item found with MIN_CONFIDENCE, else '?'."""
+    values = (("intra_scan_motion", "motion" if cal.intra_scan_motion else "none"),
+              ("rotation_direction", cal.rotation_direction), ("stamp_moment", cal.stamp_moment))
+    return "/".join(v if cal.settled(k) else "?" for k, v in values)
+
+
+def moment_with_true_poses(seq, case: str) -> tuple[str, float]:
+    """The stamp moment against the sequence's GPS from the poses a perfect odometry would give (the true
+    pose at the middle of each turn): what the GPS can tell at best over these turns."""
+    moment = CASES[case].get("stamp_moment", "middle")
+    n = min(CALIBRATION_TURNS, len(seq))
+    stamps = seq.stamps_ns[:n]
+    shift = int(round((0.5 - STAMP_MOMENTS[moment]) * seq.settings.rotation_period_s * 1e9))
+    truth = seq.ground_truth
+    at = np.clip(stamps + shift, truth.stamps_ns[0], truth.stamps_ns[-1])
+    poses = truth.interpolate(at).se2()
+    found, conf, _, _ = stamp_moment_from_gps(poses, stamps, seq.settings.rotation_period_s, seq.gps,
+                                              seq.geodetic_origin)
+    return found, conf
 
 
 def main() -> None:
@@ -70,7 +82,8 @@ def main() -> None:
     ap.add_argument("--presets", nargs="+", default=list(PRESETS))
     args = ap.parse_args()
     print(describe_machine())
-    print(f"{'sequence':42s} {'truth':24s} {'found':24s} {'applied':24s} motion sense moment  gain+-se  s")
+    print(f"{'sequence':40s} {'truth':23s} {'found':23s} {'applied (motion/sense/moment)':30s} motion sense "
+          f"moment  gain+-se  cpu_s  GPS+true-poses moment, confidence")
     for preset in args.presets:
         for case in CASES:
             path = render(args.root, preset, case, args.image_size) if args.render else args.root / f"{preset}_{case}"
@@ -79,12 +92,15 @@ def main() -> None:
             t0 = time.process_time()
             cal = calibrate_timing(frames)
             cpu_s = time.process_time() - t0
-            found, applied = verdict(cal, case)
+            found = "none" if not cal.intra_scan_motion else f"{cal.rotation_direction}_{cal.stamp_moment}"
             c = cal.confidence
-            print(f"{path.name:42s} {case:24s} {found:24s} {applied:24s} {c['intra_scan_motion']:6.2f} "
+            gps_moment, gps_conf = moment_with_true_poses(seq, case) if case != "none" else ("-", float("nan"))
+            print(f"{path.name:40s} {case:23s} {found:23s} {applied(cal):30s} {c['intra_scan_motion']:6.2f} "
                   f"{c['rotation_direction']:5.2f} {c['stamp_moment']:6.2f}  {cal.scores['shear_gain']:+.2f}+-"
-                  f"{cal.scores['shear_gain_se']:.2f} {cpu_s:4.1f}", flush=True)
-    print(f"applied: items found with confidence >= {MIN_CONFIDENCE} ('?': the reader's assumption stays)")
+                  f"{cal.scores['shear_gain_se']:.2f} {cpu_s:4.1f}  {gps_moment:>6s} {gps_conf:4.2f}", flush=True)
+    print(f"applied: items found with confidence >= {MIN_CONFIDENCE} ('?': the reader's assumption stays); "
+          "confidences: motion, sense (given motion), moment (1/3: radar alone cannot tell); the last two "
+          "columns: the moment the GPS track names for the true poses (the best any odometry could do)")
 
 
 if __name__ == "__main__":
