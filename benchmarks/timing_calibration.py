@@ -74,16 +74,41 @@ def moment_with_true_poses(seq, case: str) -> tuple[str, float]:
     return found, conf
 
 
+def moment_with_odometry(seq, case: str) -> tuple[str, float]:
+    """The stamp moment against the GPS from this project's odometry over the same turns (full size, frames
+    deskewed to the middle of their turns by the true sense)."""
+    from dataclasses import replace
+
+    from xpress_slam.odometry import RadarOdometry
+
+    settings = replace(seq.settings, stamp_moment="middle")
+    odometry = RadarOdometry()
+    n = min(CALIBRATION_TURNS, len(seq))
+    poses = np.array([odometry.register_frame(replace(seq[i], settings=settings)).pose for i in range(n)])
+    found, conf, _, _ = stamp_moment_from_gps(poses, seq.stamps_ns[:n], seq.settings.rotation_period_s, seq.gps,
+                                              seq.geodetic_origin)
+    return found, conf
+
+
+def odometry_column(seq, case: str) -> str:
+    if case == "none":
+        return "       -"
+    found, conf = moment_with_odometry(seq, case)
+    return f"  {found:>6s} {conf:4.2f}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("root", type=Path)
     ap.add_argument("--render", action="store_true", help="render the missing cases under ROOT first")
     ap.add_argument("--image-size", type=int, default=None)
     ap.add_argument("--presets", nargs="+", default=list(PRESETS))
+    ap.add_argument("--odometry", action="store_true",
+                    help="also the stamp moment the GPS names for this project's odometry over the turns (slow)")
     args = ap.parse_args()
     print(describe_machine())
     print(f"{'sequence':40s} {'truth':23s} {'found':23s} {'applied (motion/sense/moment)':30s} motion sense "
-          f"moment  gain+-se  cpu_s  GPS+true-poses moment, confidence")
+          f"moment  gain+-se  cpu_s  GPS+true-poses moment, confidence" + ("  GPS+odometry" if args.odometry else ""))
     for preset in args.presets:
         for case in CASES:
             path = render(args.root, preset, case, args.image_size) if args.render else args.root / f"{preset}_{case}"
@@ -97,7 +122,8 @@ def main() -> None:
             gps_moment, gps_conf = moment_with_true_poses(seq, case) if case != "none" else ("-", float("nan"))
             print(f"{path.name:40s} {case:23s} {found:23s} {applied(cal):30s} {c['intra_scan_motion']:6.2f} "
                   f"{c['rotation_direction']:5.2f} {c['stamp_moment']:6.2f}  {cal.scores['shear_gain']:+.2f}+-"
-                  f"{cal.scores['shear_gain_se']:.2f} {cpu_s:4.1f}  {gps_moment:>6s} {gps_conf:4.2f}", flush=True)
+                  f"{cal.scores['shear_gain_se']:.2f} {cpu_s:4.1f}  {gps_moment:>6s} {gps_conf:4.2f}"
+                  + (odometry_column(seq, case) if args.odometry else ""), flush=True)
     print(f"applied: items found with confidence >= {MIN_CONFIDENCE} ('?': the reader's assumption stays); "
           "confidences: motion, sense (given motion), moment (1/3: radar alone cannot tell); the last two "
           "columns: the moment the GPS track names for the true poses (the best any odometry could do)")
