@@ -12,6 +12,7 @@ from rich.table import Table
 from ..config import XpressSlamConfig, load_config
 from ..errors import XpressSlamError
 from ..io.report import fmt
+from ..odometry.timed import TIMING_KEY, with_found_timing
 from ..pipeline import SlamPipeline
 from .app import app, console, frame_overrides, open_window, progress_bar
 from .options import DEFAULT_OUT, ConfigOption, FormatOption, FramesOption, JumpOption, OutOption
@@ -23,9 +24,10 @@ def _run_session(path: Path, cfg: XpressSlamConfig, format: str | None, jump: in
     """One session alone (odometry, its own loops and graph) and its keyframes for inter-session matching."""
     from ..multisession.core import session_keyframes
 
-    seq = open_window(path, cfg.dataset, format, jump)
+    seq = with_found_timing(open_window(path, cfg.dataset, format, jump), cfg)
     with progress_bar(f"slam {seq.name}", len(seq)) as advance:
         result = SlamPipeline(cfg).run(seq, progress=advance)
+    result.timing = seq.metadata.get(TIMING_KEY)
     if result.interrupted:
         raise KeyboardInterrupt
     with progress_bar(f"keyframes {seq.name}", len(result.keyframe_points), "keyframes/s") as advance:

@@ -10,7 +10,7 @@ from rich.table import Table
 
 from ..config import load_config
 from ..datasets.filtered import with_clutter_filter
-from ..odometry.timed import timing_config, with_found_timing
+from ..odometry.timed import timed
 from ..datasets.registry import open_sequence
 from ..io.report import fmt
 from ..errors import DataError
@@ -57,8 +57,7 @@ def odometry_cmd(
     Example: xpress-slam odometry data/single_island --out results
     """
     cfg = load_config(config, frame_overrides(frames, jump))
-    seq = with_found_timing(open_window(dataset_dir, cfg.dataset, format, jump), cfg)
-    cfg = timing_config(cfg, seq)
+    seq, cfg = timed(open_window(dataset_dir, cfg.dataset, format, jump), cfg)
     seq = with_clutter_filter(seq, cfg.clutter_filter)
     folder = RunFolder.create(out, seq.name, "odometry")
     try:

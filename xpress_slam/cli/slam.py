@@ -20,7 +20,7 @@ from ..io.run_folder import CHECKPOINT_FILE, RunFolder, create_run_dir, write_at
 from ..io.slam_results import write_slam_run
 from ..io.tables import write_table
 from ..odometry import check_usable_frames
-from ..odometry.timed import TIMING_KEY, timing_config, with_found_timing
+from ..odometry.timed import TIMING_KEY, timed
 from ..pipeline import SlamPipeline, SlamResult
 from .app import (RunInterrupted, app, console, err_console, frame_overrides, graceful_interrupt, open_window,
                   progress_bar, run_tasks)
@@ -39,8 +39,7 @@ def run_one(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str | N
     (``metrics.json``: ``interrupted``), then ``RunInterrupted`` says how to resume. ``resume_dir``
     continues such a run in its own folder.
     """
-    seq = with_found_timing(open_window(dataset_dir, cfg.dataset, format, jump), cfg)
-    cfg = timing_config(cfg, seq)
+    seq, cfg = timed(open_window(dataset_dir, cfg.dataset, format, jump), cfg)
     if resume_dir is not None:
         folder = RunFolder.reopen(resume_dir)
         checkpoint = read_checkpoint(resume_dir)
@@ -293,8 +292,9 @@ def slam_task(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str |
     its run folder written under ``out``; returns only the summary row. A sequence whose frames are
     mostly unusable fails as a task."""
     cfg = task_config(cfg)
-    seq = open_window(dataset_dir, cfg.dataset, format, jump)
+    seq, cfg = timed(open_window(dataset_dir, cfg.dataset, format, jump), cfg)
     result = SlamPipeline(cfg).run(seq)
+    result.timing = seq.metadata.get(TIMING_KEY)
     check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
                         cfg.odometry.max_unusable_share, complete=True)
     run_dir = write_slam_run(out, result, cfg)

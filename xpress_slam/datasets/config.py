@@ -68,10 +68,9 @@ class DatasetConfig(Section):
     stamp_moment: Literal["start", "middle", "end"] | None = Field(
         None, description="Which moment of the antenna's turn an image's stamp names.")
     intra_scan_motion: bool | None = Field(
-        None, description="Each spoke seen from where the ship was when it was swept (false: compensated images).")
+        None, description="Spokes seen from where the ship was when swept (false: compensated images).")
     timing: Literal["auto", "assumed"] = Field(
-        "auto", description="Timing the files and this section do not state: found from the first turns (auto) "
-                            "or the reader's assumption.")
+        "auto", description="Timing not stated: found from the first turns (auto) or the reader's guess.")
     """``auto``: intra-scan motion, rotation sense and stamp moment are found from the first turns of a run
     (``odometry.timing``) unless stated; ``assumed``: the reader's defaults are used as they are."""
     max_frames: int | None = Field(None, gt=0, description="Read only the first N frames.")

@@ -107,6 +107,12 @@ def with_found_timing(sequence: Any, config: Any) -> Any:
     return TimedSequence(sequence, settings, timing_record(settings, sources, calibration))
 
 
+def timed(sequence: Any, config: Any) -> tuple[Any, Any]:
+    """``with_found_timing`` and the config that states what it found (what a run folder's config.yaml holds)."""
+    sequence = with_found_timing(sequence, config)
+    return sequence, timing_config(config, sequence)
+
+
 def timing_config(config: Any, sequence: Any) -> Any:
     """``config`` with the timing a ``TimedSequence`` found written into its ``dataset`` section (the
     effective config of a run states what the run used, so that running it again reads the same)."""
