@@ -15,7 +15,13 @@ or let this script render them: ``--render`` writes the missing ones under ROOT 
 Each case's first ``CALIBRATION_TURNS`` turns go through ``odometry.timing.calibrate_timing`` as a run whose
 files state nothing would read them; the table gives the found intra-scan motion / sense / stamp moment with
 each confidence and whether each would be applied (at ``MIN_CONFIDENCE``), against the truth; and what the
-GPS track could tell of the stamp moment at best (``stamp_moment_from_gps`` on the true poses).
+GPS track could tell of the stamp moment at best (``stamp_moment_from_gps`` on the true poses); with
+``--odometry`` also what it tells from this project's odometry over the same turns (slow).
+
+    .venv/bin/python benchmarks/timing_calibration.py ROOT --seeds 6 --presets twins_island --case none
+
+instead renders 6 sessions (seeds 1-6, in memory, 1024 px) of one case and prints the gain's scatter over
+them against the standard error the calibration reports (how honest its confidence is).
 """
 
 from __future__ import annotations
@@ -97,6 +103,26 @@ def odometry_column(seq, case: str) -> str:
     return f"  {found:>6s} {conf:4.2f}"
 
 
+def seed_scatter(preset: str, case: str, seeds: int, image_size: int) -> None:
+    """The gain's scatter over sessions (seeds 1..N, rendered in memory) against the standard error the
+    calibration reports: how honest its confidence is (``SE_INFLATION``)."""
+    from xpress_slam.simulation import get_scenario, simulate
+
+    base = get_scenario(preset).sensor
+    overrides = {"sensor": {**CASES[case], "image_size_px": image_size,
+                            "resolution_m": base.resolution_m * base.image_size_px / image_size}}
+    gains, ses = [], []
+    for seed in range(1, seeds + 1):
+        sim = simulate(get_scenario(preset, overrides), seed=seed, n_frames=CALIBRATION_TURNS)
+        cal = calibrate_timing([sim[i] for i in range(len(sim))])
+        gains.append(cal.scores["shear_gain"])
+        ses.append(cal.scores["shear_gain_se"])
+        print(f"{preset} {case} seed {seed}: gain {gains[-1]:+.2f} +- {ses[-1]:.2f}, motion {cal.intra_scan_motion} "
+              f"({cal.confidence['intra_scan_motion']:.2f}), {cal.rotation_direction}", flush=True)
+    print(f"{preset} {case}: gain {np.mean(gains):+.2f}, std over seeds {np.std(gains, ddof=1):.2f}, "
+          f"mean reported standard error {np.mean(ses):.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("root", type=Path)
@@ -105,8 +131,15 @@ def main() -> None:
     ap.add_argument("--presets", nargs="+", default=list(PRESETS))
     ap.add_argument("--odometry", action="store_true",
                     help="also the stamp moment the GPS names for this project's odometry over the turns (slow)")
+    ap.add_argument("--seeds", type=int, default=0,
+                    help="instead: the gain's scatter over this many sessions of --case (in memory, --image-size)")
+    ap.add_argument("--case", default="none", choices=list(CASES))
     args = ap.parse_args()
     print(describe_machine())
+    if args.seeds:
+        for preset in args.presets:
+            seed_scatter(preset, args.case, args.seeds, args.image_size or 1024)
+        return
     print(f"{'sequence':40s} {'truth':23s} {'found':23s} {'applied (motion/sense/moment)':30s} motion sense "
           f"moment  gain+-se  cpu_s  GPS+true-poses moment, confidence" + ("  GPS+odometry" if args.odometry else ""))
     for preset in args.presets:
