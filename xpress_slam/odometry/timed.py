@@ -73,8 +73,7 @@ def find_timing(sequence: Any, config: Any) -> TimingCalibration | None:
         log.warning("%s: %d readable turns, too few to find the radar's timing; assumed as the reader says",
                     getattr(sequence, "name", "?"), len(frames))
         return None
-    return calibrate_timing(frames, config.points, getattr(sequence, "gps", None),
-                            getattr(sequence, "geodetic_origin", None))
+    return calibrate_timing(frames, config.points)  # no poses yet: the stamp moment stays assumed
 
 
 def timing_record(settings: RadarSettings, sources: dict[str, str],

@@ -28,7 +28,6 @@ keeps the value it assumed for an item found with less than ``MIN_CONFIDENCE``.
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass, field, replace
 from typing import Any, Sequence as Seq
 
@@ -42,8 +41,6 @@ from ..radar.config import PointsConfig
 from ..radar.points import polar_image
 from ..radar.rotation import rotation_from_spectra
 from ..types import STAMP_MOMENTS, TIMING_FIELDS, GpsTrack, RadarFrame, RadarSettings
-
-log = logging.getLogger(__name__)
 
 CALIBRATION_TURNS = 100
 """Turns read at the start of a run (fewer if the sequence is shorter)."""
@@ -84,7 +81,7 @@ class TimingCalibration:
     rotation_direction: str
     """The better of the two senses (meaningful when ``intra_scan_motion``)."""
     stamp_moment: str
-    """The moment closest to the GPS time offset; ``middle`` when there is no GPS (confidence 1/3)."""
+    """The moment the GPS time offset names; ``middle`` at confidence 1/3 without poses and GPS."""
     confidence: dict[str, float]
     """Per item of ``TIMING_FIELDS``."""
     scores: dict[str, float]
@@ -118,9 +115,12 @@ class TimingCalibration:
         c = self.confidence
         motion = (f"intra-scan motion, {self.rotation_direction} ({c['rotation_direction']:.2f})"
                   if self.intra_scan_motion else "no intra-scan motion")
-        offset = f", GPS offset {self.time_offset_s:+.2f} s" if self.time_offset_s is not None else ", no GPS"
-        return (f"{motion} ({c['intra_scan_motion']:.2f}), stamp at the {self.stamp_moment} of the turn "
-                f"({c['stamp_moment']:.2f}{offset}), from {self.n_turns} turns")
+        if self.time_offset_s is None:
+            moment = "stamp moment not observable without poses and GPS"
+        else:
+            moment = (f"stamp at the {self.stamp_moment} of the turn ({c['stamp_moment']:.2f}, GPS offset "
+                      f"{self.time_offset_s:+.2f} s)")
+        return f"{motion} ({c['intra_scan_motion']:.2f}), {moment}, from {self.n_turns} turns"
 
 
 # ---------------------------------------------------------------------------------------------- turns
