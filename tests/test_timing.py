@@ -132,3 +132,20 @@ def test_info_calibrate_prints_the_timing(tmp_path, capsys):
     assert main(["info", str(root), "--calibrate"]) == 0
     out = capsys.readouterr().out
     assert "timing: rotation direction" in out and "timing: calibration" in out and "shear gain" in out
+
+
+def test_an_odometry_run_writes_the_timing_it_used(tmp_path):
+    import json
+
+    from xpress_slam.cli.app import main
+
+    root = _unstated_copy(tmp_path, {"rotation_direction": "counterclockwise", "stamp_moment": "middle"})
+    assert main(["odometry", str(root), "--out", str(tmp_path / "out")]) == 0
+    run = tmp_path / "out" / root.name / "odometry" / "latest"
+    timing = json.loads((run / "metrics.json").read_text())["timing"]
+    assert set(timing["source"]) == set(TIMING_FIELDS)
+    assert timing["source"]["stamp_moment"] == "assumed"
+    written = load_config(run / "config.yaml").dataset
+    for item in TIMING_FIELDS:  # the effective config states what was found, nothing else
+        assert getattr(written, item) == (timing[item] if timing["source"][item] == "found" else None)
+    assert "Radar timing" in (run / "report.html").read_text()
