@@ -54,6 +54,14 @@ def info_command(
         console.print_json(json.dumps({**info.__dict__}, default=str))
         _fail_on_unreadable(bad, len(sequence), dataset)
         return
+    console.print(_info_table(info, dataset))
+    for i, msg in bad[:10]:
+        console.print(f"[yellow]unreadable frame {i}:[/] {msg}", highlight=False)
+    _fail_on_unreadable(bad, len(sequence), dataset)
+
+
+def _info_table(info, dataset: Path) -> Table:
+    """The summary as a two-column table (the reader's extras after the common items)."""
     table = Table(title=f"{info.name}  ({dataset})", show_header=True, header_style="bold")
     table.add_column("item")
     table.add_column("value")
@@ -76,15 +84,12 @@ def info_command(
         rows.append((key.replace("_", " "), fmt(value)))
     for key, value in rows:
         table.add_row(key, value)
-    console.print(table)
-    for i, msg in bad[:10]:
-        console.print(f"[yellow]unreadable frame {i}:[/] {msg}", highlight=False)
-    _fail_on_unreadable(bad, len(sequence), dataset)
+    return table
 
 
 def _timing_rows(sequence, config) -> dict[str, str]:
-    """What a run would use for the radar's timing: each item's value, source and confidence, and the line
-    the run logs."""
+    """What a run would use for the radar's timing: each item's value, source and the calibration's
+    confidence, and the gain it measured (``odometry.timed``)."""
     from ..odometry.timed import TIMING_KEY, with_found_timing
 
     record = with_found_timing(sequence, config).metadata[TIMING_KEY]
