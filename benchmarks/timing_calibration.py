@@ -70,11 +70,9 @@ def moment_with_true_poses(seq, case: str) -> tuple[str, float]:
     pose at the middle of each turn): what the GPS can tell at best over these turns."""
     moment = CASES[case].get("stamp_moment", "middle")
     n = min(CALIBRATION_TURNS, len(seq))
-    stamps = seq.stamps_ns[:n]
+    stamps = seq.stamps_ns[1:n - 1]  # half a turn before the first stamp and after the last, truth has no pose
     shift = int(round((0.5 - STAMP_MOMENTS[moment]) * seq.settings.rotation_period_s * 1e9))
-    truth = seq.ground_truth
-    at = np.clip(stamps + shift, truth.stamps_ns[0], truth.stamps_ns[-1])
-    poses = truth.interpolate(at).se2()
+    poses = seq.ground_truth.interpolate(stamps + shift).se2()
     found, conf, _, _ = stamp_moment_from_gps(poses, stamps, seq.settings.rotation_period_s, seq.gps,
                                               seq.geodetic_origin)
     return found, conf
@@ -153,8 +151,8 @@ def main() -> None:
             found = "none" if not cal.intra_scan_motion else f"{cal.rotation_direction}_{cal.stamp_moment}"
             c = cal.confidence
             gps_moment, gps_conf = moment_with_true_poses(seq, case) if case != "none" else ("-", float("nan"))
-            print(f"{path.name:40s} {case:23s} {found:23s} {applied(cal):30s} {c['intra_scan_motion']:6.2f} "
-                  f"{c['rotation_direction']:5.2f} {c['stamp_moment']:6.2f}  {cal.scores['shear_gain']:+.2f}+-"
+            print(f"{path.name:40s} {case:23s} {found:23s} {applied(cal):30s} {c['intra_scan_motion']:6.3f} "
+                  f"{c['rotation_direction']:5.3f} {c['stamp_moment']:6.3f}  {cal.scores['shear_gain']:+.2f}+-"
                   f"{cal.scores['shear_gain_se']:.2f} {cpu_s:4.1f}  {gps_moment:>6s} {gps_conf:4.2f}"
                   + (odometry_column(seq, case) if args.odometry else ""), flush=True)
     print(f"applied: items found with confidence >= {MIN_CONFIDENCE} ('?': the reader's assumption stays); "
