@@ -148,7 +148,7 @@ def main() -> None:
             t0 = time.process_time()
             cal = calibrate_timing(frames)
             cpu_s = time.process_time() - t0
-            found = "none" if not cal.intra_scan_motion else f"{cal.rotation_direction}_{cal.stamp_moment}"
+            found = cal.rotation_direction if cal.intra_scan_motion else "none"  # the moment: not from radar
             c = cal.confidence
             gps_moment, gps_conf = moment_with_true_poses(seq, case) if case != "none" else ("-", float("nan"))
             print(f"{path.name:40s} {case:23s} {found:23s} {applied(cal):30s} {c['intra_scan_motion']:6.3f} "
