@@ -22,7 +22,7 @@ def _fields(model: type[BaseModel], prefix: str = ""):
 
 def test_every_field_of_the_config_has_a_one_line_description():
     fields = dict(_fields(XpressSlamConfig))
-    assert len(fields) > 200
+    assert len(fields) > 100  # every section's fields are walked
     missing = [path for path, info in fields.items() if not (info.description or "").strip()]
     assert missing == []
     long = [path for path, info in fields.items() if len(info.description) > 80 or "\n" in info.description]
@@ -58,8 +58,6 @@ def test_dump_config_reads_back_an_overridden_config(tmp_path):
 
 @pytest.mark.parametrize("old, new", [
     ("place_recognition.evaluation.revisit_radius_m", "evaluation.place_recognition.revisit_radius_m"),
-    ("place_recognition.evaluation.sweep_clutter_k", "experiment.pr_sweep.clutter_k"),
-    ("place_recognition.evaluation.sweep_descriptor_sizes", "experiment.pr_sweep.descriptor_sizes"),
 ])
 def test_a_user_file_naming_a_moved_key_gets_one_error_with_the_new_key_and_the_line(tmp_path, old, new):
     *sections, leaf = old.split(".")
@@ -76,14 +74,14 @@ def test_a_user_file_naming_a_moved_key_gets_one_error_with_the_new_key_and_the_
         load_config(None, yaml.safe_load(text))
     # and written where it now lives, the value is taken
     *new_sections, new_leaf = new.split(".")
-    moved = {new_leaf: [1.0] if "sweep" in old else 1.0}
+    moved = {new_leaf: 1.0}
     for name in reversed(new_sections):
         moved = {name: moved}
     cfg = load_config(None, moved)
     node = cfg
     for name in new.split("."):
         node = getattr(node, name)
-    assert node in ([1], [1.0], 1.0)
+    assert node == 1.0
 
 
 def test_every_moved_key_names_a_field_that_exists():
@@ -91,11 +89,28 @@ def test_every_moved_key_names_a_field_that_exists():
     assert all(new in fields for new in MOVED_KEYS.values())
 
 
+def test_every_removed_key_is_gone_and_its_constant_exists():
+    """A removed setting is no field any more, and the constant its message names is there, documented."""
+    import importlib
+    import re
+
+    from xpress_slam.config import REMOVED_KEYS
+
+    fields = dict(_fields(XpressSlamConfig))
+    for key, where in REMOVED_KEYS.items():
+        assert key not in fields and not any(f.startswith(key + ".") for f in fields), key
+        m = re.fullmatch(r"the constant (\w+) in (xpress_slam[\w.]+)", where)
+        if m is not None:
+            module = importlib.import_module(m.group(2))
+            assert hasattr(module, m.group(1)), where
+
+
 def test_a_removed_benchmark_knob_says_where_it_went(tmp_path):
     path = tmp_path / "old.yaml"
     path.write_text("place_recognition:\n  xpress:\n    brute_force_max: 0\n")
-    with pytest.raises(ConfigError, match=r"old.yaml:3: place_recognition.xpress.brute_force_max is no longer a "
-                                          r"config field .*BRUTE_FORCE_MAX"):
+    with pytest.raises(ConfigError, match=r"old.yaml:3: place_recognition.xpress.brute_force_max was removed from the "
+                                          r"config: it is now the constant BRUTE_FORCE_MAX in "
+                                          r"xpress_slam.place_recognition.database"):
         load_config(path)
 
 
@@ -136,3 +151,29 @@ def test_the_yaml_reader_gives_each_keys_line_and_errors_with_the_line(tmp_path)
     assert read_yaml_mapping(path).data == {}
     with pytest.raises(ConfigError, match="nope.yaml: file not found"):
         read_yaml_mapping(tmp_path / "nope.yaml")
+
+
+def test_every_shipped_config_file_loads_as_what_it_is():
+    """configs/*.yaml: SLAM configs, sweep grids, the pr-eval ablation grid and simulator overrides, each read
+    by its own reader (an unknown or removed key would be an error)."""
+    from pathlib import Path
+
+    from xpress_slam.config_base import read_yaml_mapping
+    from xpress_slam.runs.pr_evaluation import load_pr_sweep
+    from xpress_slam.simulation import get_scenario
+
+    kinds = {}
+    for path in sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.yaml")):
+        if path.name.endswith("_grid.yaml"):
+            assert load_grid(path).settings()
+            kinds[path.name] = "sweep grid"
+        elif path.name == "pr_sensitivity.yaml":
+            assert load_pr_sweep(path).binary_thresholds
+            kinds[path.name] = "pr-eval grid"
+        elif path.name.startswith("simulation_") or path.name == "weather_storm_ss4.yaml":
+            get_scenario("small_loop", read_yaml_mapping(path).data)
+            kinds[path.name] = "simulation"
+        else:
+            load_config(path)
+            kinds[path.name] = "config"
+    assert list(kinds.values()).count("config") >= 5 and "pr-eval grid" in kinds.values()

@@ -31,6 +31,7 @@ from kiss_icp.mapping import VoxelHashMap
 from kiss_icp.registration import Registration
 from scipy.spatial import cKDTree
 
+from ..covariance import position_sigma_m, registration_covariance, surface_normals
 from ..geometry import (points_to_3d, pose_distance, relative_pose, se2, se2_params, se2_to_se3, se3_to_se2,
                         transform_points, wrap_angle)
 from ..radar.rotation import azimuth_spectrum, rotation_from_spectra
@@ -38,6 +39,14 @@ from .config import VerificationConfig
 
 AMBIGUITY_LEVER_M = 1000.0
 """Rival fits are compared by translation plus yaw times this lever (m)."""
+
+LOOP_COVARIANCE_SCALE = 100.0
+"""The registration covariance of a loop (``loop_covariance``) times this is the loop factor's: the
+Hessian treats every point's residual as independent, radar points are not (a coast's echoes share
+its errors, and the local maps their frames' alignment). Calibrated against the simulator's truth by
+``benchmarks/uncertainty.py``: the right loops' median squared Mahalanobis distance over the
+chi-square median of 3 dof was 61 on single_island (56 loops), 130 on complex_island (95) and 229
+on the demo (9) at a scale of 1 (docs/loop_closure.md, "Uncertainty")."""
 
 log = logging.getLogger(__name__)
 
@@ -89,6 +98,14 @@ class VerificationResult:
     """Distance between the ICP and the odometry relative poses."""
     correction_deg: float = float("nan")
     allowed_correction_m: float = float("nan")
+    covariance: np.ndarray | None = None
+    """3x3 covariance of ``relative`` in its local coordinates (gtsam Pose2's), from the final ICP stage's
+    correspondences (``loop_covariance``): what the loop factor carries."""
+
+    @property
+    def sigma_m(self) -> float:
+        """Standard deviation of ``relative``'s translation along its worst direction (m; NaN without one)."""
+        return float("nan") if self.covariance is None else float(position_sigma_m(self.covariance))
 
     @property
     def decision(self) -> str:
@@ -321,6 +338,7 @@ class LoopVerifier:
         res.hypothesis, res.relative, res.inlier_ratio, res.rmse_m = name, rel, ratio, rmse
         res.constraint_ratio = constraint_ratio(candidate.points, tree, transform_points(rel, query.points),
                                                 c.inlier_distance_px * px_m)
+        res.covariance = loop_covariance(candidate.points, tree, query.points, rel, c.icp_fine_correspondence_px * px_m)
         return [s for s in solutions if s[2] >= ratio - c.ambiguity_margin and
                 pose_distance(s[1], rel, AMBIGUITY_LEVER_M) > c.ambiguity_distance_px * px_m]
 
@@ -420,15 +438,25 @@ def constraint_ratio(target: np.ndarray, tree: cKDTree, moved_source: np.ndarray
     pts = moved_source[np.isfinite(d)]
     if len(pts) < k or len(target) < k:
         return 0.0
-    _, idx = tree.query(pts, k=k)
-    nb = target[idx]  # (M, k, 2)
-    nb = nb - nb.mean(axis=1, keepdims=True)
-    cov = np.einsum("mki,mkj->mij", nb, nb)
-    _, vecs = np.linalg.eigh(cov)
-    normals = vecs[:, :, 0]  # eigenvector of the smallest eigenvalue = the surface normal
+    normals = surface_normals(target, pts, k, tree)
     info = normals.T @ normals
     ev = np.linalg.eigvalsh(info)
     return float(ev[0] / max(ev[1], 1e-12))
+
+
+def loop_covariance(target: np.ndarray, tree: cKDTree, source: np.ndarray, relative: np.ndarray,
+                    correspondence_m: float, k: int = 8) -> np.ndarray | None:
+    """The covariance of a loop's ICP pose ``relative`` (source -> target frame): the point-to-line
+    ``registration_covariance`` of the source points' nearest target points within ``correspondence_m``
+    (the final ICP stage's), the normals from the target's ``k`` nearest points, times
+    ``LOOP_COVARIANCE_SCALE``. None with fewer than ``k`` correspondences."""
+    d, idx = tree.query(transform_points(relative, source), distance_upper_bound=correspondence_m)
+    ok = np.isfinite(d)
+    if ok.sum() < k or len(target) < k:
+        return None
+    matched = target[idx[ok]]
+    normals = surface_normals(target, matched, k, tree)
+    return LOOP_COVARIANCE_SCALE * registration_covariance(source[ok], matched, relative, normals)
 
 
 def _within(points: np.ndarray, range_m: float) -> np.ndarray:

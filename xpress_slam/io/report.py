@@ -14,13 +14,24 @@ import os
 import re
 from collections import Counter
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
+import numpy as np
+
+from ..covariance import position_sigma_m
 from .tables import NOT_AVAILABLE, fmt
+
+if TYPE_CHECKING:
+    from ..backend.loop_closure import MatchCandidate
+    from ..config import XpressSlamConfig
+    from ..evaluation.trajectory import TrajectoryMetrics
+    from ..multisession.core import MultiSessionResult
+    from ..pipeline import SlamResult
 
 FILE_DESCRIPTIONS = {
     "odometry": "odometry-only poses (frame 'odom': first pose = origin)",
     "optimized": "loop-closed poses, same frame",
+    "optimized_covariance": "each loop-closed pose's marginal covariance, same frame (first pose held)",
     "gps_reference": "GPS at the radar stamps, carried into the 'odom' frame; yaw = course over ground",
     "odometry_enu": "odometry aligned to local east-north metres",
     "optimized_enu": "loop-closed poses aligned to local east-north metres",
@@ -29,7 +40,7 @@ FILE_DESCRIPTIONS = {
     "tracks.geojson": "every track as WGS84 latitude/longitude (QGIS, geojson.io)",
     "tracks.gpx": "every track as GPX (chart plotters, GPS tools)",
     "map.ply": "the radar map: registered keyframe points, local east-north metres",
-    "map.png": "the radar map with the loop-closed track",
+    "map.png": "the radar map with the loop-closed track and its 3-sigma ellipses",
     "map.tif": "the radar map as a GeoTIFF in the run's local projection",
     "loops.csv": "every loop candidate: scores, decision, reason",
     "sessions.png": "every session on one map, the inter-session loops drawn",
@@ -63,13 +74,13 @@ def reason_kind(reason: str) -> str:
     return " ".join(words).strip(" ,") or reason.strip() or "(no reason)"
 
 
-def reason_tally(candidates: Iterable[Any]) -> list[tuple[str, str, int]]:
+def reason_tally(candidates: Iterable[MatchCandidate]) -> list[tuple[str, str, int]]:
     """(decision, reason kind, count) over loop candidates, most frequent first."""
     counts = Counter((c.result.decision, reason_kind(c.result.reason)) for c in candidates)
     return [(d, r, n) for (d, r), n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))]
 
 
-def slam_verdict(result: Any) -> str:
+def slam_verdict(result: SlamResult) -> str:
     """One sentence on what loop closure did in a SLAM run."""
     n_acc, n_cand = len(result.accepted), len(result.candidates)
     mo, mc = result.metrics_odometry, result.metrics_optimized
@@ -98,7 +109,7 @@ def slam_verdict(result: Any) -> str:
     return f"loop closure {verb} the ATE from {before:.2f} to {after:.2f} m with {loops}{tail}."
 
 
-def slam_summary_rows(result: Any) -> list[tuple[str, str, str]]:
+def slam_summary_rows(result: SlamResult) -> list[tuple[str, str, str]]:
     """(quantity, odometry only, loop-closed) with one value per cell: the CLI table and the report."""
     mo, mc = result.metrics_odometry, result.metrics_optimized
     rows: list[tuple[str, str, str]] = []
@@ -110,6 +121,11 @@ def slam_summary_rows(result: Any) -> list[tuple[str, str, str]]:
                  ("ATE reduction (%)", "", fmt(result.ate_reduction_pct, 1))]
     else:
         rows.append(("ATE RMSE (m)", "no GPS", "no GPS"))
+    cov = getattr(result.optimization, "covariances", None)
+    if cov is not None and len(cov):
+        sigma = position_sigma_m(cov[:result.n_frames])  # 1 sigma along the worst direction (the map's ellipses: 3)
+        rows += [("position sigma, median (m)", "", fmt(float(np.median(sigma)))),
+                 ("position sigma, max (m)", "", fmt(float(sigma.max())))]
     rows += [("loops accepted", "", str(len(result.accepted))),
              ("loop candidates", "", str(len(result.candidates)))]
     ev = result.loop_evaluation
@@ -182,7 +198,7 @@ def render_report(path: str | Path, title: str, verdict: str, tables: Sequence[d
     return path
 
 
-def _config_text(config: Any) -> str:
+def _config_text(config: XpressSlamConfig | None) -> str:
     if config is None:
         return ""
     from ..config import config_to_yaml
@@ -193,7 +209,7 @@ def _config_text(config: Any) -> str:
 SLAM_FIGURES = ("trajectories.png", "map.png", "error_over_distance.png", "loop_candidates.png")
 
 
-def write_slam_report(run_dir: str | Path, result: Any, config: Any = None,
+def write_slam_report(run_dir: str | Path, result: SlamResult, config: XpressSlamConfig | None = None,
                       session: dict[str, Any] | None = None) -> Path:
     """``report.html`` of a SLAM run folder (written after every other file of the run); with ``session``
     (the ``multi_session`` entry of its metrics.json: a row of ``MultiSessionResult.session_rows`` and the
@@ -211,6 +227,7 @@ def write_slam_report(run_dir: str | Path, result: Any, config: Any = None,
         descriptions = session_file_descriptions(session["frame"], enu)
     if getattr(result, "timing", None):
         tables.append(timing_table(result.timing))
+    tables += bridged_table(result.summary()["bridged_turns"])
     tally = reason_tally(result.candidates)
     if tally:
         tables.append({"title": "Loop decisions by reason", "header": ["decision", "reason", "candidates"],
@@ -274,7 +291,7 @@ def session_file_descriptions(frame: str, enu: bool) -> dict[str, str]:
     return out
 
 
-def multisession_verdict(result: Any) -> str:
+def multisession_verdict(result: MultiSessionResult) -> str:
     """One sentence on a multi-session map: sessions placed, inter-session loops accepted and wrong."""
     placed = sum(bool(a) for a in result.anchored)
     wrong = result.n_wrong
@@ -285,12 +302,14 @@ def multisession_verdict(result: Any) -> str:
     return text + (f"; unanchored: {', '.join(unanchored)}." if unanchored else ".")
 
 
-def write_multisession_report(run_dir: str | Path, result: Any, config: Any = None) -> Path:
+def write_multisession_report(run_dir: str | Path, result: MultiSessionResult,
+                              config: XpressSlamConfig | None = None) -> Path:
     """``report.html`` of a multi-session run folder (a ``MultiSessionResult``; written last)."""
     run_dir = Path(run_dir)
     tables = [{"title": "Sessions", "header": [h for _, h in MULTISESSION_COLUMNS],
                "rows": session_table_rows(result.session_rows(), link=True),
                "note": f"{MULTISESSION_NOTE}; each session's own files (and report) in its sub-folder"}]
+    tables += bridged_table(result.summary()["bridged_turns"])
     tally = reason_tally(result.candidates)
     if tally:
         tables.append({"title": "Inter-session loop decisions by reason",
@@ -302,7 +321,17 @@ def write_multisession_report(run_dir: str | Path, result: Any, config: Any = No
                          subtitle=f"{len(result.names)} sessions", config_text=_config_text(config))
 
 
-def odometry_verdict(metrics: Any, n_frames: int) -> str:
+def bridged_table(bridged: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The table of the turns the odometry did not believe (``bridged_turns`` of metrics.json), if any."""
+    if not bridged:
+        return []
+    return [{"title": "Turns bridged by the odometry", "header": ["frame", "stamp (ns)", "reason"],
+             "rows": [(str(b["frame"]), str(b["stamp_ns"]), b["reason"]) for b in bridged],
+             "note": "each pose is the constant-velocity prediction from the last good turn; the turn stayed out "
+                     "of the map and was not the next turn's prior"}]
+
+
+def odometry_verdict(metrics: TrajectoryMetrics | None, n_frames: int) -> str:
     """One sentence on an odometry run against GPS."""
     if metrics is None:
         return f"{n_frames} frames of odometry; no GPS, so the drift is not known."
@@ -322,9 +351,9 @@ def timing_table(record: dict[str, Any]) -> dict[str, Any]:
                                   "default (docs/intra_scan_motion.md)"}
 
 
-def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict[str, Any], metrics: Any = None,
-                          ground_truth_metrics: Any = None, config: Any = None,
-                          timing: dict[str, Any] | None = None) -> Path:
+def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict[str, Any],
+                          metrics: TrajectoryMetrics | None = None, ground_truth_metrics: TrajectoryMetrics | None = None,
+                          config: XpressSlamConfig | None = None, timing: dict[str, Any] | None = None) -> Path:
     """``report.html`` of an odometry run folder."""
     run_dir = Path(run_dir)
     rows = [("frames", str(summary.get("n_frames"))), ("frames degenerate", str(summary.get("n_degenerate"))),
@@ -334,7 +363,8 @@ def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict
             rows += [(f"{label}: ATE RMSE, {m.alignment} (m)", fmt(m.ate_rmse_m)),
                      (f"{label}: drift (%)", fmt(m.drift_pct)),
                      (f"{label}: drift (deg/100 m)", fmt(m.drift_deg_per_100m, 3))]
-    tables = [{"title": "Summary", "header": ["quantity", "value"], "rows": rows}]
+    tables = [{"title": "Summary", "header": ["quantity", "value"], "rows": rows},
+              *bridged_table(summary.get("bridged_turns") or [])]
     if timing:
         tables.append(timing_table(timing))
     return render_report(run_dir / "report.html", f"odometry run: {sequence_name}",
