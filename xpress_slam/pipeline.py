@@ -28,6 +28,7 @@ from .checkpoint import dumps_state
 from .odometry import OdometryStep
 from .odometry.deskew import deskew_image
 from .odometry.pipeline import FrameLoopState, new_state, odometry_steps, restore_state
+from .odometry.timed import with_found_timing
 from .types import RadarFrame, Sequence, Trajectory
 
 log = logging.getLogger(__name__)
@@ -109,6 +110,8 @@ class SlamResult:
     ('missing': unreadable; the other reasons from ``odometry.turn_judge``)."""
     source: dict[str, Any] | None = None
     """Where the frames came from ({'path', 'format'}), set by the caller for metrics.json and ``--resume``."""
+    timing: dict[str, Any] | None = None
+    """The radar's timing the run used, each item stated or found (``odometry.timed.timing_record``)."""
 
     @property
     def n_frames(self) -> int:
@@ -164,7 +167,7 @@ class SlamResult:
             "optimized": self.metrics_optimized.to_dict() if self.metrics_optimized else None,
             "notes": list(self.notes),
             "interrupted": self.interrupted, "resumable": self.checkpoint is not None,
-            "resumed_from_frame": self.resumed_from_frame, "source": self.source,
+            "resumed_from_frame": self.resumed_from_frame, "source": self.source, "timing": self.timing,
         }
         return out
 
@@ -253,6 +256,7 @@ class SlamPipeline:
         A KeyboardInterrupt inside a frame ends the run too, without a checkpoint.
         """
         sequence = with_clutter_filter(sequence, self.config.clutter_filter)  # before any stage uses a frame
+        sequence = with_found_timing(sequence, self.config)  # the radar's timing, stated or found
         if len(sequence) == 0:
             raise XpressSlamError(f"sequence {sequence.name!r} has no frames")
         state = self._start(sequence, resume)

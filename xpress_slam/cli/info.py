@@ -22,18 +22,24 @@ def info_command(
     check: bool = typer.Option(False, "--check", help="Read every frame and count the unreadable ones "
                                "(exit code 1 if there are any)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON instead of a table."),
+    calibrate: bool = typer.Option(False, "--calibrate", help="Also find the radar's timing from the first turns "
+                                   "(intra-scan motion, rotation sense, stamp moment), as a run would."),
 ) -> None:
     """Show the detected format, frames, duration, frame rate, image size, resolution and GPS coverage.
 
     Examples:  xpress-slam info data/island01    xpress-slam info run.bag --format rosbag --check
+    xpress-slam info data/island01 --calibrate
     """
     from ..config import load_config
     from ..datasets import guess_format, open_sequence, summarize
 
-    cfg = load_config(config).dataset
+    full = load_config(config)
+    cfg = full.dataset
     name = format or (cfg.format if cfg.format != "auto" else None) or guess_format(dataset)
     sequence = open_sequence(dataset, cfg, format=name)
     info = summarize(sequence, name)
+    if calibrate:
+        info.extra.update(_timing_rows(sequence, full))
     bad: list[tuple[int, str]] = []
     if check:
         with progress_bar("reading frames", len(sequence)) as advance:
@@ -48,6 +54,14 @@ def info_command(
         console.print_json(json.dumps({**info.__dict__}, default=str))
         _fail_on_unreadable(bad, len(sequence), dataset)
         return
+    console.print(_info_table(info, dataset))
+    for i, msg in bad[:10]:
+        say(console, f"unreadable frame {i}:", msg, style="yellow")
+    _fail_on_unreadable(bad, len(sequence), dataset)
+
+
+def _info_table(info, dataset: Path) -> Table:
+    """The summary as a two-column table (the reader's extras after the common items)."""
     table = Table(title=f"{info.name}  ({dataset})", show_header=True, header_style="bold")
     table.add_column("item")
     table.add_column("value")
@@ -73,10 +87,24 @@ def info_command(
         rows.append((key.replace("_", " "), fmt(value)))
     for key, value in rows:
         table.add_row(key, value)
-    console.print(table)
-    for i, msg in bad[:10]:
-        say(console, f"unreadable frame {i}:", msg, style="yellow")
-    _fail_on_unreadable(bad, len(sequence), dataset)
+    return table
+
+
+def _timing_rows(sequence, config) -> dict[str, str]:
+    """What a run would use for the radar's timing: each item's value, source and the calibration's
+    confidence, and the gain it measured (``odometry.timed``)."""
+    from ..odometry.timed import TIMING_KEY, with_found_timing
+
+    record = with_found_timing(sequence, config).metadata[TIMING_KEY]
+    cal = record["calibration"]
+    rows = {}
+    for item, source in record["source"].items():
+        conf = f", confidence {cal['confidence'][item]:.2f}" if cal else ""
+        rows[f"timing: {item}"] = f"{record[item]} ({source}{conf})"
+    if cal:
+        rows["timing: calibration"] = (f"shear gain {cal['scores']['shear_gain']:+.2f} +- "
+                                       f"{cal['scores']['shear_gain_se']:.2f} from {cal['n_turns']} turns")
+    return rows
 
 
 def _fail_on_unreadable(bad: list[tuple[int, str]], n: int, dataset: Path) -> None:

@@ -269,6 +269,8 @@ def write_slam_report(run_dir: str | Path, result: SlamResult, config: XpressSla
         title = f"session {result.sequence_name} of the multi-session map {' + '.join(session['sessions'])}"
         verdict = f"{session_verdict(session, enu)} Alone, {verdict}"
         descriptions = session_file_descriptions(session["frame"], enu)
+    if getattr(result, "timing", None):
+        tables.append(timing_table(result.timing))
     tables += bridged_table(result.summary()["bridged_turns"])
     tables += gps_table(result.metrics_optimized)
     tally = reason_tally(result.candidates)
@@ -388,9 +390,21 @@ def odometry_verdict(metrics: TrajectoryMetrics | None, n_frames: int) -> str:
     return f"the odometry drifted {fmt(metrics.drift_pct)} % of the distance over {km} ({ate})."
 
 
+def timing_table(record: dict[str, Any]) -> dict[str, Any]:
+    """The report table of a run's radar timing (``odometry.timed.timing_record``): value, source, confidence."""
+    cal = record.get("calibration") or {}
+    rows = [(item, str(record[item]), record["source"][item],
+             fmt((cal.get("confidence") or {}).get(item), 2) if cal else "-")
+            for item in ("intra_scan_motion", "rotation_direction", "stamp_moment")]
+    return {"title": "Radar timing", "header": ["item", "value", "source", "confidence of the calibration"],
+            "rows": rows, "note": "files / config: stated; found: from the first turns; assumed: the reader's "
+                                  "default (docs/intra_scan_motion.md)"}
+
+
 def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict[str, Any],
                           metrics: TrajectoryMetrics | None = None, ground_truth_metrics: TrajectoryMetrics | None = None,
-                          config: XpressSlamConfig | None = None, interrupted: bool = False) -> Path:
+                          config: XpressSlamConfig | None = None, timing: dict[str, Any] | None = None,
+                          interrupted: bool = False) -> Path:
     """``report.html`` of an odometry run folder (``interrupted``: the run was stopped, and the page says so)."""
     run_dir = Path(run_dir)
     rows = [("frames", str(summary.get("n_frames"))), ("frames degenerate", str(summary.get("n_degenerate"))),
@@ -402,6 +416,8 @@ def write_odometry_report(run_dir: str | Path, sequence_name: str, summary: dict
                      (f"{label}: drift (deg/100 m)", fmt(m.drift_deg_per_100m, 3))]
     tables = [{"title": "Summary", "header": ["quantity", "value"], "rows": rows}, *gps_table(metrics),
               *bridged_table(summary.get("bridged_turns") or [])]
+    if timing:
+        tables.append(timing_table(timing))
     n_frames = int(summary.get("n_frames") or 0)
     verdict = odometry_verdict(metrics, n_frames)
     if interrupted:

@@ -122,6 +122,7 @@ def write_odometry_run(out_root: str | Path, sequence: Sequence, result: Odometr
                                 "interrupted": bool(getattr(result, "interrupted", False)),
                                 "geodetic_origin": list(origin) if origin is not None else None,
                                 "odometry": result.summary(),
+                                "timing": getattr(sequence, "metadata", {}).get("timing"),
                                 "evaluation": {}, "files": {k: Path(v).name for k, v in files.items()}}
         if metrics is not None:
             data["evaluation"]["gps"] = metrics.to_dict()
@@ -131,5 +132,5 @@ def write_odometry_run(out_root: str | Path, sequence: Sequence, result: Odometr
         from .report import write_odometry_report
 
         write_odometry_report(run_dir, sequence.name, data["odometry"], metrics, ground_truth_metrics, config,
-                              interrupted=data["interrupted"])
+                              data["timing"], interrupted=data["interrupted"])
     return folder.commit(move_latest=not data["interrupted"])

@@ -18,6 +18,7 @@ from ..io.slam_results import write_slam_run
 from ..odometry import OdometryPipeline, OdometryResult, check_usable_frames
 from ..pipeline import SlamPipeline, SlamResult
 from ..checkpoint import refused_global
+from ..odometry.timed import TIMING_KEY, timed
 from .base import QUIET, ConfigLike, Monitor, as_config, held, open_window
 
 log = logging.getLogger(__name__)
@@ -59,7 +60,7 @@ def resume(run_dir: str | Path, out: str | Path = DEFAULT_OUT, monitor: Monitor 
 
 def _slam(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str | None, jump: int,
           resume_dir: Path | None, monitor: Monitor) -> SlamRun:
-    seq = open_window(dataset_dir, cfg.dataset, format, jump)
+    seq, cfg = timed(open_window(dataset_dir, cfg.dataset, format, jump), cfg)
     if resume_dir is not None:
         folder = RunFolder.reopen(resume_dir)
         checkpoint = read_checkpoint(resume_dir)
@@ -75,6 +76,7 @@ def _slam(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str | Non
                                       stop=stop, resume=checkpoint[0] if checkpoint is not None else None)
                 advance(0, loops=len(result.accepted))  # the loops settled after the last frame too
             result.source = {"path": str(Path(dataset_dir).resolve()), "format": format}
+            result.timing = seq.metadata.get(TIMING_KEY)
             check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
                                 cfg.odometry.max_unusable_share, complete=not result.interrupted)
             with held(stop):
@@ -145,7 +147,8 @@ def odometry(dataset_dir: str | Path, config: ConfigLike = None, out: str | Path
     against GPS, written into ``out/<sequence>/odometry/<time>/``. A stop request ends it after the
     current frame and writes the trajectory so far (``metrics.json``: ``interrupted``)."""
     cfg = as_config(config)
-    seq = with_clutter_filter(open_window(dataset_dir, cfg.dataset, format, jump), cfg.clutter_filter)
+    seq, cfg = timed(open_window(dataset_dir, cfg.dataset, format, jump), cfg)
+    seq = with_clutter_filter(seq, cfg.clutter_filter)
     folder = RunFolder.create(out, seq.name, "odometry")
     try:
         with monitor.interrupt() as stop:
