@@ -238,14 +238,12 @@ def _jumping_run(world, config: OdometryConfig, n: int = 9, jump_from: int = 6, 
     return odo, [relative_pose(poses[0], p) for p in poses], est
 
 
-def test_registration_jumping_far_from_the_prediction_is_bridged_and_counted(world):
+def test_a_sharp_manoeuvre_the_image_priors_see_is_believed(world):
+    """A turn seen from a pose turned 40 deg more than the constant-velocity prediction (a hairpin's apex): the
+    polar correlation sees the turn, so the registration is believed, not bridged."""
     odo, true_rel, est = _jumping_run(world, OdometryConfig())
-    assert odo.n_degenerate == 1 and odo.judge.bridged[0][0] == 6
-    assert odo.judge.bridged[0][2].startswith("far from the motion model")
-    err = se2_params(relative_pose(true_rel[6], est[6]))  # the bridged turn keeps the constant-velocity pose
-    assert np.hypot(err[0], err[1]) < SETTINGS.resolution_m and abs(np.rad2deg(err[2])) < 1.0
-    end = se2_params(relative_pose(true_rel[-1], est[-1]))  # and the turns after it register as before
-    assert np.hypot(end[0], end[1]) < 2 * SETTINGS.resolution_m and abs(np.rad2deg(end[2])) < 1.0
+    assert odo.n_degenerate == 0
+    assert abs(np.rad2deg(se2_params(relative_pose(est[5], est[6]))[2]) - 40.0) < 2.0
 
 
 def test_jumps_in_a_row_end_after_max_jumps_in_row():
@@ -255,8 +253,9 @@ def test_jumps_in_a_row_end_after_max_jumps_in_row():
     far, near = se2(0.0, 0.0, np.deg2rad(30.0)), se2(5.0, 1.0, np.deg2rad(1.0))
     for _ in range(MIN_HISTORY_TURNS):  # the motion model is judged by once it rests on a few good turns
         assert judge.judge_registration(500, 400, near, np.eye(3), 1.0) is None
-    verdicts = [judge.judge_registration(500, 400, far, np.eye(3), 1.0) is not None for _ in range(5)]
+    verdicts = [judge.judge_registration(500, 400, far, np.eye(3), 1.0, np.eye(3)) is not None for _ in range(5)]
     assert verdicts == [True] * MAX_JUMPS_IN_ROW + [False, True]  # then the ship's own motion is believed
+    assert judge.judge_registration(500, 400, far, np.eye(3), 1.0, far) is None  # the image priors saw the turn
     assert judge.judge_registration(500, 400, far, None, 1.0) is None  # no motion model: nothing to judge by
     # across a gap of 3 turns the ship may be 3 times as far from the prediction
     assert judge.judge_registration(500, 400, se2(60.0, 0.0, 0.0), np.eye(3), 3.0) is None

@@ -161,7 +161,7 @@ class RadarOdometry:
             estimate = self._register(seen, time_turns, guess, dt, frame.settings)
             reason = self.judge.judge_registration(estimate.n_registered, estimate.n_matched, estimate.pose,
                                                    self.pose @ predicted if self.velocity_known else None,
-                                                   dt / frame.settings.rotation_period_s)
+                                                   dt / frame.settings.rotation_period_s, self.pose @ guess.delta)
             if reason is not None:
                 return self._bridge(frame.index, frame.stamp_ns, reason, {"points": (t1 - t0) * 1e3})
         t3 = time.perf_counter()

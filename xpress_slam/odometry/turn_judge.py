@@ -11,8 +11,9 @@ Two kinds of test, both against what a radar image of sea and coast can be:
   of the swept area bright (saturation or noise: sea, coast and even heavy rain leave most of it dark),
   too few points;
 * the registration (``judge_registration``): too few of the turn's points found the map compared
-  with the recent good turns (noise registers onto nothing), or a pose farther from the motion model
-  than a ship moves in one turn.
+  with the recent good turns (noise registers onto nothing), or a pose farther than a ship moves in one
+  turn both from the constant-velocity prediction and from the image priors' guess (a sharp manoeuvre
+  leaves the prediction behind, but the polar correlation, which searches every yaw, sees it).
 """
 
 from __future__ import annotations
@@ -82,24 +83,40 @@ class TurnJudge:
         return None
 
     def judge_registration(self, n_points: int, n_matched: int, pose: np.ndarray, predicted: np.ndarray | None,
-                           turns: float) -> str | None:
+                           turns: float, guessed: np.ndarray | None = None) -> str | None:
         """Why a registered turn cannot be believed (None: it can); ``predicted`` is the constant-velocity
-        pose (None: no motion model yet), ``turns`` the time since the last good turn in antenna turns."""
+        pose (None: no motion model yet), ``guessed`` the image priors' (the polar correlation searches every
+        yaw, so a sharp manoeuvre the prediction misses is in it), ``turns`` the time since the last good turn
+        in antenna turns. A pose far from the prediction is refused only when it is far from the guess too."""
         share = n_matched / max(n_points, 1)
         if len(self._match_shares) >= MIN_HISTORY_TURNS:
             usual = float(np.median(self._match_shares))
             if share < MIN_MATCH_RATIO * usual:
                 return (f"poor overlap with the map ({100 * share:.0f} % of its points matched, "
                         f"{100 * usual:.0f} % usually)")
-        x, y, yaw = se2_params(se2_inverse(predicted) @ pose) if predicted is not None else (0.0, 0.0, 0.0)
-        scale = max(1.0, turns)
-        far = np.hypot(x, y) > MAX_TRANSLATION_JUMP_M * scale or abs(np.rad2deg(yaw)) > MAX_YAW_JUMP_DEG * scale
+        off = _offset(pose, predicted)
+        far = off is not None and _beyond(off, turns) and (guessed is None or _beyond(_offset(pose, guessed), turns))
         if far and len(self._match_shares) >= MIN_HISTORY_TURNS and self._jumps_in_row < MAX_JUMPS_IN_ROW:
             self._jumps_in_row += 1
-            return f"far from the motion model ({np.hypot(x, y):.0f} m, {abs(np.rad2deg(yaw)):.1f} deg off)"
+            return (f"far from the motion model and the image priors ({off[0]:.0f} m, {off[1]:.1f} deg off the "
+                    "prediction)")
         self._jumps_in_row = 0
         self._match_shares.append(share)
         return None
 
     def bridge(self, index: int, stamp_ns: int, reason: str) -> None:
         self.bridged.append((int(index), int(stamp_ns), reason))
+
+
+def _offset(pose: np.ndarray, reference: np.ndarray | None) -> tuple[float, float] | None:
+    """(metres, degrees) between ``pose`` and ``reference`` (None without a reference)."""
+    if reference is None:
+        return None
+    x, y, yaw = se2_params(se2_inverse(reference) @ pose)
+    return float(np.hypot(x, y)), float(abs(np.rad2deg(yaw)))
+
+
+def _beyond(offset: tuple[float, float], turns: float) -> bool:
+    """Whether an offset is more than a ship moves off its course in ``turns`` antenna turns."""
+    scale = max(1.0, turns)
+    return offset[0] > MAX_TRANSLATION_JUMP_M * scale or offset[1] > MAX_YAW_JUMP_DEG * scale
