@@ -24,10 +24,9 @@ from .errors import XpressSlamError
 from .evaluation.loops import LoopEvaluation, evaluate_loops, is_wrong
 from .evaluation.trajectory import TrajectoryMetrics, evaluate_run
 from .geometry import relative_pose
-from .checkpoint import dumps_state
 from .odometry import OdometryStep
 from .odometry.deskew import deskew_image
-from .odometry.pipeline import FrameLoopState, new_state, odometry_steps, restore_state
+from .odometry.pipeline import FrameLoopState, frame_boundary, new_state, odometry_steps, restore_state
 from .odometry.timed import with_found_timing
 from .types import RadarFrame, Sequence, Trajectory
 
@@ -267,11 +266,8 @@ class SlamPipeline:
                 self._add_to_graph(state, i)
                 if state.closure is not None:
                     self._add_loops(state, self._close_loops(state, i, frame, step))
-                if progress is not None:
-                    progress(1)
-                if stop is not None and i + 1 < state.n_frames and stop(i):
-                    state.elapsed_s = time.perf_counter() - started
-                    checkpoint = dumps_state(state)
+                checkpoint = frame_boundary(state, i, progress, stop, started)
+                if checkpoint is not None:
                     break
             if state.closure is not None:
                 self._add_loops(state, state.closure.finish())  # the verifications still in the worker

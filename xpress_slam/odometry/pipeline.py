@@ -167,6 +167,17 @@ def odometry_steps(sequence: Sequence, state: FrameLoopState,
             yield i, frame, step
 
 
+def frame_boundary(state: FrameLoopState, i: int, progress: Callable[[int], None] | None,
+                   stop: Callable[[int], bool] | None, started_s: float) -> bytes | None:
+    """After frame ``i``: ``progress(1)``, and the checkpoint when ``stop(i)`` ends the run there (None: go on)."""
+    if progress is not None:
+        progress(1)
+    if stop is not None and i + 1 < state.n_frames and stop(i):
+        state.elapsed_s = time.perf_counter() - started_s
+        return dumps_state(state)
+    return None
+
+
 class OdometryPipeline:
     """Radar odometry over every frame of a sequence."""
 
@@ -198,11 +209,8 @@ class OdometryPipeline:
         try:
             for i, frame, step in odometry_steps(sequence, state, self.prefetch):
                 state.record(i, step, frame is None)
-                if progress is not None:
-                    progress(1)
-                if stop is not None and i + 1 < state.n_frames and stop(i):
-                    state.elapsed_s = time.perf_counter() - started
-                    checkpoint = dumps_state(state)
+                checkpoint = frame_boundary(state, i, progress, stop, started)
+                if checkpoint is not None:
                     break
         except KeyboardInterrupt:  # inside a frame: its state is half-updated, so no checkpoint
             pass
