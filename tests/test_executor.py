@@ -59,7 +59,9 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 
 def _summary(out: Path, kind: str = "batch", stem: str = "summary") -> list[dict[str, str]]:
-    return _rows(out / kind / kind / "latest" / f"{stem}.csv")
+    """The rows of the one batch (or sweep) summary under ``out`` (``<out>/<root or grid>/<kind>/latest``)."""
+    (latest,) = out.glob(f"*/{kind}/latest")
+    return _rows(latest / f"{stem}.csv")
 
 
 def _results(rows: list[dict[str, str]]) -> list[dict[str, str]]:

@@ -960,3 +960,19 @@ def test_help_text_wraps_at_the_terminal_not_the_docstring(monkeypatch, capsys):
     assert any("metrics.json, the effective config" in line for line in lines)
     assert any(line.strip() == "xpress-slam odometry data/single_island --out results" or
                "Example: xpress-slam odometry data/single_island --out results" in line for line in lines)
+
+
+def test_gps_faster_than_a_ship_throughout_is_kept_and_said():
+    """Item 1: a track faster than any ship everywhere (another vehicle, stamps in the wrong unit) is not
+    emptied fix by fix: nothing is rejected for its speed, and the check says why."""
+    import numpy as np
+
+    from xpress_slam.evaluation.gps_check import check_fixes
+    from xpress_slam.types import GpsTrack
+
+    n = 60
+    fast = GpsTrack(np.arange(n, dtype=np.int64) * 1_000_000_000, 35.0 + np.arange(n) * 100.0 / 111_000.0,
+                    np.full(n, 129.0))
+    checked = check_fixes(fast)
+    assert checked.rejected == [] and len(checked.stamps_ns) == n
+    assert "faster than a ship" in checked.warning

@@ -26,6 +26,10 @@ FIX_JUMP_ALLOWANCE_M = 50.0
 open sky, some tens with multipath near quays; 50 m stays far below the kilometres of a wrong fix."""
 NEIGHBOURS = 3
 """Accepted fixes on each side in time that a fix is compared with."""
+MAX_JUMP_SHARE = 0.5
+"""When more of the fixes than this would be rejected as jumps, the track as a whole is faster than a ship
+(another vehicle, or stamps in the wrong unit): no fix is rejected for its speed, and ``CheckedFixes.warning``
+says so, rather than the reference losing most of its fixes."""
 
 
 @dataclass(frozen=True)
@@ -128,6 +132,8 @@ class CheckedFixes:
     n_fixes: int
     """Fixes in the track, rejected ones included."""
     origin: tuple[float, float]
+    warning: str | None = None
+    """Why the fixes were not checked for jumps (see ``MAX_JUMP_SHARE``), or None."""
 
     def summary(self, shown: int = 5) -> str:
         """One line: how many fixes were rejected, the first ``shown`` named with their reasons."""
@@ -157,6 +163,12 @@ def check_fixes(gps: GpsTrack, origin: tuple[float, float] | None = None) -> Che
     if good.any():
         xy[good] = LocalFrame(*origin).to_local(lat[good], lon[good])
     jumped = implausible_fixes(t, xy, good)
+    warning = None
+    if jumped.sum() > MAX_JUMP_SHARE * good.sum():
+        warning = (f"{int(jumped.sum())} of {int(good.sum())} GPS fixes imply more than {MAX_SHIP_SPEED_M_S:g} m/s "
+                   f"from their neighbours: the track is faster than a ship (stamps in the wrong unit?); its fixes "
+                   "are not checked for jumps")
+        jumped[:] = False
     kept = good & ~jumped
     reasons = {}
     for i in np.flatnonzero(~kept):
@@ -166,4 +178,4 @@ def check_fixes(gps: GpsTrack, origin: tuple[float, float] | None = None) -> Che
     source = getattr(gps, "source", None)
     rejected = [RejectedFix(int(order[i]), int(t[i]), why, source,
                             None if lines is None else int(lines[order[i]])) for i, why in reasons.items()]
-    return CheckedFixes(t[kept], xy[kept], rejected, len(t), origin)
+    return CheckedFixes(t[kept], xy[kept], rejected, len(t), origin, warning)

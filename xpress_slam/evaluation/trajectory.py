@@ -134,8 +134,11 @@ def gps_at_stamps(gps: GpsTrack | None, origin: tuple[float, float] | None, stam
 
 
 def checked_fixes(gps: GpsTrack, origin: tuple[float, float] | None) -> CheckedFixes:
-    """``gps_check.check_fixes`` about ``default_origin``; EvaluationError when no fix is a position."""
+    """``gps_check.check_fixes`` about ``default_origin``, what it rejected (or why it could not check) logged;
+    EvaluationError when fewer than two fixes are left."""
     checked = check_fixes(gps, default_origin(gps, origin))
+    for message in ([checked.summary()] if checked.rejected else []) + [checked.warning] * bool(checked.warning):
+        log.warning("%s", message)
     if len(checked.stamps_ns) < 2:
         raise EvaluationError(f"only {len(checked.stamps_ns)} of {len(gps)} GPS fixes are plausible: "
                               + checked.summary())
@@ -159,8 +162,6 @@ def gps_reference_checked(gps: GpsTrack, origin: tuple[float, float] | None, sta
     if gps is None or len(gps) < 2:
         raise EvaluationError("need at least two GPS fixes to build a reference")
     checked = checked_fixes(gps, origin)
-    if checked.rejected:
-        log.warning("%s", checked.summary())
     pos, valid = gps_at_stamps(gps, origin, stamps_ns, cfg.max_gps_gap_s, checked)
     stamps = np.asarray(stamps_ns, np.int64)[valid]
     xy = pos[valid]
@@ -447,7 +448,7 @@ class RunEvaluation:
 def gps_notes(metrics: TrajectoryMetrics, checked: CheckedFixes) -> list[str]:
     """What a reader of the metrics must know about the GPS they were measured against: fixes rejected,
     frames without GPS."""
-    notes = [checked.summary()] if checked.rejected else []
+    notes = ([checked.summary()] if checked.rejected else []) + ([checked.warning] if checked.warning else [])
     if metrics.n_frames_without_gps:
         notes.append(f"the GPS covers {metrics.n_frames_used} of {metrics.n_frames} frames: the metrics are over "
                      f"those {metrics.n_frames_used} only")
