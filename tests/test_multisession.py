@@ -135,6 +135,7 @@ def test_keyframes_survive_the_map_file(sessions):
     assert back.descriptors[3].cluster_count == kf.descriptors[3].cluster_count
 
 
+@pytest.mark.slow
 def test_cli_multi_session_run_and_localize(sessions, tmp_path):
     from xpress_slam.cli.app import main
 
@@ -210,6 +211,18 @@ def test_each_placed_session_folder_holds_what_a_run_alone_writes_in_the_common_
     assert np.hypot(*(start - true_start)) < PLACED_WITHIN_M < np.hypot(*true_start)
     report = (run / "small_loop_day2" / "report.html").read_text()
     assert "one of the 2 sessions of the multi-session map" in report and "placed in small_loop&#39;s frame" in report
+
+
+def test_a_placed_sessions_covariances_are_the_maps_with_the_first_session_held(two_session_run):
+    from xpress_slam.covariance import position_sigma_m
+    from xpress_slam.io.slam_results import read_pose_covariances
+
+    ms, run, _ = two_session_run
+    first = position_sigma_m(read_pose_covariances(run / ms.names[0] / "optimized_covariance.csv")[1])
+    second = position_sigma_m(read_pose_covariances(run / ms.names[1] / "optimized_covariance.csv")[1])
+    assert len(second) == ms.sessions[1].n_frames
+    assert first[0] < 0.05  # the map's frame is the first session's first pose
+    assert second[0] > 10 * first[0]  # the second session is placed only through the loops
 
 
 def test_a_session_folders_metrics_are_the_maps_numbers_for_it(two_session_run):

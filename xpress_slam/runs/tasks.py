@@ -24,6 +24,7 @@ from ..io.tables import write_table
 from ..odometry import check_usable_frames
 from ..pipeline import SlamPipeline, SlamResult
 from ..sweep import Setting, load_grid, setting_table
+from ..odometry.timed import TIMING_KEY, timed
 from .base import QUIET, ConfigLike, Monitor, as_config, open_window
 from .single import DEFAULT_OUT
 
@@ -194,8 +195,9 @@ def slam_task(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str |
     its run folder written under ``out``; returns only the summary row. A sequence whose frames are
     mostly unusable fails as a task."""
     cfg = task_config(cfg)
-    seq = open_window(dataset_dir, cfg.dataset, format, jump)
+    seq, cfg = timed(open_window(dataset_dir, cfg.dataset, format, jump), cfg)
     result = SlamPipeline(cfg).run(seq)
+    result.timing = seq.metadata.get(TIMING_KEY)
     check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
                         cfg.odometry.max_unusable_share, complete=True)
     run_dir = write_slam_run(out, result, cfg)
