@@ -271,7 +271,7 @@ def write_slam_report(run_dir: str | Path, result: SlamResult, config: XpressSla
         descriptions = session_file_descriptions(session["frame"], enu)
     if getattr(result, "timing", None):
         tables.append(timing_table(result.timing))
-    tables += bridged_table(result.summary()["bridged_turns"])
+    tables += bridged_table(result.summary().get("bridged_turns") or [])
     tables += gps_table(result.metrics_optimized)
     tally = reason_tally(result.candidates)
     if tally:
@@ -354,7 +354,6 @@ def write_multisession_report(run_dir: str | Path, result: MultiSessionResult,
     tables = [{"title": "Sessions", "header": [h for _, h in MULTISESSION_COLUMNS],
                "rows": session_table_rows(result.session_rows(), link=True),
                "note": f"{MULTISESSION_NOTE}; each session's own files (and report) in its sub-folder"}]
-    tables += bridged_table(result.summary()["bridged_turns"])
     tally = reason_tally(result.candidates)
     if tally:
         tables.append({"title": "Inter-session loop decisions by reason",
