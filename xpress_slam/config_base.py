@@ -51,12 +51,39 @@ class YamlMapping:
         return None
 
 
-def _key_lines(node: yaml.Node, prefix: tuple[str, ...], out: dict[tuple[str, ...], int]) -> None:
+def _key_lines(node: yaml.Node, prefix: tuple[str, ...], out: dict[tuple[str, ...], int],
+               repeated: list[tuple[tuple[str, ...], int, int]]) -> None:
+    """The line of every key path into ``out``; a key given twice in one mapping into ``repeated``."""
     if isinstance(node, yaml.MappingNode):
+        seen: dict[str, int] = {}
         for key, value in node.value:
             path = (*prefix, str(key.value))
-            out.setdefault(path, key.start_mark.line + 1)
-            _key_lines(value, path, out)
+            line = key.start_mark.line + 1
+            if str(key.value) in seen:
+                repeated.append((path, seen[str(key.value)], line))
+            seen[str(key.value)] = line
+            out.setdefault(path, line)
+            _key_lines(value, path, out, repeated)
+
+
+TEXT_BOMS = ((b"\xef\xbb\xbf", "utf-8-sig"), (b"\xff\xfe\x00\x00", "utf-32"), (b"\x00\x00\xfe\xff", "utf-32"),
+             (b"\xff\xfe", "utf-16"), (b"\xfe\xff", "utf-16"))
+"""Byte-order marks and the encodings they announce (a UTF-16 file saved by a Windows editor has one)."""
+
+
+def read_text(path: str | Path, error: type[XpressSlamError] = ConfigError) -> str:
+    """A text file (config, side file, table): UTF-8, or UTF-16/32 announced by a byte-order mark; ``error``
+    naming the file and line when it is neither, never a traceback or silently replaced characters."""
+    path = Path(path)
+    data = path.read_bytes()
+    encoding = next((enc for bom, enc in TEXT_BOMS if data.startswith(bom)), "utf-8")
+    try:
+        text = data.decode(encoding)
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1 if encoding == "utf-8" else None
+        raise error(f"not {encoding.upper()} text (byte 0x{data[exc.start]:02x} at offset {exc.start}); save it "
+                    "as UTF-8", path, line) from None
+    return text.lstrip("\ufeff")
 
 
 def read_yaml_mapping(path: str | Path, error: type[XpressSlamError] = ConfigError,
@@ -66,7 +93,7 @@ def read_yaml_mapping(path: str | Path, error: type[XpressSlamError] = ConfigErr
     path = Path(path)
     if not path.is_file():
         raise error("file not found", path)
-    text = path.read_text()
+    text = read_text(path, error)
     try:
         data = yaml.safe_load(text)
         root = yaml.compose(text)
@@ -79,6 +106,10 @@ def read_yaml_mapping(path: str | Path, error: type[XpressSlamError] = ConfigErr
     if not isinstance(data, dict):
         raise error(f"the top level must be {expected}", path)
     lines: dict[tuple[str, ...], int] = {}
+    repeated: list[tuple[tuple[str, ...], int, int]] = []
     if root is not None:
-        _key_lines(root, (), lines)
+        _key_lines(root, (), lines, repeated)
+    if repeated:  # YAML keeps the last silently: one of the two is a mistake
+        keys, first, again = repeated[0]
+        raise error(f"'{'.'.join(keys)}' is given twice (lines {first} and {again}); keep one", path, again)
     return YamlMapping(path, data, lines)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import re
 import zlib
 from dataclasses import replace
 from decimal import Decimal, InvalidOperation
@@ -73,14 +74,32 @@ def decode_image_u8(data: bytes | np.ndarray, where: Path | str) -> np.ndarray:
         defect = png_defect(buf.tobytes())
         if defect is not None:
             raise FrameReadError(f"radar image is a {defect}", where)
-    image = cv2.imdecode(buf, cv2.IMREAD_ANYDEPTH | cv2.IMREAD_GRAYSCALE) if buf.size else None
+    image = cv2.imdecode(buf, cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR) if buf.size else None
     if image is None:
         raise FrameReadError("radar image is corrupt or not an image", where)
-    if image.ndim != 2:
-        image = image[..., 0]
-    image = to_u8(image)
+    image = to_u8(grey(image, where))
     check_square(image, where)
     return image
+
+
+_COLOUR_WARNED: set[str] = set()
+"""Folders already warned about colour images (once per folder)."""
+
+
+def grey(image: np.ndarray, where: Path | str) -> np.ndarray:
+    """A decoded image as one channel: a grey image stored as colour loses nothing; a colour one (a screen
+    capture with coloured echoes, an overlay) becomes its luminance, and the folder is warned about once."""
+    if image.ndim == 2:
+        return image
+    colour = image[..., :3]
+    if (colour == colour[..., :1]).all():
+        return np.ascontiguousarray(colour[..., 0])
+    folder = str(Path(where).parent)
+    if folder not in _COLOUR_WARNED:
+        _COLOUR_WARNED.add(folder)
+        log.warning("%s: colour radar images (first %s); read as grey (luminance): the echo strength of a "
+                    "coloured display may not map to brightness", folder, Path(where).name)
+    return cv2.cvtColor(np.ascontiguousarray(colour), cv2.COLOR_BGR2GRAY)
 
 
 def check_square(image: np.ndarray, where: Path | str) -> None:
@@ -152,19 +171,33 @@ def parse_rows(path: Path, n_cols: int | tuple[int, ...], delimiter: str | None 
         raise DataError("file not found", path)
     allowed = (n_cols,) if isinstance(n_cols, int) else tuple(n_cols)
     rows: list[tuple[int, list[str]]] = []
-    with path.open("r", encoding="utf-8-sig", errors="replace") as fh:  # -sig: a BOM is not part of the first row
-        for lineno, raw in enumerate(fh, start=1):
-            line = raw.strip()
-            if not line or line.startswith(comment):
-                continue
-            fields = [f.strip() for f in (line.split(delimiter) if delimiter else line.split())]
-            if not rows and allow_header and not is_number(fields[0]):
-                continue
-            if len(fields) not in allowed:
-                want = " or ".join(str(a) for a in allowed)
-                raise DataError(f"expected {want} fields, found {len(fields)}", path, lineno)
-            rows.append((lineno, fields))
+    first = True
+    for lineno, raw in enumerate(config_base.read_text(path, DataError).splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith(comment):
+            continue
+        fields = [f.strip() for f in (line.split(delimiter) if delimiter else line.split())]
+        if first and allow_header and not is_number(fields[0]):
+            first = False  # only the first line can be a header
+            continue
+        first = False
+        if len(fields) not in allowed:
+            want = " or ".join(str(a) for a in allowed)
+            raise DataError(f"expected {want} fields, found {len(fields)}{_separator_hint(line, delimiter)}",
+                            path, lineno)
+        rows.append((lineno, fields))
     return rows
+
+
+def _separator_hint(line: str, delimiter: str | None) -> str:
+    """Why a row may have split wrongly: fields separated by ';' or tabs (and decimal commas) instead of ','."""
+    if delimiter != ",":
+        return ""
+    for other, name in ((";", "';'"), ("\t", "tabs")):
+        if other in line:
+            return (f" (the fields look separated by {name}: write ',' between fields and '.' for decimals, "
+                    "not a decimal comma)")
+    return ""
 
 
 def read_header_table(path: Path, delimiter: str = ",") -> tuple[list[str], list[tuple[int, list[str]]]]:
@@ -174,20 +207,20 @@ def read_header_table(path: Path, delimiter: str = ",") -> tuple[list[str], list
         raise DataError("file not found", path)
     header: list[str] | None = None
     rows: list[tuple[int, list[str]]] = []
-    with path.open("r", encoding="utf-8-sig", errors="replace") as fh:
-        for lineno, raw in enumerate(fh, start=1):
-            line = raw.strip()
-            if not line or line.startswith("#"):
-                continue
-            fields = [f.strip() for f in line.split(delimiter)]
-            if header is None:
-                if is_number(fields[0]):
-                    raise DataError("the first line must be a header naming the columns", path, lineno)
-                header = [f.lower() for f in fields]
-                continue
-            if len(fields) != len(header):
-                raise DataError(f"expected {len(header)} fields (as in the header), found {len(fields)}", path, lineno)
-            rows.append((lineno, fields))
+    for lineno, raw in enumerate(config_base.read_text(path, DataError).splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        fields = [f.strip() for f in line.split(delimiter)]
+        if header is None:
+            if is_number(fields[0]):
+                raise DataError("the first line must be a header naming the columns", path, lineno)
+            header = [f.lower() for f in fields]
+            continue
+        if len(fields) != len(header):
+            raise DataError(f"expected {len(header)} fields (as in the header), found {len(fields)}"
+                            f"{_separator_hint(line, delimiter)}", path, lineno)
+        rows.append((lineno, fields))
     if header is None:
         raise DataError("empty file (expected a header line)", path)
     return header, rows
@@ -249,8 +282,15 @@ def warn_unless_ns(stamps_ns: np.ndarray, where: Path | str, what: str) -> None:
     log.warning("%s: %s look like %s, not Unix nanoseconds (largest %d)", where, what, looks, top)
 
 
+DECIMAL_STAMP = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
+"""A timestamp as text: ASCII digits, a point, an exponent; no '_' separators, other scripts' digits or
+spaces inside, which Python's number parsers would accept."""
+
+
 def stamp_to_ns(text: str, unit: str, path: Path | str, line: int | None, what: str = "timestamp") -> int:
     """A decimal timestamp string in ``unit`` -> integer nanoseconds, exactly (no float rounding)."""
+    if not DECIMAL_STAMP.fullmatch(text.strip()):
+        raise DataError(f"{what} is not a number: {text!r}", path, line)
     try:
         value = Decimal(text.strip())
     except InvalidOperation:
@@ -273,10 +313,27 @@ def stamps_to_ns(texts: list[str], unit: str, path: Path | str, lines: list[int]
 
 
 def _approx(text: str, path: Path | str, line: int | None, what: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise DataError(f"{what} is not a number: {text!r}", path, line) from None
+    if not DECIMAL_STAMP.fullmatch(text.strip()):
+        raise DataError(f"{what} is not a number: {text!r}", path, line)
+    return float(text)
+
+
+def drop_repeated_images(files: list[Path], stamps_ns: np.ndarray, what: str = "file name") -> tuple[list[Path],
+                                                                                                   np.ndarray]:
+    """Images (sorted by stamp) that another image's name gives the same stamp: when both hold the same bytes,
+    the first is kept and the pair named in a warning; when they differ, which is the frame cannot be told,
+    so a DataError names both."""
+    stamps_ns = np.asarray(stamps_ns, np.int64)
+    keep = np.ones(len(files), bool)
+    for k in np.flatnonzero(np.diff(stamps_ns) == 0) + 1:
+        first = files[int(np.flatnonzero(stamps_ns == stamps_ns[k])[0])]
+        if first.read_bytes() != files[k].read_bytes():
+            raise DataError(f"{first.name} and {files[k].name} have the same {what} stamp {stamps_ns[k]} but "
+                            "different images; remove the wrong one", files[k].parent)
+        log.warning("%s: %s has the same %s stamp as %s and the same image; %s is used", files[k].parent,
+                    files[k].name, what, first.name, first.name)
+        keep[k] = False
+    return [f for f, k in zip(files, keep) if k], stamps_ns[keep]
 
 
 def check_sorted(stamps_ns: np.ndarray, path: Path, lines: list[int] | None = None, what: str = "timestamps",
@@ -345,12 +402,29 @@ def sorted_gps(stamps_ns: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.
     """A GpsTrack with its rows sorted by time (warning on unsorted/duplicate rows)."""
     order = check_sorted(stamps_ns, Path(path), lines, "GPS stamps")
     return GpsTrack(np.asarray(stamps_ns)[order], np.asarray(lat)[order], np.asarray(lon)[order],
-                    None if alt is None else np.asarray(alt)[order], None if cov is None else np.asarray(cov)[order])
+                    None if alt is None else np.asarray(alt)[order], None if cov is None else np.asarray(cov)[order],
+                    str(path), None if lines is None else np.asarray(lines, np.int64)[order])
 
 
 def check_lat_lon(lat: float, lon: float, path: Path | str, line: int | None) -> None:
     if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
         raise DataError(f"lat/lon out of range: {lat}, {lon} (columns swapped, or not in degrees?)", path, line)
+
+
+def geodetic_origin(value: Any, path: Path | str) -> tuple[float, float] | None:
+    """A side file's ``geodetic_origin: [lat, lon]`` as two floats in range (None when not given); DataError
+    naming the file otherwise."""
+    if value is None:
+        return None
+    if not (isinstance(value, (list, tuple)) and len(value) == 2):
+        raise DataError(f"geodetic_origin must be [lat, lon] in degrees, got {value!r}", path)
+    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+        raise DataError(f"geodetic_origin must be [lat, lon] in degrees (two numbers), got {list(value)!r}", path)
+    lat, lon = float(value[0]), float(value[1])
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise DataError(f"geodetic_origin {list(value)!r} is out of range: latitude within +-90, longitude "
+                        "within +-180 (swapped?)", path)
+    return lat, lon
 
 
 # ----------------------------------------------------------------------------------------------- settings
@@ -362,6 +436,11 @@ def read_yaml_mapping(path: Path) -> dict[str, Any]:
 
 RADAR_NUMBERS = ("resolution_m", "max_range_m", "min_range_m", "rotation_rpm", "pulse_length_m")
 """The numeric ``RadarSettings`` fields a side file may set."""
+MAX_RADAR_RANGE_M = 200_000.0
+"""No marine radar sees beyond ~100 nautical miles (185 km): a distance setting above this is a typo or a wrong
+unit (and would overflow the polar grids)."""
+MAX_ROTATION_RPM = 600.0
+"""Marine antennas turn at 12-60 rpm (some 120-250); above this the setting is not an antenna speed."""
 RADAR_CHOICES = {"rotation_direction": ROTATION_DIRECTIONS, "stamp_moment": tuple(STAMP_MOMENTS)}
 """The ``RadarSettings`` fields a side file may set to one of a few names (the antenna's turn)."""
 
@@ -380,6 +459,10 @@ def check_radar_numbers(settings: dict[str, Any], where: Path | str) -> dict[str
             raise DataError(f"{key} must be a number, got {out[key]!r}", where) from None
         if out[key] < 0 or (key in ("resolution_m", "rotation_rpm") and out[key] == 0):
             raise DataError(f"{key} must be positive, got {out[key]}", where)
+        limit = MAX_ROTATION_RPM if key == "rotation_rpm" else MAX_RADAR_RANGE_M
+        if not out[key] <= limit:  # (NaN too)
+            raise DataError(f"{key} {out[key]:g} is beyond any marine radar's (at most {limit:g}); a typo or a wrong "
+                            "unit?", where)
     for key, allowed in RADAR_CHOICES.items():
         if out.get(key) is not None and out[key] not in allowed:
             raise DataError(f"{key} must be one of {', '.join(allowed)}, got {out[key]!r}", where)
@@ -433,6 +516,22 @@ def limit_frames(config: DatasetConfig | None, n: int) -> int:
 
 # ----------------------------------------------------------------------------------------------- sequence
 
+def warn_frame_gaps(stamps_ns: np.ndarray, paths: list[Path]) -> None:
+    """Warn once when the frames' stamps have gaps (``info.frame_gaps``): turns missing that no stamp list
+    keeps a slot for, which the odometry bridges by constant velocity."""
+    from .info import FRAME_GAP_FACTOR, frame_gaps
+
+    gaps = frame_gaps(stamps_ns)
+    if not len(gaps):
+        return
+    dt = np.diff(np.asarray(stamps_ns, np.int64)) * 1e-9
+    k = int(gaps[np.argmax(dt[gaps])])
+    log.warning("%s: %d gaps in the frame stamps (over %g median intervals of %.2f s); the largest, %.1f s, between "
+                "%s and %s (frames %d and %d); the odometry bridges a gap by constant velocity", paths[k].parent,
+                len(gaps), FRAME_GAP_FACTOR, float(np.median(dt)), float(dt[k]), paths[k].name, paths[k + 1].name,
+                k, k + 1)
+
+
 class ImageFolderSequence:
     """A sequence of radar images on disk, read lazily; one timestamp per image.
 
@@ -465,6 +564,7 @@ class ImageFolderSequence:
         self._loader = loader
         self._digests: dict[int, bytes] = {}
         self._repeat_warned = False
+        warn_frame_gaps(self.stamps_ns, self.image_paths)
 
     def __len__(self) -> int:
         return len(self.image_paths)

@@ -36,8 +36,9 @@ import yaml
 from ..errors import DataError, XpressSlamError
 from ..types import TIMING_FIELDS, TIMING_STATED, GpsTrack, RadarSettings, Trajectory
 from .base import (ImageFolderSequence, apply_overrides, check_gps_overlap, check_lat_lon, check_radar_numbers,
-                   check_ranges, check_sorted, first_image_size, limit_frames, match_stamps, orientation_from,
-                   parse_rows, read_yaml_mapping, sorted_gps, stamp_to_ns, to_float, warn_unless_ns)
+                   check_ranges, check_sorted, drop_repeated_images, first_image_size, geodetic_origin, limit_frames, match_stamps,
+                   orientation_from, parse_rows, read_yaml_mapping, sorted_gps, stamp_to_ns, to_float,
+                   warn_unless_ns)
 from .config import DatasetConfig
 
 log = logging.getLogger(__name__)
@@ -64,10 +65,9 @@ def is_moana(path: Path) -> bool:
 
 
 def _stamp_of(path: Path) -> int:
-    try:
-        return int(path.stem)
-    except ValueError:
-        raise DataError("MOANA radar file names must be integer nanosecond timestamps", path) from None
+    if not path.stem.isascii() or not path.stem.isdigit():
+        raise DataError("MOANA radar file names must be integer nanosecond timestamps (digits only)", path)
+    return int(path.stem)
 
 
 def read_gt_pose(path: Path) -> GpsTrack:
@@ -159,13 +159,14 @@ def default_settings(root: Path, image_size_px: int, kind: str | None = None) ->
 
 def _image_files(radar_dir: Path) -> tuple[list[Path], np.ndarray]:
     """The radar PNGs of ``radar_dir`` and the stamps their names give, in stamp order."""
-    files = sorted(p for p in radar_dir.iterdir() if p.suffix.lower() == ".png")
+    files = sorted(p for p in radar_dir.iterdir() if p.suffix.lower() == ".png" and not p.name.startswith("."))
+    # (hidden files: '._<name>' are macOS's resource forks beside the real images, not frames)
     if not files:
         raise DataError("no .png radar frames", radar_dir)
     stamps = np.array([_stamp_of(p) for p in files], np.int64)
     warn_unless_ns(stamps, radar_dir, "file names")
-    order = check_sorted(stamps, radar_dir, None, "frame stamps")
-    return [files[i] for i in order], stamps[order]
+    order = np.argsort(stamps, kind="stable")
+    return drop_repeated_images([files[i] for i in order], stamps[order])
 
 
 def _listed_frames(stamp_file: Path, files: list[Path], stamps: np.ndarray, radar_dir: Path,
@@ -250,7 +251,7 @@ class MoanaSequence(ImageFolderSequence):
             log.warning("%s: no %s; the run has no GPS reference", root, GT_FILE)
         check_gps_overlap(stamps, gps, root / GT_FILE)
         truth = read_true_pose(root / TRUE_POSE_FILE) if (root / TRUE_POSE_FILE).is_file() else None
-        origin = meta.get("geodetic_origin")
+        origin = geodetic_origin(meta.get("geodetic_origin"), root / META_FILE)
         n = limit_frames(config, len(files))
         files, stamps = files[:n], stamps[:n]
         metadata = {k: v for k, v in meta.items() if k != "radar"}
@@ -260,7 +261,7 @@ class MoanaSequence(ImageFolderSequence):
         metadata.update({"frame_order": order_source, "listed_without_image": n_missing, "sequence_type": kind,
                          "settings_source": source, TIMING_STATED: [k for k in TIMING_FIELDS if k in radar_meta]})
         super().__init__(root.name, files, stamps, settings, gps=gps, ground_truth=truth,
-                         geodetic_origin=tuple(origin) if origin else None, metadata=metadata,
+                         geodetic_origin=origin, metadata=metadata,
                          rotate_deg=rotate_deg, flip_lr=flip_lr)
 
 

@@ -42,7 +42,7 @@ import numpy as np
 
 from ..covariance import covariance_to_world, position_sigma_m
 from .results import common_stamps, write_effective_config, write_trajectory
-from .run_folder import RunFolder
+from .run_folder import RunFolder, output_errors
 from .tables import csv_cell, write_json
 
 if TYPE_CHECKING:
@@ -82,7 +82,8 @@ def write_g2o(path: str | Path, graph: PoseGraph, poses: np.ndarray | None = Non
 
 def write_slam_run(out_root: str | Path, result: SlamResult, config: XpressSlamConfig, folder: RunFolder | None = None) -> Path:
     """Write a ``SlamResult`` into ``folder`` (default: a new run folder under ``out_root/<sequence>/run/``);
-    the files are staged and renamed in together, then ``latest`` moves. Returns the run folder.
+    the files are staged and renamed in together, then ``latest`` moves (not for an interrupted run: ``latest``
+    names complete runs). Returns the run folder.
 
     Steps: the run's files in its own frame (``write_slam_files``); metrics.json; report.html last (it
     embeds the figures and lists the files).
@@ -90,14 +91,15 @@ def write_slam_run(out_root: str | Path, result: SlamResult, config: XpressSlamC
     from .report import write_slam_report
 
     folder = folder or RunFolder.create(out_root, result.sequence_name, "run")
-    run_dir = folder.staging
-    files = write_slam_files(run_dir, result, result.run_poses(), config,
-                             covariances=result.optimization.covariances)
-    data = result.summary()
-    data["files"] = {k: Path(v).name for k, v in files.items()}
-    write_json(run_dir / "metrics.json", data)
-    write_slam_report(run_dir, result, config)
-    return folder.commit()
+    with output_errors(folder.path):  # an OS error without a file name names the run folder
+        run_dir = folder.staging
+        files = write_slam_files(run_dir, result, result.run_poses(), config,
+                                 covariances=result.optimization.covariances)
+        data = result.summary()
+        data["files"] = {k: Path(v).name for k, v in files.items()}
+        write_json(run_dir / "metrics.json", data)
+        write_slam_report(run_dir, result, config)
+    return folder.commit(move_latest=not result.interrupted)
 
 
 def write_slam_files(run_dir: Path, result: SlamResult, poses: RunPoses, config: XpressSlamConfig,

@@ -37,6 +37,11 @@ def write_json(path: str | Path, data: dict[str, Any]) -> Path:
     return write_atomically(path, json.dumps(_jsonable(data), indent=2) + "\n")
 
 
+def counted(n: int, noun: str, plural: str | None = None) -> str:
+    """``1 keyframe``, ``3 keyframes``, ``2 revisit stretches``: a count with its noun in the right number."""
+    return f"{n} {noun if n == 1 else plural or noun + 's'}"
+
+
 def fmt(value: Any, digits: int = 2) -> str:
     """A value for a table cell: ``n/a`` when it is undefined (None, NaN, inf), never 0.00.
 

@@ -17,8 +17,9 @@ from ..io.run_folder import CHECKPOINT_FILE, RunFolder, write_atomically
 from ..io.slam_results import write_slam_run
 from ..odometry import OdometryPipeline, OdometryResult, check_usable_frames
 from ..pipeline import SlamPipeline, SlamResult
+from ..checkpoint import refused_global
 from ..odometry.timed import TIMING_KEY, timed
-from .base import QUIET, ConfigLike, Monitor, as_config, open_window
+from .base import QUIET, ConfigLike, Monitor, as_config, held, open_window
 
 log = logging.getLogger(__name__)
 
@@ -43,9 +44,10 @@ def slam(dataset_dir: str | Path, config: ConfigLike = None, out: str | Path = D
          format: str | None = None, jump: int = 0, monitor: Monitor = QUIET) -> SlamRun:
     """The SLAM pipeline on one sequence (from frame ``jump``), written into ``out/<sequence>/run/<time>/``.
 
-    The run folder is checked before any computation. A stop request of ``monitor`` (Ctrl-C in the CLI)
-    ends the run after the current frame: what is done and a checkpoint go into the run folder
-    (``metrics.json``: ``interrupted``), and ``resume`` continues it."""
+    The run folder is checked before any computation. A stop request of ``monitor`` (Ctrl-C, SIGTERM or SIGHUP
+    in the CLI) ends the run after the current frame: what is done and a checkpoint go into the run folder
+    (``metrics.json``: ``interrupted``), and ``resume`` continues it. While the run folder is written, a
+    further request waits for the end of the writing."""
     return _slam(Path(dataset_dir), as_config(config), Path(out), format, jump, None, monitor)
 
 
@@ -65,27 +67,30 @@ def _slam(dataset_dir: Path, cfg: XpressSlamConfig, out: Path, format: str | Non
     else:
         folder, checkpoint = RunFolder.create(out, seq.name, "run"), None
     try:
-        with monitor.progress(f"slam {seq.name}", len(seq)) as advance, monitor.interrupt() as stop:
-            if checkpoint is not None:
-                advance(int(checkpoint[1]))
-            pipeline = SlamPipeline(cfg)
-            result = pipeline.run(seq, progress=lambda n=1: advance(n, loops=pipeline.n_loops_so_far), stop=stop,
-                                  resume=checkpoint[0] if checkpoint is not None else None)
-        result.source = {"path": str(Path(dataset_dir).resolve()), "format": format}
-        result.timing = seq.metadata.get(TIMING_KEY)
-        check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
-                            cfg.odometry.max_unusable_share, complete=not result.interrupted)
-        run_dir = write_slam_run(out, result, cfg, folder)
+        with monitor.interrupt() as stop:
+            with monitor.progress(f"slam {seq.name}", len(seq)) as advance:
+                if checkpoint is not None:
+                    advance(int(checkpoint[1]))
+                pipeline = SlamPipeline(cfg)
+                result = pipeline.run(seq, progress=lambda n=1: advance(n, loops=pipeline.n_loops_so_far),
+                                      stop=stop, resume=checkpoint[0] if checkpoint is not None else None)
+                advance(0, loops=len(result.accepted))  # the loops settled after the last frame too
+            result.source = {"path": str(Path(dataset_dir).resolve()), "format": format}
+            result.timing = seq.metadata.get(TIMING_KEY)
+            check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
+                                cfg.odometry.max_unusable_share, complete=not result.interrupted)
+            with held(stop):
+                run_dir = write_slam_run(out, result, cfg, folder)
+                if result.checkpoint is not None:
+                    write_atomically(run_dir / CHECKPOINT_FILE, result.checkpoint)
+                elif not result.interrupted:
+                    folder.remove_file(CHECKPOINT_FILE)
     except BaseException:
         if resume_dir is None:
             folder.abandon()
         else:
             folder.discard_staging()
         raise
-    if result.checkpoint is not None:
-        write_atomically(run_dir / CHECKPOINT_FILE, result.checkpoint)
-    elif not result.interrupted:
-        folder.remove_file(CHECKPOINT_FILE)
     return SlamRun(result, run_dir, len(seq))
 
 
@@ -96,7 +101,15 @@ def read_checkpoint(run_dir: Path) -> tuple[bytes, int]:
         raise XpressSlamError(f"{run_dir}: no {CHECKPOINT_FILE} (not an interrupted run, or it was completed)")
     metrics = Path(run_dir) / "metrics.json"
     done = json.loads(metrics.read_text()).get("n_frames", 0) if metrics.is_file() else 0
-    return path.read_bytes(), int(done)
+    data = path.read_bytes()
+    try:
+        refused = refused_global(data)  # before anything of it runs
+    except ValueError as exc:
+        raise XpressSlamError(f"{path}: {exc}") from None
+    if refused is not None:
+        raise XpressSlamError(f"{path}: refused to load: the pickle names {refused}, which no checkpoint of "
+                              "xpress_slam holds (a crafted or foreign file?)")
+    return data, int(done)
 
 
 def resume_settings(run_dir: Path) -> tuple[Path, XpressSlamConfig, str | None]:
@@ -138,14 +151,17 @@ def odometry(dataset_dir: str | Path, config: ConfigLike = None, out: str | Path
     seq = with_clutter_filter(seq, cfg.clutter_filter)
     folder = RunFolder.create(out, seq.name, "odometry")
     try:
-        with monitor.progress(f"odometry {seq.name}", len(seq)) as advance, monitor.interrupt() as stop:
-            result = OdometryPipeline(cfg).run(seq, progress=advance, stop=stop)
-        check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
-                            cfg.odometry.max_unusable_share, complete=not result.interrupted)
-        ev = evaluate_run({"odometry": result.trajectory}, seq.gps, seq.geodetic_origin, seq.ground_truth,
-                          cfg.evaluation)
-        metrics, truth_metrics = ev.gps.get("odometry"), ev.truth.get("odometry")
-        run_dir = write_odometry_run(out, seq, result, cfg, metrics, truth_metrics, ev.geodetic_origin, folder)
+        with monitor.interrupt() as stop:
+            with monitor.progress(f"odometry {seq.name}", len(seq)) as advance:
+                result = OdometryPipeline(cfg).run(seq, progress=advance, stop=stop)
+            check_usable_frames(seq.name, result.n_frames, result.n_skipped, result.n_degenerate,
+                                cfg.odometry.max_unusable_share, complete=not result.interrupted)
+            with held(stop):
+                ev = evaluate_run({"odometry": result.trajectory}, seq.gps, seq.geodetic_origin, seq.ground_truth,
+                                  cfg.evaluation)
+                metrics, truth_metrics = ev.gps.get("odometry"), ev.truth.get("odometry")
+                run_dir = write_odometry_run(out, seq, result, cfg, metrics, truth_metrics, ev.geodetic_origin,
+                                             folder)
     except BaseException:
         folder.abandon()
         raise
