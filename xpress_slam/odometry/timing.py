@@ -63,8 +63,9 @@ SENSE_GAIN_RANGE = (0.5, 1.5)
 shifts moves it by some tenths (0.9-1.3 on the island presets)."""
 SE_INFLATION = 1.5
 """The gain's standard error is inflated by this much: neighbouring pairs share their images, and sector
-shifts at the same bearing are correlated over a few turns. Over 6 sessions of twins_island the gain
-scattered 1.1-1.4 times the least-squares error (``benchmarks/timing_calibration.py --seeds``)."""
+shifts at the same bearing are correlated over a few turns. Over 6 sessions of twins_island without
+intra-scan motion the gain scattered 1.4 times the least-squares error (``benchmarks/timing_calibration.py
+--seeds``)."""
 OFFSET_WINDOW_TURNS = 20
 """Window of turns laid on the GPS track by one rigid fit (absorbs the odometry's slow drift)."""
 OFFSET_STEP_TURNS = 0.05
