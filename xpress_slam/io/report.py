@@ -354,7 +354,7 @@ def write_multisession_report(run_dir: str | Path, result: MultiSessionResult,
     tables = [{"title": "Sessions", "header": [h for _, h in MULTISESSION_COLUMNS],
                "rows": session_table_rows(result.session_rows(), link=True),
                "note": f"{MULTISESSION_NOTE}; each session's own files (and report) in its sub-folder"}]
-    tables += bridged_table(result.summary()["bridged_turns"])
+    # a map has no turns of its own: each session's report (its sub-folder) lists the turns it bridged
     tally = reason_tally(result.candidates)
     if tally:
         tables.append({"title": "Inter-session loop decisions by reason",
