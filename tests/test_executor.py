@@ -59,7 +59,9 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 
 def _summary(out: Path, kind: str = "batch", stem: str = "summary") -> list[dict[str, str]]:
-    return _rows(out / kind / kind / "latest" / f"{stem}.csv")
+    """The table of the one batch / sweep under ``out`` (``<out>/<root or grid>/<kind>/latest/``)."""
+    (path,) = out.glob(f"*/{kind}/latest/{stem}.csv")
+    return _rows(path)
 
 
 def _results(rows: list[dict[str, str]]) -> list[dict[str, str]]:
