@@ -98,16 +98,12 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return found
 
 
-LEFT_TO_THE_ODOMETRY_REWRITE = [["xpress_slam.config", "xpress_slam.odometry", "xpress_slam.odometry.pipeline"]]
-"""The one cycle left: ``odometry/pipeline.py`` imports ``config.py`` inside a function, and ``config.py``
-imports ``odometry.config`` (which runs ``odometry/__init__.py``). The odometry rewrite of issue 26
-removes that import; delete this entry then."""
 
 
 def test_the_package_has_no_import_cycle():
     graph = import_graph()
     assert len(graph) > 50 and "xpress_slam.pipeline" in graph["xpress_slam.runs.single"]
-    assert [c for c in cycles(graph) if c not in LEFT_TO_THE_ODOMETRY_REWRITE] == []
+    assert cycles(graph) == []
 
 
 def test_a_cycle_through_a_function_level_import_is_found(tmp_path):

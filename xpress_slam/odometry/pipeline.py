@@ -183,11 +183,7 @@ class OdometryPipeline:
 
     run_kind = "an odometry run"
 
-    def __init__(self, config: XpressSlamConfig | None = None, keep_points: bool = False, prefetch: bool = False):
-        if config is None:
-            from ..config import XpressSlamConfig
-
-            config = XpressSlamConfig()
+    def __init__(self, config: XpressSlamConfig, keep_points: bool = False, prefetch: bool = False):
         self.config = config
         self.keep_points = keep_points
         self.prefetch = prefetch
