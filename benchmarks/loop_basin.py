@@ -43,7 +43,7 @@ def main() -> None:
     logging.basicConfig(level=logging.WARNING)
 
     from xpress_slam import load_config, open_sequence
-    from xpress_slam.backend.verification import KeyframeData, LoopVerifier
+    from xpress_slam.backend.verification import POLAR_N_AZIMUTH, POLAR_N_RANGE, KeyframeData, LoopVerifier
     from xpress_slam.geometry import relative_pose, se2, se2_params
     from xpress_slam.radar.points import extract_points
     from xpress_slam.radar.polar import frame_polar
@@ -59,7 +59,7 @@ def main() -> None:
 
     def keyframe(k: int) -> KeyframeData:
         frame = seq[k]
-        polar, _ = frame_polar(frame, vcfg.polar_n_azimuth, vcfg.polar_n_range)
+        polar, _ = frame_polar(frame, POLAR_N_AZIMUTH, POLAR_N_RANGE)
         return KeyframeData(k, extract_points(frame, cfg.points), polar, frame.resolution_m)
 
     def close(rel: np.ndarray | None, true_rel: np.ndarray) -> bool:

@@ -7,12 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from xpress_slam.backend.config import ConsistencyConfig, PoseGraphConfig
-from xpress_slam.backend.consistency import adjoint, consistent_loops, cycle_errors, max_clique
+from xpress_slam.backend.config import PoseGraphConfig
+from xpress_slam.backend.consistency import (LOOP_SIGMA_XY_M, LOOP_SIGMA_YAW_DEG, adjoint, consistent_loops,
+                                            cycle_errors, max_clique)
 from xpress_slam.backend.pose_graph import chain_graph
 from xpress_slam.geometry import relative_pose, se2, se2_params
 
-CFG = ConsistencyConfig()
 
 
 def two_laps(n: int = 200, lap: int = 100, step_m: float = 15.0, drift_deg_per_step: float = 0.2,
@@ -53,7 +53,7 @@ def test_exact_loops_close_their_cycles():
     truth, _, dist = two_laps()
     pairs = [(k, k + 100) for k in range(0, 100, 10)]
     rel = np.array([relative_pose(truth[i], truth[j]) for i, j in pairs])
-    m2 = cycle_errors([p[0] for p in pairs], [p[1] for p in pairs], rel, truth, dist, CFG)
+    m2 = cycle_errors([p[0] for p in pairs], [p[1] for p in pairs], rel, truth, dist)
     np.testing.assert_allclose(m2, 0.0, atol=1e-9)
 
 
@@ -63,7 +63,7 @@ def test_one_inconsistent_loop_is_the_one_dropped():
     rel = true_loops(truth, pairs)
     bad = 5
     rel[bad] = rel[bad] @ se2(40.0, -25.0, np.deg2rad(3.0))  # a wrong ICP fit: 47 m and 3 deg off
-    res = consistent_loops([p[0] for p in pairs], [p[1] for p in pairs], rel, odom, dist, CFG)
+    res = consistent_loops([p[0] for p in pairs], [p[1] for p in pairs], rel, odom, dist)
     assert res.kept == [k for k in range(len(pairs)) if k != bad]
     # its neighbours through short odometry stretches contradict it; far ones cannot tell (drift)
     assert not res.consistent[bad, bad - 1] and not res.consistent[bad, bad + 1]
@@ -98,7 +98,7 @@ def test_a_known_drift_recovers_under_consistent_loop_closure(with_wrong):
     if with_wrong:
         pairs.append((50, 190))
         rel = np.concatenate([rel, [relative_pose(truth[50], truth[190]) @ se2(120.0, 60.0, 0.3)]])
-    res = consistent_loops([p[0] for p in pairs], [p[1] for p in pairs], rel, odom, dist, CFG)
+    res = consistent_loops([p[0] for p in pairs], [p[1] for p in pairs], rel, odom, dist)
     assert len(res.kept) == (len(pairs) - 1 if with_wrong else len(pairs))
     graph = chain_graph(odom, PoseGraphConfig())
     for k in res.kept:
@@ -140,11 +140,11 @@ def test_loop_covariances_weigh_the_cycle_by_direction():
     bad = 5
     rel[bad] = rel[bad] @ se2(40.0, 0.0, 0.0)
     i, j = [p[0] for p in pairs], [p[1] for p in pairs]
-    fixed = np.diag([CFG.loop_sigma_xy_m ** 2, CFG.loop_sigma_xy_m ** 2, np.deg2rad(CFG.loop_sigma_yaw_deg) ** 2])
+    fixed = np.diag([LOOP_SIGMA_XY_M ** 2, LOOP_SIGMA_XY_M ** 2, np.deg2rad(LOOP_SIGMA_YAW_DEG) ** 2])
     covs = np.tile(fixed, (len(pairs), 1, 1))
-    np.testing.assert_allclose(cycle_errors(i, j, rel, odom, dist, CFG, covs), cycle_errors(i, j, rel, odom, dist, CFG))
-    assert bad not in consistent_loops(i, j, rel, odom, dist, CFG, covs).kept
+    np.testing.assert_allclose(cycle_errors(i, j, rel, odom, dist, covs), cycle_errors(i, j, rel, odom, dist))
+    assert bad not in consistent_loops(i, j, rel, odom, dist, covs).kept
     covs[bad] = np.diag([100.0 ** 2, 3.0 ** 2, np.deg2rad(0.5) ** 2])
-    assert bad in consistent_loops(i, j, rel, odom, dist, CFG, covs).kept
+    assert bad in consistent_loops(i, j, rel, odom, dist, covs).kept
     covs[bad] = np.diag([3.0 ** 2, 100.0 ** 2, np.deg2rad(0.5) ** 2])
-    assert bad not in consistent_loops(i, j, rel, odom, dist, CFG, covs).kept
+    assert bad not in consistent_loops(i, j, rel, odom, dist, covs).kept

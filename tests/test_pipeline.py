@@ -12,6 +12,7 @@ import pytest
 from xpress_slam.config import load_config
 from xpress_slam.errors import FrameReadError
 from xpress_slam.io.slam_results import write_slam_run
+from xpress_slam import pipeline as pipeline_module
 from xpress_slam.pipeline import SlamPipeline
 
 
@@ -160,7 +161,8 @@ def test_an_error_mid_run_leaves_no_frame_reading_thread(small_sequence):
     even while the traceback still holds the pipeline's frames)."""
     import threading
 
-    cfg = load_config(None, {"backend": {"enabled": False, "prefetch_frames": True}})
+    assert pipeline_module.PREFETCH_FRAMES
+    cfg = load_config(None, {"backend": {"enabled": False}})
     before = set(threading.enumerate())
     with pytest.raises(RuntimeError, match="reader bug") as excinfo:
         SlamPipeline(cfg).run(_FailsAt(small_sequence))

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from layouts import write_rosbag
-from xpress_slam.backend.config import VerificationConfig
+from xpress_slam.backend.verification import POLAR_N_AZIMUTH, POLAR_N_RANGE
 from xpress_slam.datasets import open_sequence
 from xpress_slam.datasets.config import DatasetConfig
 from xpress_slam.place_recognition import make_place_recognizer
@@ -34,7 +34,7 @@ def test_inverted_frames_read_with_dataset_inverted_give_the_same_points_polar_a
     inverted = open_sequence(_inverted_copy(small_sequence_dir, tmp_path / "inv", FRAMES),
                              DatasetConfig(inverted=True))
     assert inverted.settings.inverted and not small_sequence.settings.inverted
-    points, verification = PointsConfig(), VerificationConfig()
+    points = PointsConfig()
     recognizers = [make_place_recognizer(name) for name in ("xpress", "scancontext", "referee")]
     for i in FRAMES:
         plain, read = small_sequence[i], inverted[i]
@@ -43,8 +43,8 @@ def test_inverted_frames_read_with_dataset_inverted_give_the_same_points_polar_a
         pts = extract_points(plain, points)
         assert len(pts) > 100
         np.testing.assert_array_equal(extract_points(read, points), pts)
-        np.testing.assert_array_equal(frame_polar(read, verification.polar_n_azimuth, verification.polar_n_range)[0],
-                                      frame_polar(plain, verification.polar_n_azimuth, verification.polar_n_range)[0])
+        np.testing.assert_array_equal(frame_polar(read, POLAR_N_AZIMUTH, POLAR_N_RANGE)[0],
+                                      frame_polar(plain, POLAR_N_AZIMUTH, POLAR_N_RANGE)[0])
         for pr in recognizers:
             a, b = pr.describe(plain), pr.describe(read)
             for name, value in vars(a).items():

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from xpress_slam.backend.config import PoseGraphConfig
+from xpress_slam.backend import pose_graph
 from xpress_slam.backend.pose_graph import PoseGraph, chain_graph
 from xpress_slam.geometry import relative_pose, se2, se2_params
 
@@ -39,8 +40,13 @@ def position_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.hypot(a[:, 0, 2] - b[:, 0, 2], a[:, 1, 2] - b[:, 1, 2])
 
 
-ODOM_NOISE = PoseGraphConfig(odom_sigma_xy_per_m=0.03, odom_sigma_yaw_deg_per_m=0.03)
-"""Odometry noise that describes the drift of ``drifting_odometry`` (3 % scale, 0.6 deg per 20 m)."""
+@pytest.fixture
+def odom_noise(monkeypatch) -> PoseGraphConfig:
+    """The default config with odometry noise that describes the drift of ``drifting_odometry`` (3 % scale,
+    0.6 deg per 20 m)."""
+    monkeypatch.setattr(pose_graph, "ODOM_SIGMA_XY_PER_M", 0.03)
+    monkeypatch.setattr(pose_graph, "ODOM_SIGMA_YAW_DEG_PER_M", 0.03)
+    return PoseGraphConfig()
 
 
 @pytest.fixture()
@@ -49,12 +55,12 @@ def square():
     return truth, drifting_odometry(truth)
 
 
-def test_square_closes_with_one_loop(square):
+def test_square_closes_with_one_loop(square, odom_noise):
     truth, odom = square
     n = len(truth)
     drift_before = position_error(odom, truth)
     assert drift_before[-1] > 40.0  # the drift is real
-    graph = chain_graph(odom, ODOM_NOISE)
+    graph = chain_graph(odom, odom_noise)
     graph.add_loop(0, n - 1, relative_pose(truth[0], truth[-1]))
     res = graph.optimize()
     err = position_error(res.poses, truth)
@@ -65,11 +71,11 @@ def test_square_closes_with_one_loop(square):
 
 
 @pytest.mark.parametrize("kernel, bound_m", [("cauchy", 15.0), ("dcs", 15.0), ("gnc", 15.0), ("huber", 40.0)])
-def test_wrong_loop_stays_bounded_under_robust_kernel(square, kernel, bound_m):
+def test_wrong_loop_stays_bounded_under_robust_kernel(square, kernel, bound_m, odom_noise):
     """Redescending kernels ignore the wrong loop; Huber (convex) only bounds its pull."""
     truth, odom = square
     n = len(truth)
-    cfg = ODOM_NOISE.model_copy(update={"robust_kernel": kernel})
+    cfg = odom_noise.model_copy(update={"robust_kernel": kernel})
     graph = chain_graph(odom, cfg)
     graph.add_loop(0, n - 1, relative_pose(truth[0], truth[-1]))
     # wrong: claims the middle of side 1 is where the middle of side 3 is
@@ -77,7 +83,7 @@ def test_wrong_loop_stays_bounded_under_robust_kernel(square, kernel, bound_m):
     res = graph.optimize()
     robust = position_error(res.poses, truth)
 
-    plain = chain_graph(odom, ODOM_NOISE.model_copy(update={"robust_kernel": "none"}))
+    plain = chain_graph(odom, odom_noise.model_copy(update={"robust_kernel": "none"}))
     plain.add_loop(0, n - 1, relative_pose(truth[0], truth[-1]))
     plain.add_loop(STEPS_PER_SIDE // 2, 5 * STEPS_PER_SIDE // 2, np.eye(3))
     broken = position_error(plain.optimize().poses, truth)
@@ -87,12 +93,12 @@ def test_wrong_loop_stays_bounded_under_robust_kernel(square, kernel, bound_m):
     assert res.loop_weights[1] < 0.1 * res.loop_weights[0]  # the wrong loop is the one down-weighted
 
 
-def test_isam2_matches_batch(square):
+def test_isam2_matches_batch(square, odom_noise):
     truth, odom = square
     n = len(truth)
-    batch = chain_graph(odom, ODOM_NOISE)
+    batch = chain_graph(odom, odom_noise)
     batch.add_loop(0, n - 1, relative_pose(truth[0], truth[-1]))
-    inc = PoseGraph(ODOM_NOISE.model_copy(update={"optimizer": "isam2"}))
+    inc = PoseGraph(odom_noise.model_copy(update={"optimizer": "isam2"}))
     for k, p in enumerate(odom):
         inc.add_pose(p)
         if k:
@@ -105,10 +111,10 @@ def test_isam2_matches_batch(square):
     assert position_error(a, b).max() < 0.2
 
 
-def test_isam2_reports_the_update_steps_that_made_its_estimate(square):
+def test_isam2_reports_the_update_steps_that_made_its_estimate(square, odom_noise):
     truth, odom = square
     n = len(truth)
-    graph = PoseGraph(ODOM_NOISE.model_copy(update={"optimizer": "isam2"}))
+    graph = PoseGraph(odom_noise.model_copy(update={"optimizer": "isam2"}))
     for k, p in enumerate(odom):
         graph.add_pose(p)
         if k:
@@ -119,16 +125,16 @@ def test_isam2_reports_the_update_steps_that_made_its_estimate(square):
     graph.update()
     # 6 during the build, then optimize's own: the last fold-in and 3 relinearisation steps
     assert graph.optimize().iterations == 6 + 4
-    once = chain_graph(odom, ODOM_NOISE.model_copy(update={"optimizer": "isam2"}))
+    once = chain_graph(odom, odom_noise.model_copy(update={"optimizer": "isam2"}))
     assert once.optimize().iterations == 4
 
 
-def test_gnc_reports_its_outer_iterations(square):
+def test_gnc_reports_its_outer_iterations(square, odom_noise):
     from xpress_slam.backend.pose_graph import gnc_iterations
 
     truth, odom = square
     n = len(truth)
-    graph = chain_graph(odom, ODOM_NOISE.model_copy(update={"robust_kernel": "gnc"}))
+    graph = chain_graph(odom, odom_noise.model_copy(update={"robust_kernel": "gnc"}))
     graph.add_loop(0, n - 1, relative_pose(truth[0], truth[-1]))
     graph.add_loop(STEPS_PER_SIDE // 2, 5 * STEPS_PER_SIDE // 2, np.eye(3))  # wrong: GNC must work on it
     res = graph.optimize()
@@ -140,22 +146,24 @@ def test_gnc_reports_its_outer_iterations(square):
     assert gnc_iterations("final iterations: 100\n", 100) == 100
     assert gnc_iterations("GNC Optimizer stopped because maximum residual at initialization is small.\n", 100) == 0
     # every loop already fits: GNC stops before its first iteration
-    clean = chain_graph(truth, ODOM_NOISE.model_copy(update={"robust_kernel": "gnc"}))
+    clean = chain_graph(truth, odom_noise.model_copy(update={"robust_kernel": "gnc"}))
     clean.add_loop(0, n - 1, relative_pose(truth[0], truth[-1]))
     assert clean.optimize().iterations == 0
 
 
 def test_odometry_noise_grows_with_motion():
-    g = PoseGraph(PoseGraphConfig(odom_sigma_xy_m=0.5, odom_sigma_xy_per_m=0.02))
+    assert (pose_graph.ODOM_SIGMA_XY_M, pose_graph.ODOM_SIGMA_XY_PER_M) == (0.5, 0.02)
+    g = PoseGraph(PoseGraphConfig())
     short, long = g.odometry_sigmas(se2(1.0, 0, 0)), g.odometry_sigmas(se2(100.0, 0, 0))
     assert short[0] == pytest.approx(0.52)
     assert long[0] == pytest.approx(2.5)
     assert long[2] > short[2]
 
 
-def test_g2o_export_records():
+def test_g2o_export_records(monkeypatch):
     truth = square_truth()[:4]
-    g = chain_graph(truth, PoseGraphConfig(odom_sigma_xy_m=0.5, odom_sigma_xy_per_m=0.0))
+    monkeypatch.setattr(pose_graph, "ODOM_SIGMA_XY_PER_M", 0.0)
+    g = chain_graph(truth, PoseGraphConfig())
     g.add_loop(0, 3, relative_pose(truth[0], truth[3]), sigma_xy_m=2.0)
     text = g.to_g2o()
     lines = text.strip().splitlines()
@@ -228,7 +236,7 @@ def test_marginals_match_the_monte_carlo_scatter():
     assert np.trace(predicted[7][:2, :2]) < 0.5 * np.trace(open_end[:2, :2])
 
 
-def test_full_covariance_factor_weighs_by_direction():
+def test_full_covariance_factor_weighs_by_direction(monkeypatch):
     """A loop known well across and poorly along one axis pulls the end of a drifted chain across only."""
     truth = np.array([se2(10.0 * k, 0.0, 0.0) for k in range(11)])
     odom = truth.copy()
@@ -242,7 +250,8 @@ def test_full_covariance_factor_weighs_by_direction():
     end = graph.optimize().poses[10]
     assert abs(end[1, 2]) < 0.5  # across (y): pulled onto the truth
     assert abs(end[0, 2] - odom[10, 0, 2]) < 0.5  # along (x): left where the odometry had it
-    fixed = PoseGraph(PoseGraphConfig(robust_kernel="none", loop_covariance="fixed", loop_sigma_xy_m=0.1))
+    monkeypatch.setattr(pose_graph, "LOOP_SIGMA_XY_M", 0.1)
+    fixed = PoseGraph(PoseGraphConfig(robust_kernel="none", loop_covariance="fixed"))
     for k, p in enumerate(odom):
         fixed.add_pose(p)
         if k:

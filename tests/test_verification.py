@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from xpress_slam.backend.config import VerificationConfig
-from xpress_slam.backend.verification import (KeyframeData, LoopVerifier, persistent_points, translation_search,
-                                              yaw_hypotheses)
+from xpress_slam.backend import verification
+from xpress_slam.backend.verification import (MIN_CONSTRAINT_RATIO, POLAR_N_AZIMUTH, POLAR_N_RANGE, KeyframeData,
+                                              LoopVerifier, persistent_points, translation_search, yaw_hypotheses)
 from xpress_slam.geometry import relative_pose, se2, se2_inverse, se2_params, transform_points
 from xpress_slam.radar.polar import frame_polar
 from xpress_slam.types import RadarFrame, RadarSettings, vessel_to_pixel
@@ -55,7 +56,7 @@ def scan(world: np.ndarray, pose: np.ndarray, seed: int, settings: RadarSettings
 
 
 def keyframe(frame_id: int, frame: RadarFrame, pts: np.ndarray, cfg: VerificationConfig) -> KeyframeData:
-    return KeyframeData(frame_id, pts, frame_polar(frame, cfg.polar_n_azimuth, cfg.polar_n_range)[0],
+    return KeyframeData(frame_id, pts, frame_polar(frame, POLAR_N_AZIMUTH, POLAR_N_RANGE)[0],
                         SETTINGS.resolution_m)
 
 
@@ -71,7 +72,7 @@ def test_yaw_hypothesis_recovers_known_rotation(dx, dy, tol_deg):
     fa, _ = scan(WORLD, POSE_A, 0)
     fb, _ = scan(WORLD, pose_b, 1)
     ka, kb = keyframe(0, fa, np.zeros((0, 2)), CFG), keyframe(1, fb, np.zeros((0, 2)), CFG)
-    hyps = yaw_hypotheses(ka.azimuth_spectrum(), kb.azimuth_spectrum(), CFG.polar_n_azimuth, 3)
+    hyps = yaw_hypotheses(ka.azimuth_spectrum(), kb.azimuth_spectrum(), POLAR_N_AZIMUTH, 3)
     assert len(hyps) == 3
     assert np.rad2deg(hyps[0][0]) == pytest.approx(37.0, abs=tol_deg)
     assert hyps[0][1] > hyps[1][1]
@@ -147,7 +148,7 @@ def test_a_straight_coast_alone_is_rejected_as_degenerate():
                                    keyframe(1, fb, pb, CFG), true_rel, 1000.0)
     assert not res.accepted
     assert res.gate in ("degenerate", "ambiguous"), res.reason
-    assert res.constraint_ratio < CFG.min_constraint_ratio
+    assert res.constraint_ratio < MIN_CONSTRAINT_RATIO
     # its covariance says so too: the along-shore offset (the world's x, turned into the candidate's
     # frame by POSE_A's 20 deg) is barely known (only the noise of the normals informs it), the offset
     # across the shore pinned
@@ -186,14 +187,14 @@ def test_candidate_from_a_different_place_is_rejected():
     assert res.inlier_ratio < CFG.min_inlier_ratio
 
 
-def test_implausible_correction_is_rejected():
+def test_implausible_correction_is_rejected(monkeypatch):
     true_rel = se2(30.0, 0.0, 0.2)
     fa, pa = scan(WORLD, POSE_A, 0)
     fb, pb = scan(WORLD, POSE_A @ true_rel, 1)
     # the odometry says the ship was 400 m away after only 100 m travelled: cannot be this place
     odom = true_rel @ se2(400.0, 0.0, 0.0)
-    cfg = CFG.model_copy(update={"use_odometry_guess": False})
-    res = LoopVerifier(cfg).verify(keyframe(0, fa, pa, cfg), keyframe(1, fb, pb, cfg), odom, travelled_m=100.0)
+    monkeypatch.setattr(verification, "USE_ODOMETRY_GUESS", False)
+    res = LoopVerifier(CFG).verify(keyframe(0, fa, pa, CFG), keyframe(1, fb, pb, CFG), odom, travelled_m=100.0)
     assert not res.accepted
     assert res.reason.startswith("implausible") and res.gate == "implausible"
     assert res.inlier_ratio > 0.7  # geometry alone would have passed
@@ -206,16 +207,19 @@ def test_too_few_points():
 
 
 @pytest.mark.parametrize("align_px, sharp", [(3.0, True), (0.0, False)])
-def test_local_map_lays_earlier_frames_on_the_keyframe(align_px, sharp):
+def test_local_map_lays_earlier_frames_on_the_keyframe(align_px, sharp, monkeypatch):
     """Odometry poses 0.5 deg off smear land 1.5 km away by 13 m in a three-frame local map; laid on the
     keyframe by ICP, the earlier frames' coastlines fall on the true coastline (within the 1 m noise)."""
     from scipy.spatial import cKDTree
 
     from xpress_slam.backend.config import BackendConfig
+    from xpress_slam.backend import loop_closure
     from xpress_slam.backend.loop_closure import LoopClosure
 
-    cfg = BackendConfig(keyframes={"every_frames": 2},
-                        verification={"local_map_frames": 3, "local_map_align_px": align_px, "max_points": 100000})
+    assert loop_closure.LOCAL_MAP_FRAMES == 3
+    monkeypatch.setattr(loop_closure, "LOCAL_MAP_ALIGN_PX", align_px)
+    monkeypatch.setattr(loop_closure, "LOCAL_MAP_MAX_POINTS", 100000)
+    cfg = BackendConfig(keyframes={"every_frames": 2})
     closure = LoopClosure(cfg)
     true = [POSE_A @ se2(7.0 * k, 0.0, np.deg2rad(0.3 * k)) for k in range(3)]
     est = [true[0] @ se2(0.0, 0.0, np.deg2rad(-0.5)), true[1] @ se2(0.0, 0.0, np.deg2rad(0.5)), true[2]]

@@ -114,6 +114,27 @@ REMOVED_KEYS = {
     "place_recognition.xpress.n_azimuth": constant("CURVE_AZIMUTHS", "place_recognition.xpress"),
     "place_recognition.xpress.ellipse_thickness_px": constant("ELLIPSE_THICKNESS_PX", "place_recognition.xpress"),
     "place_recognition.xpress.mask_blind_zone": "always on (xpress_descriptor's blind_radius_px: 0 = no blind zone)",
+    **{f"backend.verification.{k}": constant(k.upper(), "backend.verification")
+       for k in ("polar_n_azimuth", "polar_n_range", "yaw_hypotheses", "use_odometry_guess",
+                 "translation_search_step_px", "translation_search_range_m", "yaw_search_deg", "yaw_search_step_deg",
+                 "voxel_size_px", "icp_max_correspondence_px", "icp_fine_correspondence_px", "icp_max_iterations",
+                 "icp_max_guesses", "icp_convergence", "inlier_distance_px", "min_constraint_ratio",
+                 "ambiguity_margin", "ambiguity_distance_px", "overlap_in_shared_view", "max_rmse_px", "min_points",
+                 "max_correction_deg", "max_correction_deg_per_km")},
+    **{f"backend.verification.{k}": constant(v, "backend.loop_closure")
+       for k, v in (("local_map_frames", "LOCAL_MAP_FRAMES"), ("local_map_align_px", "LOCAL_MAP_ALIGN_PX"),
+                    ("local_map_view_px", "LOCAL_MAP_VIEW_PX"), ("max_points", "LOCAL_MAP_MAX_POINTS"),
+                    ("consistency_max_gap_frames", "CONFIRM_GAP_FRAMES"),
+                    ("consistency_tolerance_px", "CONFIRM_TOLERANCE_PX"))},
+    **{f"backend.consistency.{k}": constant(k.upper(), "backend.consistency")
+       for k in ("chi2_quantile", "loop_covariance", "loop_sigma_xy_m", "loop_sigma_yaw_deg", "odometry_sigma_xy_m",
+                 "odometry_sigma_per_m", "odometry_sigma_deg", "odometry_sigma_deg_per_100m")},
+    **{f"backend.pose_graph.{k}": constant(k.upper(), "backend.pose_graph")
+       for k in ("prior_sigma_xy_m", "prior_sigma_yaw_deg", "odom_sigma_xy_m", "odom_sigma_xy_per_m",
+                 "odom_sigma_yaw_deg", "odom_sigma_yaw_deg_per_m", "loop_sigma_xy_m", "loop_sigma_yaw_deg",
+                 "marginals", "max_iterations", "relative_error_tol")},
+    "backend.pose_graph.kernel_width": constant("DEFAULT_KERNEL_WIDTH", "backend.pose_graph"),
+    "backend.prefetch_frames": constant("PREFETCH_FRAMES", "pipeline"),
     "experiment": PR_SWEEP_GRID,
     "place_recognition.evaluation.sweep_descriptor_sizes": PR_SWEEP_GRID,
     "place_recognition.evaluation.sweep_cluster_tolerances": PR_SWEEP_GRID,

@@ -30,6 +30,10 @@ from .odometry.deskew import deskew_image
 from .odometry.pipeline import FrameLoopState, new_state, odometry_steps, restore_state
 from .types import RadarFrame, Sequence, Trajectory
 
+PREFETCH_FRAMES = True
+"""A SLAM run reads the next frame in a background thread while the current one is processed (results are
+the same either way; the frames are taken in order)."""
+
 log = logging.getLogger(__name__)
 
 
@@ -258,7 +262,7 @@ class SlamPipeline:
         state = self._start(sequence, resume)
         started, checkpoint = time.perf_counter() - state.elapsed_s, None
         try:
-            for i, frame, step in odometry_steps(sequence, state, self.config.backend.prefetch_frames):
+            for i, frame, step in odometry_steps(sequence, state, PREFETCH_FRAMES):
                 state.record(i, step, frame is None)
                 self._add_to_graph(state, i)
                 if state.closure is not None:

@@ -9,7 +9,7 @@ odometry is (nearly) the identity::
 where ``O(p -> q) = inv(T_p) @ T_q`` is the odometry's relative pose. Its covariance is the loops'
 (ICP) noise plus what the odometry can have drifted over the distance travelled between the two
 loops' ends, carried through the cycle with SE(2) adjoints (first order). The pair is consistent
-when the squared Mahalanobis norm of ``log(E_ab)`` is within the ``chi2_quantile`` of a chi-square
+when the squared Mahalanobis norm of ``log(E_ab)`` is within the ``CHI2_QUANTILE`` of a chi-square
 with 3 degrees of freedom. The loops kept are a maximum clique of that consistency graph: the
 largest set of loops that can all be true together. Wrong loops rarely agree with each other the
 way true ones do, so they fall out; the robust kernel of the pose graph stays as a second guard.
@@ -25,7 +25,24 @@ import numpy as np
 from scipy.special import chdtri
 
 from ..geometry import se2_inverse, se2_params, wrap_angle
-from .config import ConsistencyConfig
+
+CHI2_QUANTILE = 0.99
+"""Two loops agree when their cycle through the odometry is within this chi-square (3 dof) quantile."""
+LOOP_COVARIANCE = "fixed"
+"""A loop's noise in the cycles: 'fixed' (``LOOP_SIGMA_XY_M`` / ``LOOP_SIGMA_YAW_DEG``) or 'registration'
+(its ICP's covariance, ``cycle_errors``'s ``loop_covariances``)."""
+LOOP_SIGMA_XY_M = 3.0
+"""Noise of a verified loop's translation (ICP: about a radar pixel)."""
+LOOP_SIGMA_YAW_DEG = 0.5
+"""Noise of a verified loop's yaw."""
+ODOMETRY_SIGMA_XY_M = 2.0
+"""Odometry error of a relative pose: this constant ..."""
+ODOMETRY_SIGMA_PER_M = 0.02
+"""... plus this share of the distance (radar odometry drifts 1-2 %) ..."""
+ODOMETRY_SIGMA_DEG = 0.5
+"""... and a heading error: this constant ..."""
+ODOMETRY_SIGMA_DEG_PER_100M = 0.3
+"""... plus this per 100 m travelled (the heading error also moves the far end)."""
 
 
 def adjoint(m: np.ndarray) -> np.ndarray:
@@ -39,16 +56,16 @@ def adjoint(m: np.ndarray) -> np.ndarray:
     return out
 
 
-def odometry_covariance(distance_m: np.ndarray, cfg: ConsistencyConfig) -> np.ndarray:
+def odometry_covariance(distance_m: np.ndarray) -> np.ndarray:
     """(..., 3, 3) covariance of the odometry's relative pose over ``distance_m`` of travel: a heading
     error growing with the distance, which also moves the end point (lever of half the distance),
     plus a translation error growing with the distance."""
     d = np.abs(np.asarray(distance_m, float))
-    s_yaw = np.deg2rad(cfg.odometry_sigma_deg_per_100m) * d / 100.0
-    s_xy = cfg.odometry_sigma_xy_m + cfg.odometry_sigma_per_m * d + 0.5 * s_yaw * d
+    s_yaw = np.deg2rad(ODOMETRY_SIGMA_DEG_PER_100M) * d / 100.0
+    s_xy = ODOMETRY_SIGMA_XY_M + ODOMETRY_SIGMA_PER_M * d + 0.5 * s_yaw * d
     out = np.zeros(d.shape + (3, 3))
     out[..., 0, 0] = out[..., 1, 1] = s_xy ** 2
-    out[..., 2, 2] = s_yaw ** 2 + np.deg2rad(cfg.odometry_sigma_deg) ** 2
+    out[..., 2, 2] = s_yaw ** 2 + np.deg2rad(ODOMETRY_SIGMA_DEG) ** 2
     return out
 
 
@@ -57,13 +74,13 @@ def _sandwich(a: np.ndarray, cov: np.ndarray) -> np.ndarray:
 
 
 def cycle_errors(i: np.ndarray, j: np.ndarray, relatives: np.ndarray, poses: np.ndarray, distance_m: np.ndarray,
-                 cfg: ConsistencyConfig, loop_covariances: np.ndarray | None = None) -> np.ndarray:
+                 loop_covariances: np.ndarray | None = None) -> np.ndarray:
     """(n, n) squared Mahalanobis norms of the cycle of every pair of loops (see the module docstring).
 
     i, j: (n,) frame indices of each loop (earlier, later); relatives: (n, 3, 3) inv(T_i) @ T_j;
     poses: (F, 3, 3) odometry poses of every frame; distance_m: (F,) odometry distance travelled;
-    loop_covariances: (n, 3, 3) each loop's covariance (its registration's), None = the config's
-    fixed ``loop_sigma_*``.
+    loop_covariances: (n, 3, 3) each loop's covariance (its registration's), None = the fixed
+    ``LOOP_SIGMA_*``.
     """
     i, j = np.asarray(i, np.int64), np.asarray(j, np.int64)
     z = np.asarray(relatives, float).reshape(-1, 3, 3)
@@ -81,13 +98,13 @@ def cycle_errors(i: np.ndarray, j: np.ndarray, relatives: np.ndarray, poses: np.
     e = inv_zb @ inv_oi @ z_a @ o_j
     # right perturbations carried to the end of the product E = F1 F2 F3 F4
     if loop_covariances is None:
-        fixed = np.diag([cfg.loop_sigma_xy_m ** 2, cfg.loop_sigma_xy_m ** 2, np.deg2rad(cfg.loop_sigma_yaw_deg) ** 2])
+        fixed = np.diag([LOOP_SIGMA_XY_M ** 2, LOOP_SIGMA_XY_M ** 2, np.deg2rad(LOOP_SIGMA_YAW_DEG) ** 2])
         cov_za = cov_zb = fixed
     else:
         covs = np.asarray(loop_covariances, float).reshape(-1, 3, 3)
         cov_za, cov_zb = covs[ta], covs[tb]
-    cov_oi = odometry_covariance(dist[i[tb]] - dist[i[ta]], cfg)
-    cov_oj = odometry_covariance(dist[j[tb]] - dist[j[ta]], cfg)
+    cov_oi = odometry_covariance(dist[i[tb]] - dist[i[ta]])
+    cov_oj = odometry_covariance(dist[j[tb]] - dist[j[ta]])
     after_2 = z_a @ o_j  # F3 F4
     after_1 = inv_oi @ after_2  # F2 F3 F4
     cov = (_sandwich(adjoint(se2_inverse(after_1)) @ adjoint(z_b), cov_zb)  # F1 = inv(Z_b)
@@ -196,12 +213,10 @@ class ConsistencyResult:
 
 
 def consistent_loops(i: np.ndarray, j: np.ndarray, relatives: np.ndarray, poses: np.ndarray,
-                     distance_m: np.ndarray, cfg: ConsistencyConfig | None = None,
-                     loop_covariances: np.ndarray | None = None) -> ConsistencyResult:
+                     distance_m: np.ndarray, loop_covariances: np.ndarray | None = None) -> ConsistencyResult:
     """PCM over loops (i, j, relative) given the odometry ``poses`` and travelled ``distance_m`` per frame
     (and each loop's covariance, ``cycle_errors``)."""
-    cfg = cfg or ConsistencyConfig()
-    m2 = cycle_errors(i, j, relatives, poses, distance_m, cfg, loop_covariances)
-    threshold = float(chdtri(3, 1.0 - cfg.chi2_quantile))  # the chi-square quantile of 3 dof
+    m2 = cycle_errors(i, j, relatives, poses, distance_m, loop_covariances)
+    threshold = float(chdtri(3, 1.0 - CHI2_QUANTILE))  # the chi-square quantile of 3 dof
     kept = max_clique(m2 <= threshold) if len(m2) else []
     return ConsistencyResult(kept, m2, threshold)

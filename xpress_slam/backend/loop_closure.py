@@ -33,8 +33,28 @@ from ..radar.points import voxel_subsample
 from ..radar.polar import frame_polar
 from ..types import RadarFrame
 from .config import BackendConfig, VerificationConfig
+from .consistency import LOOP_COVARIANCE as CONSISTENCY_LOOP_COVARIANCE
 from .consistency import ConsistencyResult, consistent_loops
-from .verification import KeyframeData, LoopVerifier, VerificationResult, align_onto, persistent_points
+from .verification import (POLAR_N_AZIMUTH, POLAR_N_RANGE, VOXEL_SIZE_PX, KeyframeData, LoopVerifier, VerificationResult,
+                           align_onto, persistent_points)
+
+LOCAL_MAP_FRAMES = 3
+"""Frames (the keyframe and those before it) in a keyframe's local map."""
+LOCAL_MAP_ALIGN_PX = 3.0
+"""Correspondence distance (radar pixels) of the ICP laying the local map's frames on the keyframe (0 = their
+odometry poses). The odometry's frame-to-frame poses are good to a few tenths of a degree, which smears land
+2 km away by metres; on turns seen while the ship moves that was enough to shift loops 10-30 m."""
+LOCAL_MAP_VIEW_PX = 3.0
+"""A local-map point is seen in another of its frames when one of that frame's points is this close (radar
+pixels), plus ``verification.local_map_view_deg`` of arc at its range."""
+LOCAL_MAP_MAX_POINTS = 4000
+"""Local maps are subsampled to at most this many points (the verification's cost)."""
+CONFIRM_GAP_FRAMES = 0
+"""Temporal confirmation, off (0): with n > 0 a verified loop is added only when the verified loop of a keyframe
+at most n frames later agrees with it through the odometry. The set consistency (``backend.consistency``),
+which judges every loop against all the others, does that job."""
+CONFIRM_TOLERANCE_PX = 5.0
+"""Agreement of that confirmation (radar pixels): translation + yaw x ``CONSISTENCY_LEVER_M``."""
 
 CONSISTENCY_LEVER_M = 500.0
 """Two consecutive loops are compared by translation plus yaw times this lever (m)."""
@@ -221,7 +241,7 @@ class LoopClosure:
         self.keyframes: dict[int, KeyframeData] = {}
         self.candidates: list[LoopCandidate] = []
         self.timings = LoopClosureTimings()
-        self._recent: deque[_Recent] = deque(maxlen=self.config.verification.local_map_frames)
+        self._recent: deque[_Recent] = deque(maxlen=LOCAL_MAP_FRAMES)
         self._poses: dict[int, np.ndarray] = {}
         self._distance: dict[int, float] = {}
         self._stamps: dict[int, int] = {}
@@ -262,7 +282,7 @@ class LoopClosure:
     def _local_map(self, pose: np.ndarray, resolution_m: float) -> np.ndarray:
         """The recent frames' points in the vessel frame of ``pose`` (the last of them, the keyframe), the
         earlier ones laid on the keyframe's points by ICP from their odometry poses
-        (``verification.local_map_align_px``); with ``local_map_min_views`` only the points that persist from
+        (``LOCAL_MAP_ALIGN_PX``); with ``local_map_min_views`` only the points that persist from
         frame to frame; voxel-subsampled and capped."""
         c = self.config.verification
         inv = se2_inverse(pose)
@@ -271,16 +291,16 @@ class LoopClosure:
             return np.zeros((0, 2), np.float32)
         earlier = [r for r in recent if r is not self._recent[-1]]
         laid = align_onto(self._recent[-1].points, [r.points for r in earlier], [inv @ r.pose for r in earlier],
-                          c.local_map_align_px * resolution_m)
+                          LOCAL_MAP_ALIGN_PX * resolution_m)
         rel = dict(zip((r.index for r in earlier), laid))
         parts = [transform_points(rel.get(r.index, inv @ r.pose), r.points) for r in recent]
         if c.local_map_min_views > 1:
-            masks = persistent_points(parts, c.local_map_view_px * resolution_m, c.local_map_min_views,
+            masks = persistent_points(parts, LOCAL_MAP_VIEW_PX * resolution_m, c.local_map_min_views,
                                       np.deg2rad(c.local_map_view_deg))
             parts = [p[m] for p, m in zip(parts, masks)]
-        pts = voxel_subsample(np.concatenate(parts), 0.5 * c.voxel_size_px * resolution_m)
-        if len(pts) > c.max_points:
-            pts = pts[np.linspace(0, len(pts) - 1, c.max_points).astype(np.int64)]
+        pts = voxel_subsample(np.concatenate(parts), 0.5 * VOXEL_SIZE_PX * resolution_m)
+        if len(pts) > LOCAL_MAP_MAX_POINTS:
+            pts = pts[np.linspace(0, len(pts) - 1, LOCAL_MAP_MAX_POINTS).astype(np.int64)]
         return pts.astype(np.float32)
 
     def process(self, index: int, frame: RadarFrame | None, pose: np.ndarray, points: np.ndarray,
@@ -311,7 +331,7 @@ class LoopClosure:
         matches = self.recognizer.query(descriptor, k=c.candidates.top_k, max_id=max_id) if max_id >= 0 else []
         self.recognizer.add(index, descriptor)
         t2 = time.perf_counter()
-        polar, _ = frame_polar(frame, c.verification.polar_n_azimuth, c.verification.polar_n_range)
+        polar, _ = frame_polar(frame, POLAR_N_AZIMUTH, POLAR_N_RANGE)
         kf = KeyframeData(index, self._local_map(pose, frame.resolution_m), polar, frame.resolution_m)
         self.keyframes[index] = kf
         t3 = time.perf_counter()
@@ -417,11 +437,11 @@ class LoopClosure:
         for k, p in self._poses.items():
             poses[k], dist[k] = p, self._distance[k]
         covs = None
-        if self.config.consistency.loop_covariance == "registration" and all(lp.covariance is not None
+        if CONSISTENCY_LOOP_COVARIANCE == "registration" and all(lp.covariance is not None
                                                                             for lp in loops):
             covs = np.array([lp.covariance for lp in loops])
         res = consistent_loops([lp.i for lp in loops], [lp.j for lp in loops], np.array([lp.relative for lp in loops]),
-                               poses, dist, self.config.consistency, covs)
+                               poses, dist, covs)
         self.consistency = res
         kept = set(res.kept)
         for k, lp in enumerate(loops):
@@ -438,20 +458,19 @@ class LoopClosure:
     def _confirm(self, loop: LoopConstraint) -> list[LoopConstraint]:
         """Temporal consistency: a verified loop goes into the graph only once the loop of a nearby
         keyframe agrees with it through the odometry (one wrong ICP fit rarely repeats the same error)."""
-        c = self.config.verification
-        if c.consistency_max_gap_frames == 0:
+        if CONFIRM_GAP_FRAMES == 0:
             return [loop]
         cand = self.candidates[loop.candidate]
         cand.result.accepted, cand.result.gate = False, "unconfirmed"
         cand.result.reason = "verified, awaiting a consistent loop"
         prev, self._pending = self._pending, loop
-        if prev is None or loop.j - prev.j > c.consistency_max_gap_frames:
+        if prev is None or loop.j - prev.j > CONFIRM_GAP_FRAMES:
             return []
         # where prev's loop puts this query, seen from this loop's match, via the odometry
         predicted = (relative_pose(self._poses[loop.i], self._poses[prev.i]) @ prev.relative
                      @ relative_pose(self._poses[prev.j], self._poses[loop.j]))
         px_m = self.keyframes[loop.j].resolution_m
-        tol_m = c.consistency_tolerance_px * px_m
+        tol_m = CONFIRM_TOLERANCE_PX * px_m
         disagreement = pose_distance(predicted, loop.relative, CONSISTENCY_LEVER_M)
         if disagreement > tol_m:
             prev_cand = self.candidates[prev.candidate]

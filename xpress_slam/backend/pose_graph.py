@@ -31,8 +31,34 @@ from .config import PoseGraphConfig
 
 log = logging.getLogger(__name__)
 
+PRIOR_SIGMA_XY_M = 0.01
+"""Prior on the first pose, translation (m): it holds the graph's frame."""
+PRIOR_SIGMA_YAW_DEG = 0.01
+"""Prior on the first pose, yaw."""
+ODOM_SIGMA_XY_M = 0.5
+"""Odometry noise of a step without a covariance of its own (``odometry_sigmas``): this constant (m) ..."""
+ODOM_SIGMA_XY_PER_M = 0.02
+"""... plus this share of the step's length (radar odometry drifts 1-2 %)."""
+ODOM_SIGMA_YAW_DEG = 0.05
+"""Odometry yaw noise of a step: this constant ..."""
+ODOM_SIGMA_YAW_DEG_PER_M = 0.002
+"""... plus this per metre of the step."""
+LOOP_SIGMA_XY_M = 3.0
+"""Fixed loop factor noise, translation (ICP: about a radar pixel): ``loop_covariance: fixed`` and loops
+without a registration covariance."""
+LOOP_SIGMA_YAW_DEG = 0.5
+"""Fixed loop factor noise, yaw."""
+MARGINALS = True
+"""Each optimised pose's marginal covariance is computed (optimized_covariance.csv)."""
+MAX_ITERATIONS = 100
+"""Iterations of the batch Levenberg-Marquardt solve."""
+RELATIVE_ERROR_TOL = 1e-6
+"""The batch solve stops when the error changes by less than this (relative)."""
+
 DEFAULT_KERNEL_WIDTH = {"cauchy": 5.0, "huber": 3.0, "dcs": 100.0, "gnc": 5.0, "none": 1.0}
-"""Per kernel, a width that lets a correct loop through a drift of tens of sigmas (tests/test_pose_graph)."""
+"""Per kernel, its parameter on the whitened residual: a width that lets a correct loop through a drift of tens
+of sigmas (tests/test_pose_graph). Cauchy 5, Huber 3 sigmas; DCS phi 100 on the squared residual; GNC: inlier
+within 5 sigmas."""
 
 
 def _pose2(m: np.ndarray) -> gtsam.Pose2:
@@ -81,7 +107,7 @@ class OptimizationResult:
     """GNC inlier weights of the loop factors (1 = inlier), or ones for other kernels."""
     covariances: np.ndarray | None = None
     """(N, 3, 3) marginal covariance of each optimised pose, (x, y, yaw) in the pose's local coordinates
-    (gtsam Pose2's), the first pose held by its prior; None when ``pose_graph.marginals`` is off or gtsam
+    (gtsam Pose2's), the first pose held by its prior; None when ``MARGINALS`` is off or gtsam
     could not compute them. ``covariance.covariance_to_world`` carries them into the poses' frame."""
 
 
@@ -143,16 +169,15 @@ class PoseGraph:
         if key == 0:
             c = self.config
             noise = gtsam.noiseModel.Diagonal.Sigmas(
-                np.array([c.prior_sigma_xy_m, c.prior_sigma_xy_m, np.deg2rad(c.prior_sigma_yaw_deg)]))
+                np.array([PRIOR_SIGMA_XY_M, PRIOR_SIGMA_XY_M, np.deg2rad(PRIOR_SIGMA_YAW_DEG)]))
             self._add_factor(gtsam.PriorFactorPose2(0, p, noise))
         return key
 
     def odometry_sigmas(self, relative: np.ndarray) -> tuple[float, float, float]:
         """Sigmas of an odometry step without a covariance of its own, growing with its length."""
-        c = self.config
         d = float(np.hypot(relative[0, 2], relative[1, 2]))
-        s_xy = c.odom_sigma_xy_m + c.odom_sigma_xy_per_m * d
-        s_yaw = np.deg2rad(c.odom_sigma_yaw_deg + c.odom_sigma_yaw_deg_per_m * d)
+        s_xy = ODOM_SIGMA_XY_M + ODOM_SIGMA_XY_PER_M * d
+        s_yaw = np.deg2rad(ODOM_SIGMA_YAW_DEG + ODOM_SIGMA_YAW_DEG_PER_M * d)
         return s_xy, s_xy, float(s_yaw)
 
     def _between(self, i: int, j: int, relative: np.ndarray, sigmas: tuple[float, float, float],
@@ -182,19 +207,17 @@ class PoseGraph:
 
     @property
     def kernel_width(self) -> float:
-        c = self.config
-        return DEFAULT_KERNEL_WIDTH[c.robust_kernel] if c.kernel_width is None else float(c.kernel_width)
+        return DEFAULT_KERNEL_WIDTH[self.config.robust_kernel]
 
     def add_loop(self, i: int, j: int, relative: np.ndarray, sigma_xy_m: float | None = None,
                  sigma_yaw_rad: float | None = None, covariance: np.ndarray | None = None) -> int:
         """A loop factor between nodes i and j (relative = inv(T_i) @ T_j); returns its loop index.
 
         ``covariance`` (3x3, from the loop's registration) is used unless ``loop_covariance`` is
-        'fixed'; without it the sigmas given, or the config's ``loop_sigma_*``."""
-        c = self.config
-        sxy = c.loop_sigma_xy_m if sigma_xy_m is None else float(sigma_xy_m)
-        syaw = np.deg2rad(c.loop_sigma_yaw_deg) if sigma_yaw_rad is None else float(sigma_yaw_rad)
-        use = covariance if c.loop_covariance == "registration" else None
+        'fixed'; without it the sigmas given, or ``LOOP_SIGMA_XY_M`` / ``LOOP_SIGMA_YAW_DEG``."""
+        sxy = LOOP_SIGMA_XY_M if sigma_xy_m is None else float(sigma_xy_m)
+        syaw = np.deg2rad(LOOP_SIGMA_YAW_DEG) if sigma_yaw_rad is None else float(sigma_yaw_rad)
+        use = covariance if self.config.loop_covariance == "registration" else None
         idx = self._between(i, j, relative, (sxy, sxy, float(syaw)), use, "loop")
         self._loop_factor_index.append(idx)
         return len(self._loop_factor_index) - 1
@@ -212,7 +235,7 @@ class PoseGraph:
 
     def optimize(self) -> OptimizationResult:
         """Solve the whole graph (batch LM / GNC, or the final iSAM2 estimate); with
-        ``pose_graph.marginals`` each pose's marginal covariance too."""
+        ``MARGINALS`` each pose's marginal covariance too."""
         if self.n_poses == 0:
             return OptimizationResult(np.zeros((0, 3, 3)), 0.0, 0.0, 0, 0.0, np.zeros(0), np.zeros(0))
         t0 = time.perf_counter()
@@ -229,7 +252,7 @@ class PoseGraph:
         poses = np.array([_matrix(values.atPose2(i)) for i in range(self.n_poses)])
         if weights is None:
             weights = np.ones(self.n_loops) if self.config.robust_kernel == "gnc" else self.loop_kernel_weights(poses)
-        covariances = self._marginals(values, weights) if self.config.marginals else None
+        covariances = self._marginals(values, weights) if MARGINALS else None
         result = OptimizationResult(poses, initial_error, float(self._graph.error(values)), iterations,
                                     time.perf_counter() - t0, self.loop_residuals(poses), weights, covariances)
         log.debug("pose graph: %d nodes, %d loops, error %.3g -> %.3g in %.3f s", self.n_poses,
@@ -330,16 +353,16 @@ def _whitened_loop_errors(edges: list[Edge], poses: np.ndarray) -> np.ndarray:
     return np.array(out).reshape(-1, 3)
 
 
-def _lm_params(config: PoseGraphConfig) -> gtsam.LevenbergMarquardtParams:
+def _lm_params() -> gtsam.LevenbergMarquardtParams:
     lm = gtsam.LevenbergMarquardtParams()
-    lm.setMaxIterations(config.max_iterations)
-    lm.setRelativeErrorTol(config.relative_error_tol)
+    lm.setMaxIterations(MAX_ITERATIONS)
+    lm.setRelativeErrorTol(RELATIVE_ERROR_TOL)
     return lm
 
 
 def _solve_lm(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values,
               config: PoseGraphConfig) -> tuple[gtsam.Values, int]:
-    opt = gtsam.LevenbergMarquardtOptimizer(graph, initial, _lm_params(config))
+    opt = gtsam.LevenbergMarquardtOptimizer(graph, initial, _lm_params())
     values = opt.optimize()
     return values, int(opt.iterations())
 
@@ -348,7 +371,7 @@ def _solve_gnc(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, loop_fa
                config: PoseGraphConfig, kernel_width: float) -> tuple[gtsam.Values, int, np.ndarray]:
     """Graduated non-convexity (TLS) over the Gaussian loop factors; the odometry and the prior are
     known inliers. Returns the values, GNC's outer iterations and the loops' inlier weights."""
-    params = gtsam.GncLMParams(_lm_params(config))
+    params = gtsam.GncLMParams(_lm_params())
     params.setLossType(gtsam.GncLossType.TLS)
     params.setVerbosityGNC(gtsam.GncLMParams.Verbosity.SUMMARY)  # its iteration count (below)
     loops = set(loop_factors)

@@ -3,7 +3,7 @@
 A place descriptor such as XPRESS is rotation invariant and says nothing of the relative pose, so:
 
 1. **yaw**: circular cross-correlation of the two keyframes' polar images along azimuth
-   (``radar.rotation``); the best ``yaw_hypotheses`` peaks are each tried;
+   (``radar.rotation``); the best ``YAW_HYPOTHESES`` peaks are each tried;
 2. **translation**: for each yaw (and the odometry's), a coarse search over every shift within
    +-``translation_search_m`` (1 km) correlating the occupancy of the two point sets (FFT): two
    passes of one place can be hundreds of metres apart and the odometry hundreds of metres off;
@@ -39,6 +39,57 @@ from .config import VerificationConfig
 
 AMBIGUITY_LEVER_M = 1000.0
 """Rival fits are compared by translation plus yaw times this lever (m)."""
+
+POLAR_N_AZIMUTH = 720
+"""Azimuth bins of the keyframes' polar images of the yaw guess (0.5 deg)."""
+POLAR_N_RANGE = 64
+"""Range bins of those images (coarse: the yaw guess sums them over range)."""
+YAW_HYPOTHESES = 2
+"""Correlation peaks of the polar images tried as ICP's initial yaw (the place descriptor gives no yaw)."""
+USE_ODOMETRY_GUESS = True
+"""The odometry's relative pose, when the caller gives one, is one more guess."""
+TRANSLATION_SEARCH_STEP_PX = 6.0
+"""Cell (radar pixels) of the coarse translation search's occupancy grids: coarse, ICP refines."""
+TRANSLATION_SEARCH_RANGE_M = 2000.0
+"""Only points this close to their keyframe take part in the translation search (small, fast FFTs)."""
+YAW_SEARCH_DEG = 6.0
+"""Yaws within this of each hypothesis are searched too: parallax of the polar yaw guess when the two
+passes are apart."""
+YAW_SEARCH_STEP_DEG = 1.0
+"""Step of that yaw search."""
+VOXEL_SIZE_PX = 2.0
+"""Voxel (radar pixels) of the local maps and of ICP's fine stage."""
+ICP_MAX_CORRESPONDENCE_PX = 12.0
+"""First ICP stage's correspondence distance: pulls in the guess's residual error."""
+ICP_FINE_CORRESPONDENCE_PX = 4.0
+"""Second ICP stage's: final alignment and the registration covariance."""
+ICP_MAX_ITERATIONS = 100
+"""Iterations per ICP stage: the wide stage from a guess tens of metres off needs many (30 left it short)."""
+ICP_MAX_GUESSES = 2
+"""Initial guesses refined by ICP (the best by a quick overlap count)."""
+ICP_CONVERGENCE = 1e-4
+"""ICP stops when its update is smaller."""
+INLIER_DISTANCE_PX = 3.0
+"""A point is an inlier when its nearest point of the other map is this close (radar pixels)."""
+MIN_CONSTRAINT_RATIO = 0.15
+"""Conditioning gate: smallest / largest eigenvalue of the fit's translation information. The point-to-plane
+Hessian must pin the translation in both directions (a straight coast gives ~0)."""
+AMBIGUITY_MARGIN = 0.05
+"""Ambiguous when another ICP solution, more than ``AMBIGUITY_DISTANCE_PX`` away, scores within this of the
+best overlap (a self-similar coast fits two ways)."""
+AMBIGUITY_DISTANCE_PX = 4.0
+"""How far (radar pixels, translation plus yaw x ``AMBIGUITY_LEVER_M``) a rival solution must be to count."""
+OVERLAP_IN_SHARED_VIEW = True
+"""Count the overlap only over points the other keyframe could see (within its map's reach of its position),
+so two passes far apart are not penalised for the land only one sees."""
+MAX_RMSE_PX = 1.6
+"""Residual gate: RMS distance (radar pixels) of the inliers."""
+MIN_POINTS = 50
+"""Fewer points in either map: rejected as 'too few points'."""
+MAX_CORRECTION_DEG = 10.0
+"""Plausibility: a loop may turn the query from its odometry pose this much ..."""
+MAX_CORRECTION_DEG_PER_KM = 5.0
+"""... plus this much per km travelled between the two frames."""
 
 LOOP_COVARIANCE_SCALE = 100.0
 """The registration covariance of a loop (``loop_covariance``) times this is the loop factor's: the
@@ -196,17 +247,15 @@ class LoopVerifier:
 
     def __init__(self, config: VerificationConfig | None = None):
         self.config = config or VerificationConfig()
-        c = self.config
-        self._registration = Registration(max_num_iterations=c.icp_max_iterations,
-                                          convergence_criterion=c.icp_convergence, max_num_threads=1)
+        self._registration = Registration(max_num_iterations=ICP_MAX_ITERATIONS,
+                                          convergence_criterion=ICP_CONVERGENCE, max_num_threads=1)
 
     def _voxel_maps(self, points: np.ndarray, px_m: float) -> list[tuple[VoxelHashMap, float]]:
         """(map, correspondence distance) per ICP stage. KISS-ICP looks for neighbours in the adjacent
         voxels only, so the wide stage needs voxels about half its distance."""
-        c = self.config
         out = []
-        for dist, voxel in ((c.icp_max_correspondence_px * px_m, c.icp_max_correspondence_px * px_m / 2.0),
-                            (c.icp_fine_correspondence_px * px_m, c.voxel_size_px * px_m)):
+        for dist, voxel in ((ICP_MAX_CORRESPONDENCE_PX * px_m, ICP_MAX_CORRESPONDENCE_PX * px_m / 2.0),
+                            (ICP_FINE_CORRESPONDENCE_PX * px_m, VOXEL_SIZE_PX * px_m)):
             vmap = VoxelHashMap(voxel_size=voxel, max_distance=1e9, max_points_per_voxel=5)
             vmap.add_points(points_to_3d(points))
             out.append((vmap, dist))
@@ -225,7 +274,7 @@ class LoopVerifier:
         """(inlier ratio, inlier RMS m) of ``source`` moved by ``relative`` against ``target``.
 
         The ratio is the min over both directions, so a small map lying inside a big one does not pass.
-        With ``overlap_in_shared_view`` only the points the other keyframe could have seen count (within
+        With ``OVERLAP_IN_SHARED_VIEW`` only the points the other keyframe could have seen count (within
         its map's reach of its position): two passes far apart each see land the other cannot, which says
         nothing about whether the shared part fits.
         """
@@ -234,11 +283,11 @@ class LoopVerifier:
         ok_s = np.isfinite(d_s)
         d_t, _ = cKDTree(moved).query(target, distance_upper_bound=d_in)
         ok_t = np.isfinite(d_t)
-        if self.config.overlap_in_shared_view and len(source) and len(target):
+        if OVERLAP_IN_SHARED_VIEW and len(source) and len(target):
             in_s = np.hypot(moved[:, 0], moved[:, 1]) <= np.hypot(target[:, 0], target[:, 1]).max()
             shifted = target - relative[:2, 2]
             in_t = np.hypot(shifted[:, 0], shifted[:, 1]) <= np.hypot(source[:, 0], source[:, 1]).max()
-            if min(in_s.sum(), in_t.sum()) < self.config.min_points:
+            if min(in_s.sum(), in_t.sum()) < MIN_POINTS:
                 return 0.0, float("nan")
             ok_s_view, ok_t = ok_s[in_s], ok_t[in_t]
         else:
@@ -254,11 +303,10 @@ class LoopVerifier:
         odometry_relative: inv(T_cand) @ T_query from the current trajectory estimate, for the
         plausibility gate and as one more initial guess; travelled_m: distance travelled between them.
         """
-        c = self.config
         odom = None if odometry_relative is None else np.asarray(odometry_relative, float)
         res = VerificationResult(False, "", n_query_points=len(query.points),
                                  n_candidate_points=len(candidate.points))
-        if min(len(query.points), len(candidate.points)) < c.min_points:
+        if min(len(query.points), len(candidate.points)) < MIN_POINTS:
             res.reason = res.gate = "too few points"
             return res
         guesses = self._initial_guesses(candidate, query, odom, res)
@@ -277,29 +325,28 @@ class LoopVerifier:
         the translation of the coarse search; then the odometry's relative pose itself."""
         c = self.config
         hyps = yaw_hypotheses(candidate.azimuth_spectrum(), query.azimuth_spectrum(), candidate.polar.shape[0],
-                              c.yaw_hypotheses)
+                              YAW_HYPOTHESES)
         res.yaw_guess_rad, res.yaw_peak_ratio = hyps[0]
-        near_c = _within(candidate.points, c.translation_search_range_m)
-        near_q = _within(query.points, c.translation_search_range_m)
+        near_c = _within(candidate.points, TRANSLATION_SEARCH_RANGE_M)
+        near_q = _within(query.points, TRANSLATION_SEARCH_RANGE_M)
         px_m = float(candidate.resolution_m)
-        correlator = (OccupancyCorrelator(near_c, c.translation_search_m, c.translation_search_step_px * px_m)
+        correlator = (OccupancyCorrelator(near_c, c.translation_search_m, TRANSLATION_SEARCH_STEP_PX * px_m)
                       if c.translation_search_m > 0 and len(near_c) and len(near_q) else None)
         starts = [(f"yaw{k}", yaw0) for k, (yaw0, _) in enumerate(hyps)]
-        if c.use_odometry_guess and odom is not None:
+        if USE_ODOMETRY_GUESS and odom is not None:
             # the odometry's heading is good to a few degrees even when its position is far off
             starts.append(("odometry yaw", float(se2_params(odom)[2])))
         guesses = [(name, se2(0.0, 0.0, yaw0) if correlator is None else self._search(correlator, near_q, yaw0))
                    for name, yaw0 in starts]
-        if c.use_odometry_guess and odom is not None:
+        if USE_ODOMETRY_GUESS and odom is not None:
             guesses.append(("odometry", odom))
         return guesses
 
     def _search(self, correlator: OccupancyCorrelator, near_q: np.ndarray, yaw0: float) -> np.ndarray:
         """The best coarse pose about one yaw hypothesis: parallax biases the polar yaw by a few degrees
         when the two passes are apart, so yaw is searched around it jointly with the translation."""
-        c = self.config
         best_score, best_guess = -1.0, None
-        for dyaw in np.deg2rad(np.arange(-c.yaw_search_deg, c.yaw_search_deg + 1e-9, c.yaw_search_step_deg)):
+        for dyaw in np.deg2rad(np.arange(-YAW_SEARCH_DEG, YAW_SEARCH_DEG + 1e-9, YAW_SEARCH_STEP_DEG)):
             yaw = yaw0 + dyaw
             t, score = correlator.search(transform_points(se2(0.0, 0.0, yaw), near_q))
             if score > best_score:
@@ -308,11 +355,11 @@ class LoopVerifier:
 
     def _best_guesses(self, tree: cKDTree, query: KeyframeData, guesses: list[tuple[str, np.ndarray]],
                       px_m: float, res: VerificationResult) -> list[tuple[str, np.ndarray]]:
-        """The ``icp_max_guesses`` guesses with the best quick overlap; none (the 'coarse overlap' gate)
+        """The ``ICP_MAX_GUESSES`` guesses with the best quick overlap; none (the 'coarse overlap' gate)
         when even the best overlaps less than the gate at three times the inlier distance (it will not
         pass after ICP, the costly step)."""
         c = self.config
-        wide = 3.0 * c.inlier_distance_px * float(px_m)
+        wide = 3.0 * INLIER_DISTANCE_PX * float(px_m)
         pre = np.array([np.isfinite(tree.query(transform_points(g, query.points), distance_upper_bound=wide)[0]).mean()
                         for _, g in guesses])
         if pre.max() < c.min_inlier_ratio:
@@ -320,27 +367,26 @@ class LoopVerifier:
             res.reason = f"coarse overlap {pre.max():.2f} < {c.min_inlier_ratio:.2f}"
             res.gate = "coarse overlap"
             return []
-        return [guesses[k] for k in np.argsort(pre)[::-1][: c.icp_max_guesses]]
+        return [guesses[k] for k in np.argsort(pre)[::-1][: ICP_MAX_GUESSES]]
 
     def _refine(self, candidate: KeyframeData, query: KeyframeData, tree: cKDTree,
                 guesses: list[tuple[str, np.ndarray]], res: VerificationResult) -> list[tuple]:
         """ICP from each guess; the best overlap's solution goes into ``res``. Returns its rivals: other
         solutions as good within ``ambiguity_margin`` but more than ``ambiguity_distance_px`` away."""
-        c = self.config
         px_m = float(candidate.resolution_m)
         maps = self._voxel_maps(candidate.points, px_m)
         solutions = []
         for name, guess in guesses:
             rel = self._icp(query.points, maps, guess)
-            ratio, rmse = self.overlap(tree, candidate.points, query.points, rel, c.inlier_distance_px * px_m)
+            ratio, rmse = self.overlap(tree, candidate.points, query.points, rel, INLIER_DISTANCE_PX * px_m)
             solutions.append((name, rel, ratio, rmse))
         name, rel, ratio, rmse = max(solutions, key=lambda s: s[2])
         res.hypothesis, res.relative, res.inlier_ratio, res.rmse_m = name, rel, ratio, rmse
         res.constraint_ratio = constraint_ratio(candidate.points, tree, transform_points(rel, query.points),
-                                                c.inlier_distance_px * px_m)
-        res.covariance = loop_covariance(candidate.points, tree, query.points, rel, c.icp_fine_correspondence_px * px_m)
-        return [s for s in solutions if s[2] >= ratio - c.ambiguity_margin and
-                pose_distance(s[1], rel, AMBIGUITY_LEVER_M) > c.ambiguity_distance_px * px_m]
+                                                INLIER_DISTANCE_PX * px_m)
+        res.covariance = loop_covariance(candidate.points, tree, query.points, rel, ICP_FINE_CORRESPONDENCE_PX * px_m)
+        return [s for s in solutions if s[2] >= ratio - AMBIGUITY_MARGIN and
+                pose_distance(s[1], rel, AMBIGUITY_LEVER_M) > AMBIGUITY_DISTANCE_PX * px_m]
 
     def _correction(self, odom: np.ndarray | None, travelled_m: float, res: VerificationResult) -> None:
         """How far the loop moves the query from where the odometry has it, and how far it may."""
@@ -357,15 +403,15 @@ class LoopVerifier:
         """The gates in order; the first failed one decides (else 'verified')."""
         c = self.config
         ratio, rmse, rel = res.inlier_ratio, res.rmse_m, res.relative
-        allowed_deg = c.max_correction_deg + c.max_correction_deg_per_km * travelled_m / 1000.0
+        allowed_deg = MAX_CORRECTION_DEG + MAX_CORRECTION_DEG_PER_KM * travelled_m / 1000.0
         distance = float(np.hypot(rel[0, 2], rel[1, 2]))
         if ratio < c.min_inlier_ratio:
             res.gate, res.reason = "overlap", f"overlap {ratio:.2f} < {c.min_inlier_ratio:.2f}"
-        elif not np.isfinite(rmse) or rmse > c.max_rmse_px * px_m:
-            res.gate, res.reason = "residual", f"residual {rmse:.2f} m > {c.max_rmse_px * px_m:.2f} m"
-        elif res.constraint_ratio < c.min_constraint_ratio:
+        elif not np.isfinite(rmse) or rmse > MAX_RMSE_PX * px_m:
+            res.gate, res.reason = "residual", f"residual {rmse:.2f} m > {MAX_RMSE_PX * px_m:.2f} m"
+        elif res.constraint_ratio < MIN_CONSTRAINT_RATIO:
             res.gate = "degenerate"
-            res.reason = f"degenerate: constraint ratio {res.constraint_ratio:.2f} < {c.min_constraint_ratio:.2f}"
+            res.reason = f"degenerate: constraint ratio {res.constraint_ratio:.2f} < {MIN_CONSTRAINT_RATIO:.2f}"
         elif rivals:
             res.gate = "ambiguous"
             away_m = pose_distance(rivals[0][1], rel, AMBIGUITY_LEVER_M)

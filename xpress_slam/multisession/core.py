@@ -26,7 +26,7 @@ import numpy as np
 from ..backend.consistency import ConsistencyResult, consistent_loops, max_clique
 from ..backend.loop_closure import MatchCandidate
 from ..backend.pose_graph import OptimizationResult, PoseGraph
-from ..backend.verification import KeyframeData, LoopVerifier, VerificationResult
+from ..backend.verification import POLAR_N_AZIMUTH, POLAR_N_RANGE, KeyframeData, LoopVerifier, VerificationResult
 from ..config import XpressSlamConfig
 from ..errors import FrameReadError, XpressSlamError
 from ..evaluation.loops import is_wrong, loop_pose_errors
@@ -112,8 +112,7 @@ def session_keyframes(result: SlamResult, sequence: Sequence, config: XpressSlam
         except FrameReadError as exc:
             log.warning("%s; keyframe left out of inter-session matching", exc)
             continue
-        v = config.backend.verification
-        polar, _ = frame_polar(frame, v.polar_n_azimuth, v.polar_n_range)
+        polar, _ = frame_polar(frame, POLAR_N_AZIMUTH, POLAR_N_RANGE)
         kfs.append(KeyframeData(len(frames), np.asarray(result.keyframe_points[f], float), polar, frame.resolution_m))
         descs.append(recognizer.describe(frame))
         frames.append(f)
@@ -183,7 +182,7 @@ def consistent_pair(candidates: list[InterSessionCandidate], query: SlamResult, 
     scale = CONSISTENCY_DISTANCE_SCALE
     dist = scale * np.concatenate([match.optimized.path_length_m(), query.optimized.path_length_m()])
     res = consistent_loops(np.array([c.match_frame for c in acc]), np.array([c.query_frame for c in acc]) + len(pm),
-                           np.array([c.result.relative for c in acc]), poses, dist, config.backend.consistency)
+                           np.array([c.result.relative for c in acc]), poses, dist)
     kept = set(res.kept)
     for k, c in enumerate(acc):
         if k not in kept:

@@ -159,8 +159,7 @@ class _Localizer:
     def consistent(self, loops: list[tuple[int, InterSessionCandidate]]):
         """PCM over (map keyframe, loop) pairs, the map's keyframe poses taken as exact."""
         return consistent_loops(np.array([m for m, _ in loops]), np.array([c.query_frame for _, c in loops]) + self.n_map,
-                                np.array([c.result.relative for _, c in loops]), self.poses, self.d,
-                                self.cfg.backend.consistency)
+                                np.array([c.result.relative for _, c in loops]), self.poses, self.d)
 
     def agreeing(self, loops: list[InterSessionCandidate]) -> list[int]:
         """Of loops PCM kept, the largest set that agree on one placement of the session in the map
