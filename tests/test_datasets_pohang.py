@@ -8,7 +8,8 @@ import pytest
 from layouts import ORIGIN, find_targets, frame_index_of, target_positions, write_pohang
 from xpress_slam.datasets import guess_format, open_sequence
 from xpress_slam.datasets.config import DatasetConfig
-from xpress_slam.datasets.pohang import PohangSequence
+from xpress_slam.datasets import pohang
+from xpress_slam.datasets.pohang import PohangGpsColumns, PohangLayout, PohangSequence
 from xpress_slam.errors import DataError, FrameReadError
 from xpress_slam.geometry import wrap_angle
 
@@ -27,10 +28,11 @@ def test_inverted_on_load_and_starboard_stays_starboard(tmp_path):
     np.testing.assert_array_equal(raw, 255 - lay.images[1])
 
 
-def test_resolution_from_the_pohang_section_and_global_override(tmp_path):
+def test_resolution_from_the_pohang_layout_and_global_override(tmp_path, monkeypatch):
     lay = write_pohang(tmp_path / "p", baseline=False)
-    cfg = DatasetConfig.model_validate({"pohang": {"resolution_m": 0.5}})
-    assert open_sequence(lay.path, cfg).settings.resolution_m == 0.5
+    assert open_sequence(lay.path).settings.resolution_m == 0.81
+    monkeypatch.setattr(pohang, "LAYOUT", PohangLayout(resolution_m=0.5))
+    assert open_sequence(lay.path).settings.resolution_m == 0.5
     assert open_sequence(lay.path, DatasetConfig(resolution_m=1.2)).settings.resolution_m == 1.2
 
 
@@ -41,23 +43,23 @@ def test_timestamp_column_order_is_detected(tmp_path):
     assert [frame_index_of(b[i].image) for i in range(len(b))] == list(range(5))
 
 
-def test_gps_columns_and_hemispheres(tmp_path):
+def test_gps_columns_and_hemispheres(tmp_path, monkeypatch):
     lay = write_pohang(tmp_path / "p", baseline=False)
     seq = open_sequence(lay.path)
     np.testing.assert_array_equal(seq.gps.stamps_ns, lay.gps_stamps_ns)
     np.testing.assert_allclose(seq.gps.lat_deg, lay.lat_deg, atol=1e-9)
     np.testing.assert_allclose(seq.gps.lon_deg, lay.lon_deg, atol=1e-9)
     assert seq.geodetic_origin == pytest.approx(ORIGIN)
-    # the same file with lat/lon in other columns, described by the config
+    # the same file with lat/lon in other columns, described by the layout
     gps = lay.path / "navigation" / "gps.txt"
     rows = [r.split("\t") for r in gps.read_text().splitlines()]
     gps.write_text("".join("\t".join([r[0], r[1], r[4], r[5], r[2], r[3], *r[6:]]) + "\n" for r in rows))
-    cfg = DatasetConfig.model_validate(
-        {"pohang": {"gps_columns": {"lat": 4, "lat_hemisphere": 5, "lon": 2, "lon_hemisphere": 3}}})
-    moved = open_sequence(lay.path, cfg)
-    np.testing.assert_allclose(moved.gps.lat_deg, lay.lat_deg, atol=1e-9)
     with pytest.raises(DataError, match="gps.txt:1: lat/lon out of range"):
         open_sequence(lay.path)  # default columns now read longitude as latitude
+    columns = PohangGpsColumns(lat=4, lat_hemisphere=5, lon=2, lon_hemisphere=3)
+    monkeypatch.setattr(pohang, "LAYOUT", PohangLayout(gps_columns=columns))
+    moved = open_sequence(lay.path)
+    np.testing.assert_allclose(moved.gps.lat_deg, lay.lat_deg, atol=1e-9)
 
 
 def test_nmea_degrees_minutes_are_converted(tmp_path, caplog):
@@ -149,15 +151,21 @@ def test_missing_image_and_missing_timestamps(tmp_path, caplog):
         open_sequence(lay.path)
 
 
-def test_yaml_config_reaches_the_pohang_reader(tmp_path):
+def test_yaml_config_reaches_the_pohang_reader(tmp_path, monkeypatch):
     from xpress_slam.config import load_config
+    from xpress_slam.errors import ConfigError
 
     lay = write_pohang(tmp_path / "p", baseline=False)
     f = tmp_path / "c.yaml"
-    f.write_text("dataset:\n  flip_lr: true\n  pohang:\n    resolution_m: 0.7\n    gps_columns:\n      min_quality: 5\n")
+    f.write_text("dataset:\n  flip_lr: true\n  resolution_m: 0.7\n")
+    monkeypatch.setattr(pohang, "LAYOUT", PohangLayout(gps_columns=PohangGpsColumns(min_quality=5)))
     seq = open_sequence(lay.path, load_config(f).dataset)
     assert seq.settings.resolution_m == 0.7 and seq.gps is None  # every fix has quality 4
     np.testing.assert_array_equal(seq[0].image, lay.images[0][:, ::-1])
+    f.write_text("dataset:\n  pohang:\n    gps_columns:\n      min_quality: 5\n")
+    with pytest.raises(ConfigError, match="the constant LAYOUT in xpress_slam.datasets.pohang") as err:
+        load_config(f)
+    assert err.value.line == 4
 
 
 def test_antenna_turn_defaults_and_config(tmp_path):

@@ -8,6 +8,7 @@ import pytest
 from layouts import find_targets, frame_index_of, target_positions, write_rosbag
 from xpress_slam.datasets import guess_format, open_sequence
 from xpress_slam.datasets.config import DatasetConfig
+from xpress_slam.datasets import rosbag
 from xpress_slam.datasets.rosbag import image_msg_to_u8
 from xpress_slam.errors import DataError, FrameReadError
 
@@ -40,9 +41,11 @@ def test_ros2_mcap_storage(tmp_path):
     assert frame_index_of(seq[3].image) == 3 and len(seq.gps) == len(lay.gps_stamps_ns)
 
 
-def test_bag_time_instead_of_header_and_max_frames(tmp_path):
+def test_bag_time_instead_of_header_and_max_frames(tmp_path, monkeypatch):
     lay = write_rosbag(tmp_path / "r.bag", record_delay_ns=50_000_000)
-    seq = open_sequence(lay.path, DatasetConfig(stamp_source="bag", max_frames=3))
+    assert open_sequence(lay.path).stamps_ns[0] == lay.stamps_ns[0]  # header.stamp by default
+    monkeypatch.setattr(rosbag, "STAMP_SOURCE", "bag")
+    seq = open_sequence(lay.path, DatasetConfig(max_frames=3))
     assert len(seq) == 3
     np.testing.assert_array_equal(seq.stamps_ns, lay.stamps_ns[:3] + 50_000_000)
 

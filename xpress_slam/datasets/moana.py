@@ -48,6 +48,9 @@ STAMP_FILE = "data_stamp.csv"
 META_FILE = "radar_meta.yaml"
 TRUE_POSE_FILE = "true_pose.csv"
 SENSOR_NAME = "X_band_radar"
+STAMP_TOLERANCE_MS = 100.0
+"""A stamp of data_stamp.csv and an image file name this close in time are one frame (a turn of the antenna
+takes 1.5 s or more, so no two frames are this close)."""
 
 TURN = {"rotation_rpm": 24.0, "rotation_direction": "clockwise", "stamp_moment": "middle"}
 """The antenna's turn (unverified: the dataset does not state it). 24 rpm is the usual speed of an X-band
@@ -171,7 +174,7 @@ def _image_files(radar_dir: Path) -> tuple[list[Path], np.ndarray]:
 def _listed_frames(stamp_file: Path, files: list[Path], stamps: np.ndarray, radar_dir: Path,
                    config: DatasetConfig | None) -> tuple[list[Path], np.ndarray, int] | None:
     """The frames in the order of ``data_stamp.csv``'s X_band_radar rows, merged with the image files
-    (matched within ``stamp_tolerance_ms``): ``(files, stamps, listed without an image)``, or None when
+    (matched within ``STAMP_TOLERANCE_MS``): ``(files, stamps, listed without an image)``, or None when
     the file lists no radar stamp. A listed stamp without an image keeps its slot; an image not
     listed is placed by its file name."""
     listed, lines = _read_data_stamp(stamp_file)
@@ -179,7 +182,7 @@ def _listed_frames(stamp_file: Path, files: list[Path], stamps: np.ndarray, rada
         return None
     keep = check_sorted(listed, stamp_file, lines, "X_band_radar stamps")
     listed = listed[keep]
-    tol_ms = (config or DatasetConfig()).stamp_tolerance_ms
+    tol_ms = STAMP_TOLERANCE_MS
     match = match_stamps(listed, stamps, int(round(tol_ms * 1e6)))
     matched = match >= 0
     offsets = np.abs(listed[matched] - stamps[match[matched]])

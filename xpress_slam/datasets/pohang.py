@@ -4,32 +4,35 @@
 
     <Sequence>/radar/images/<seq>.png        radar scans, e.g. 000014.png
     <Sequence>/radar/timestamp.txt           rows "<unix_seconds.fraction>\\t<seq>" (column order detected)
-    <Sequence>/navigation/gps.txt            11 tab-separated values per row (columns: config, unverified)
+    <Sequence>/navigation/gps.txt            11 tab-separated values per row (columns: ``LAYOUT``, unverified)
     <Sequence>/navigation/baseline.txt       optional: 8 values per row, a fused reference trajectory
                                              (t x y z qx qy qz qw: unverified)
 
-Assumptions, each configurable in the ``dataset`` config section because none could be checked on
-real files:
+Assumptions (none could be checked on real files): the orientation, polarity, resolution and antenna
+turn can be stated in the ``dataset`` config section, the file layout is ``LAYOUT``:
 
 * Images are square Cartesian scans, heading-up, bow at the top, starboard to the right, own ship at
   the centre (``dataset.rotate_deg`` / ``dataset.flip_lr`` fix another orientation).
 * Echoes are dark on a bright background, so images are inverted on load (``dataset.inverted``).
-* 0.81 m/px (``dataset.pohang.resolution_m``; ``dataset.resolution_m`` overrides every format).
+* 0.81 m/px (``LAYOUT.resolution_m``; ``dataset.resolution_m`` overrides every format).
 * The antenna turns clockwise at 24 rpm and a stamp names the middle of its turn (``TURN``).
 * ``gps.txt`` columns after a third-party reader: ``time gps_time lat N/S lon E/W heading quality
-  n_sat hdop alt`` (``dataset.pohang.gps_columns``); latitude/longitude in NMEA ``ddmm.mmmm`` are
+  n_sat hdop alt`` (``LAYOUT.gps_columns``); latitude/longitude in NMEA ``ddmm.mmmm`` are
   detected (every value out of the degree range) and converted, or forced by ``angle_format``.
 * ``baseline.txt`` is in an unknown local metric frame. It becomes ``ground_truth`` only when a
   rigid 2-D fit to the GPS track (in the ENU frame of the first GPS fix) leaves an RMS residual below
-  ``dataset.pohang.baseline_max_rms_m``; otherwise it is kept as ``metadata["baseline"]`` only.
+  ``LAYOUT.baseline_max_rms_m``; otherwise it is kept as ``metadata["baseline"]`` only.
 """
 
 from __future__ import annotations
 
 import logging
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
+
+from pydantic import BaseModel, Field
 
 from ..errors import DataError
 from ..geodesy import LocalFrame
@@ -38,9 +41,50 @@ from ..types import GpsTrack, RadarSettings, Trajectory
 from .base import (ImageFolderSequence, apply_overrides, check_gps_overlap, check_lat_lon, check_ranges, check_sorted,
                    first_image_size, limit_frames, orientation_from, parse_rows, sorted_gps, stamp_to_ns, to_float,
                    to_int)
-from .config import DatasetConfig, PohangConfig
+from .config import DatasetConfig
 
 log = logging.getLogger(__name__)
+
+
+class PohangGpsColumns(BaseModel):
+    """0-based columns of ``navigation/gps.txt`` (11 tab-separated values per row; unverified).
+
+    Default after a third-party reader of the dataset: ``time gps_time lat N/S lon E/W heading
+    quality n_sat hdop alt``. Hemisphere and quality columns may be ``None`` when absent.
+    """
+
+    n_columns: int = Field(11, gt=0, description="Values per row; other counts are an error naming the line.")
+    time: int = Field(0, ge=0, description="Unix time in seconds (same clock as radar/timestamp.txt).")
+    lat: int = Field(2, ge=0, description="Latitude (decimal degrees, or NMEA ddmm.mmmm: see angle_format).")
+    lat_hemisphere: int | None = Field(3, ge=0, description="Column holding N/S, or None.")
+    lon: int = Field(4, ge=0, description="Longitude (as lat).")
+    lon_hemisphere: int | None = Field(5, ge=0, description="Column holding E/W, or None.")
+    alt: int | None = Field(10, ge=0, description="Altitude in metres, or None.")
+    quality: int | None = Field(7, ge=0, description="GGA fix quality; rows below min_quality are dropped.")
+    min_quality: int = Field(1, description="Smallest accepted fix quality (GGA: 0 = no fix).")
+    angle_format: Literal["auto", "deg", "nmea"] = Field(
+        "auto", description="Degrees or NMEA ddmm.mmmm; auto: NMEA when every value is out of degree range.")
+
+
+class PohangLayout(BaseModel):
+    """The Pohang Canal dataset's layout details that could not be checked on real files (our best reading
+    of its documentation and tools); ``LAYOUT`` is the one the reader uses."""
+
+    resolution_m: float = Field(0.81, gt=0, description="Metres per pixel (unverified; from a third-party comment; "
+                                "dataset.resolution_m overrides).")
+    max_range_m: float | None = Field(None, gt=0, description="None = half the image width times the resolution.")
+    gps_columns: PohangGpsColumns = Field(default_factory=lambda: PohangGpsColumns(),
+                                          description="Columns of navigation/gps.txt (unverified).")
+    baseline_columns: list[str] = Field(
+        ["t", "x", "y", "z", "qx", "qy", "qz", "qw"],
+        description="Meaning of the 8 values of navigation/baseline.txt (unverified).")
+    baseline_max_rms_m: float = Field(
+        10.0, gt=0, description="baseline.txt is ground truth only if a rigid fit to GPS leaves less RMS.")
+
+
+LAYOUT = PohangLayout()
+"""The layout the reader assumes (resolution, ``gps.txt`` and ``baseline.txt`` columns, the baseline's fit);
+another reading of the dataset's files is a different ``PohangLayout`` here, not a config setting."""
 
 IMAGES_DIR = Path("radar") / "images"
 STAMP_FILE = Path("radar") / "timestamp.txt"
@@ -92,13 +136,13 @@ def _nmea_to_deg(value: np.ndarray) -> np.ndarray:
     return np.sign(value) * (deg + (v - deg * 100.0) / 60.0)
 
 
-def read_pohang_gps(path: Path, cfg: PohangConfig) -> GpsTrack | None:
+def read_pohang_gps(path: Path, cfg: PohangLayout) -> GpsTrack | None:
     """navigation/gps.txt -> GpsTrack, with the columns of ``cfg.gps_columns``; None if no valid fix."""
     cols = cfg.gps_columns
     used = [c for c in (cols.time, cols.lat, cols.lon, cols.lat_hemisphere, cols.lon_hemisphere, cols.alt,
                         cols.quality) if c is not None]
     if max(used) >= cols.n_columns:
-        raise DataError(f"dataset.pohang.gps_columns name column {max(used)} but n_columns is {cols.n_columns}", path)
+        raise DataError(f"datasets.pohang.LAYOUT.gps_columns name column {max(used)} but n_columns is {cols.n_columns}", path)
     rows = parse_rows(path, cols.n_columns, delimiter=_delimiter_of(path))
     stamps, lat, lon, alt, lines = [], [], [], [], []
     dropped = 0
@@ -128,7 +172,7 @@ def read_pohang_gps(path: Path, cfg: PohangConfig) -> GpsTrack | None:
     if cols.angle_format == "auto" and np.all(np.abs(lat_a) >= 100.0) and np.all(np.abs(lon_a) > 180.0):
         # both out of the degree range everywhere: NMEA ddmm.mmmm (swapped columns fail the check below)
         log.warning("%s: latitude/longitude look like NMEA ddmm.mmmm; converting to degrees "
-                    "(set dataset.pohang.gps_columns.angle_format to silence this)", path)
+                    "(datasets.pohang.LAYOUT.gps_columns.angle_format forces one)", path)
         nmea = True
     if nmea:
         lat_a, lon_a = _nmea_to_deg(lat_a), _nmea_to_deg(lon_a)
@@ -137,12 +181,12 @@ def read_pohang_gps(path: Path, cfg: PohangConfig) -> GpsTrack | None:
     return sorted_gps(np.array(stamps, np.int64), lat_a, lon_a, np.array(alt), None, path, lines)
 
 
-def read_baseline(path: Path, cfg: PohangConfig) -> Trajectory:
+def read_baseline(path: Path, cfg: PohangLayout) -> Trajectory:
     """navigation/baseline.txt -> planar Trajectory in the file's own frame (frame='pohang_baseline')."""
     names = list(cfg.baseline_columns)
     need = {"t", "x", "y"}
     if not need <= set(names):
-        raise DataError(f"dataset.pohang.baseline_columns must name t, x and y, got {names}", path)
+        raise DataError(f"datasets.pohang.LAYOUT.baseline_columns must name t, x and y, got {names}", path)
     rows = parse_rows(path, len(names), delimiter=_delimiter_of(path))
     if not rows:
         raise DataError("no rows", path)
@@ -198,7 +242,7 @@ def place_baseline(baseline: Trajectory, gps: GpsTrack, frame: LocalFrame,
     record["yaw_vs_course_deg"] = None if off is None else round(off, 1)
     if off is not None and off > 45.0:
         log.warning("baseline yaw differs from the course over ground by %.0f deg (median, moving parts); "
-                    "its quaternion convention may not be what dataset.pohang.baseline_columns says", off)
+                    "its quaternion convention may not be what datasets.pohang.LAYOUT.baseline_columns says", off)
     return placed, record
 
 
@@ -241,7 +285,7 @@ def _image_files(images_dir: Path, seqs: np.ndarray, stamp_file: Path, lines: li
     return files, len(missing), len(unlisted)
 
 
-def _baseline_truth(path: Path, gps: GpsTrack | None, origin: tuple[float, float] | None, cfg: PohangConfig,
+def _baseline_truth(path: Path, gps: GpsTrack | None, origin: tuple[float, float] | None, cfg: PohangLayout,
                     metadata: dict) -> Trajectory | None:
     """The baseline trajectory placed in ENU by the GPS as ground truth, or None when it cannot be
     (then it is kept as metadata only); ``metadata`` gets the baseline and the fit's record."""
@@ -263,7 +307,7 @@ class PohangSequence(ImageFolderSequence):
 
     def __init__(self, root: str | Path, config: DatasetConfig | None = None):
         root = Path(root)
-        cfg = (config or DatasetConfig()).pohang
+        cfg = LAYOUT
         images_dir = root / IMAGES_DIR
         if not images_dir.is_dir():
             raise DataError(f"not a Pohang Canal sequence: no {IMAGES_DIR}/ folder", root)

@@ -35,6 +35,9 @@ log = logging.getLogger(__name__)
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 GPS_TYPE = "sensor_msgs/msg/NavSatFix"
+STAMP_SOURCE = "header"
+"""A message's time: 'header' = its header.stamp, the sensor's time (the bag's recording time when that is
+zero); 'bag' = always the recording time."""
 ROS2_STORAGE = (".db3", ".mcap")
 
 
@@ -146,7 +149,7 @@ class RosbagSequence:
         settings, side_opts = settings_from_side_file(side, config, where=bag)
         radar_topic = (config.radar_topic if config is not None else None) or side_opts.get("radar_topic")
         gps_topic = (config.gps_topic if config is not None else None) or side_opts.get("gps_topic")
-        stamp_source = config.stamp_source if config is not None else "header"
+        stamp_source = STAMP_SOURCE
 
         reader, gps_conns = self._connect(radar_topic, gps_topic, bag)
         try:
