@@ -22,11 +22,19 @@ def _fields(model: type[BaseModel], prefix: str = ""):
 
 def test_every_field_of_the_config_has_a_one_line_description():
     fields = dict(_fields(XpressSlamConfig))
-    assert len(fields) > 100  # every section's fields are walked
+    assert {"backend.verification.min_inlier_ratio", "place_recognition.xpress.descriptor_size",
+            "evaluation.place_recognition.revisit_radius_m"} <= set(fields)  # every section's fields are walked
     missing = [path for path, info in fields.items() if not (info.description or "").strip()]
     assert missing == []
     long = [path for path, info in fields.items() if len(info.description) > 80 or "\n" in info.description]
     assert long == []
+
+
+def test_a_user_has_at_most_80_settings_to_hold_in_mind():
+    """Outside the simulator's config (its own section of a scenario file); the rest are named constants."""
+    leaves = [path for path, info in _fields(XpressSlamConfig)
+              if not (isinstance(info.annotation, type) and issubclass(info.annotation, BaseModel))]
+    assert 60 < len(leaves) <= 80, len(leaves)
 
 
 def test_dump_config_comments_every_key_and_reads_back_as_the_defaults(tmp_path, capsys):

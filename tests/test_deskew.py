@@ -12,6 +12,7 @@ from xpress_slam.geometry import se2, se2_inverse, se2_params, transform_points
 from xpress_slam.odometry import RadarOdometry
 from xpress_slam.odometry.deskew import deskew_image, deskew_points, motion_per_turn, se2_exp_many, se2_log
 from xpress_slam.radar.config import PointsConfig
+from xpress_slam.radar import points
 from xpress_slam.radar.points import points_from_polar, polar_image
 from xpress_slam.simulation import ClutterConfig, RadarSensor, SensorConfig, Targets
 from xpress_slam.types import RadarFrame, RadarSettings
@@ -77,7 +78,15 @@ def buoy_ring_frame(range_m: float = 1400.0) -> tuple[RadarFrame, np.ndarray]:
     return RadarFrame(0, image, sensor.settings, 0), vessel
 
 
-POINTS = PointsConfig(clutter_k=0.0, threshold=20, min_echo_azimuth_deg=0.0, min_echo_bins=1, n_azimuth=2048)
+POINTS = PointsConfig(clutter_k=0.0, threshold=20, min_echo_azimuth_deg=0.0)
+
+
+@pytest.fixture
+def fine_points(monkeypatch) -> PointsConfig:
+    """Every buoy's echo kept (single-bin echoes too) on a fine azimuth grid."""
+    monkeypatch.setattr(points, "MIN_ECHO_BINS", 1)
+    monkeypatch.setattr(points, "N_AZIMUTH", 2048)
+    return POINTS
 
 
 def buoy_errors(points: np.ndarray, vessel: np.ndarray) -> np.ndarray:
@@ -90,16 +99,16 @@ def buoy_errors(points: np.ndarray, vessel: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-def test_deskewing_a_rendered_turn_puts_the_buoys_back_where_they_are_at_the_stamp():
+def test_deskewing_a_rendered_turn_puts_the_buoys_back_where_they_are_at_the_stamp(fine_points):
     frame, vessel = buoy_ring_frame()
-    seen, bearing = points_from_polar(*polar_image(frame, POINTS), POINTS, return_bearing=True)
+    seen, bearing = points_from_polar(*polar_image(frame, fine_points), fine_points, return_bearing=True)
     fixed = deskew_points(seen, frame.settings.spoke_time_turns(bearing), MOTION)
     raw_err, fixed_err = buoy_errors(seen, vessel), buoy_errors(fixed, vessel)
     assert raw_err.max() > 30.0  # the bow's buoys were swept 10 m behind, those abeam turned by 1-2 deg
     assert fixed_err.max() < 2.5 * frame.settings.resolution_m  # pixel and edge quantisation only
     # the image deskewed the same way gives the same answer
     image = deskew_image(frame.image, frame.settings, MOTION)
-    again = points_from_polar(*polar_image(replace(frame, image=image), POINTS), POINTS)
+    again = points_from_polar(*polar_image(replace(frame, image=image), fine_points), fine_points)
     assert buoy_errors(again, vessel).max() < 2.5 * frame.settings.resolution_m
 
 

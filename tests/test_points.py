@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from xpress_slam.radar.config import PointsConfig
+from xpress_slam.radar import points
 from xpress_slam.radar.points import extract_points, voxel_subsample
 from xpress_slam.types import RadarFrame, RadarSettings
 
@@ -30,8 +33,8 @@ def sector(r0: float, r1: float, b0: float, b1: float, value: int = 200, image=N
     return image
 
 
-def frame(image: np.ndarray) -> RadarFrame:
-    return RadarFrame(0, image, SETTINGS, 0)
+def frame(image: np.ndarray, settings: RadarSettings = SETTINGS) -> RadarFrame:
+    return RadarFrame(0, image, settings, 0)
 
 
 def range_bearing(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -86,19 +89,20 @@ def test_k_nearest_edges_per_azimuth_and_echo_behind_echo():
 def test_blind_zone_and_max_range_are_gated():
     image = sector(40.0, 140.0, 0.0, 360.0)  # starts inside the blind zone: no false edge at 75 m
     image = sector(900.0, 960.0, 0.0, 360.0, image=image)  # beyond max_range_m below
-    assert len(extract_points(frame(image), PointsConfig(max_range_m=800.0))) == 0
+    assert len(extract_points(frame(image, replace(SETTINGS, max_range_m=800.0)), PointsConfig())) == 0
     far = extract_points(frame(image), PointsConfig())
     rng, brg = range_bearing(far)
     assert len(far) >= 1000 and np.all(np.abs(rng - 900.0) < SETTINGS.resolution_m)
 
 
-def test_single_bin_speckle_is_rejected():
+def test_single_bin_speckle_is_rejected(monkeypatch):
     rng_gen = np.random.default_rng(0)
     image = np.zeros((512, 512), np.uint8)
     r, c = rng_gen.integers(100, 412, (2, 300))
     image[r, c] = 255
     image = sector(400.0, 440.0, 180.0, 190.0, image=image)
-    pts = extract_points(frame(image), PointsConfig(min_echo_bins=3))
+    monkeypatch.setattr(points, "MIN_ECHO_BINS", 3)
+    pts = extract_points(frame(image), PointsConfig())
     rng, brg = range_bearing(pts)
     good = (np.abs(rng - 400.0) < SETTINGS.resolution_m) & (brg > 179.5) & (brg < 190.5)
     assert good.mean() > 0.9
@@ -112,13 +116,14 @@ def test_k_strongest_returns_the_brightest_bins():
     assert len(pts) > 10 and np.all(np.abs(rng - 232.0) < 2 * SETTINGS.resolution_m)
 
 
-def test_cfar_finds_a_target_on_clutter_a_fixed_threshold_cannot():
+def test_cfar_finds_a_target_on_clutter_a_fixed_threshold_cannot(monkeypatch):
     rng, _ = polar_grid()
     clutter = np.clip(220.0 * np.exp(-(rng - 75.0) / 250.0), 0, 255)  # strong near, fading with range
     noise = np.random.default_rng(1).uniform(0.9, 1.1, rng.shape)
     image = (clutter * noise).astype(np.uint8)
     image = np.maximum(image, sector(350.0, 380.0, 300.0, 310.0, value=250))
-    cfg = PointsConfig(detector="cfar", threshold=20.0, cfar_scale=1.8, k_per_azimuth=1)
+    monkeypatch.setattr(points, "CFAR_SCALE", 1.8)
+    cfg = PointsConfig(detector="cfar", threshold=20.0, k_per_azimuth=1)
     pts = extract_points(frame(image), cfg)
     r, b = range_bearing(pts)
     on_target = (np.abs(r - 350.0) < 2 * SETTINGS.resolution_m) & (b > 299.5) & (b < 310.5)
@@ -144,6 +149,6 @@ def test_voxel_subsample_keeps_one_point_per_voxel():
     pts = np.array([[0.1, 0.1], [0.9, 0.2], [1.1, 0.1], [-0.1, 0.0], [5.0, 5.0]])
     out = voxel_subsample(pts, 1.0)
     assert out.tolist() == [[0.1, 0.1], [1.1, 0.1], [-0.1, 0.0], [5.0, 5.0]]
-    out = extract_points(frame(sector(600.0, 680.0, 0.0, 360.0)), PointsConfig(voxel_size_m=50.0))
+    out = voxel_subsample(extract_points(frame(sector(600.0, 680.0, 0.0, 360.0)), PointsConfig()), 50.0)
     cells = np.floor(out / 50.0)
     assert len(np.unique(cells, axis=0)) == len(out)

@@ -138,6 +138,18 @@ REMOVED_KEYS = {
     "dataset.pohang": constant("LAYOUT", "datasets.pohang"),
     "dataset.stamp_tolerance_ms": constant("STAMP_TOLERANCE_MS", "datasets.moana"),
     "dataset.stamp_source": constant("STAMP_SOURCE", "datasets.rosbag"),
+    "clutter_filter.min_extent_m": constant("MIN_EXTENT_M", "radar.clutter"),
+    "points.n_azimuth": constant("N_AZIMUTH", "radar.points"),
+    "points.min_echo_bins": constant("MIN_ECHO_BINS", "radar.points"),
+    "points.cfar_scale": constant("CFAR_SCALE", "radar.points"),
+    "points.min_range_m": "the radar's range annulus: dataset.min_range_m",
+    "points.max_range_m": "the radar's range annulus: dataset.max_range_m",
+    "points.voxel_size_m": ("gone: the odometry's voxel map and the loop closure's local maps subsample the "
+                            "points (odometry.voxel_size_m)"),
+    "odometry.map_point_spacing_m": "the image resolution (RadarOdometry._insert)",
+    **{f"odometry.{k}": constant(k.upper(), "odometry.priors")
+       for k in ("rotation_prior", "rotation_downsample", "rotation_range_weighting", "prior_iterations",
+                 "translation_min_response")},
     "experiment": PR_SWEEP_GRID,
     "place_recognition.evaluation.sweep_descriptor_sizes": PR_SWEEP_GRID,
     "place_recognition.evaluation.sweep_cluster_tolerances": PR_SWEEP_GRID,

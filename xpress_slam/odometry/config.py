@@ -15,14 +15,12 @@ class OdometryConfig(Section):
 
     Sizes left at ``None`` are derived from the radar's geometry (see ``RadarOdometry``): KISS-ICP's
     own defaults (voxel = max_range / 100, initial threshold 2 m) are tuned for lidar and leave an
-    X-band estimate at zero motion.
+    X-band estimate at zero motion. The image priors' internals are constants in ``odometry.priors``.
     """
 
     voxel_size_m: float | None = Field(None, gt=0, description="Map voxel; None = 4 x the image resolution (13 m "
                                        "on MOANA Island).")
     """About the azimuth spacing of points at mid range."""
-    map_point_spacing_m: float | None = Field(None, gt=0, description="Subsampling of the points added to the "
-                                              "map; None = the image resolution.")
     max_points_per_voxel: int = Field(8, ge=1, description="Map points kept per voxel.")
     map_max_distance_m: float | None = Field(None, gt=0, description="Map points farther from the ship are "
                                              "dropped; None = the radar's max range.")
@@ -35,24 +33,14 @@ class OdometryConfig(Section):
     max_num_iterations: int = Field(300, ge=1, description="ICP iterations per frame (along a coast ICP converges "
                                     "slowly).")
     convergence_criterion: float = Field(1e-4, gt=0, description="ICP stops when the update is smaller.")
-    rotation_prior: bool = Field(True, description="Seed ICP's yaw by cross-correlating consecutive polar "
-                                 "images.")
-    """Instead of the constant-velocity yaw."""
-    rotation_min_peak_ratio: float = Field(2.0, ge=1.0, description="Use that yaw only when its correlation peak "
-                                           "stands this far above the rest.")
-    rotation_downsample: int = Field(4, ge=1, description="The yaw prior works on frames downsampled by this "
-                                     "factor (area average).")
-    """For speed; the azimuth resolution is kept."""
-    rotation_range_weighting: bool = Field(True, description="Weight polar columns by range for the yaw prior.")
+    rotation_min_peak_ratio: float = Field(2.0, ge=1.0, description="Use the yaw prior only when its "
+                                           "correlation peak stands this far above the rest.")
+    """The yaw prior cross-correlates consecutive polar images (``odometry.priors``)."""
     translation_prior: Literal["blend", "phase_correlation", "constant_velocity"] = Field(
         "blend", description="Initial translation: phase_correlation, constant_velocity or blend (their mean).")
     """'phase_correlation' of the previous frame with the current one turned back by the yaw prior,
     'constant_velocity', or 'blend' = their mean (their errors are independent). Without a motion
     model phase correlation is used."""
-    prior_iterations: int = Field(1, ge=1, description="Rounds of (translation, yaw) prior refinement per frame.")
-    translation_min_response: float = Field(0.05, ge=0, description="Phase-correlation peak needed to use it "
-                                            "before a motion model exists.")
-    """As the first step's translation guess."""
     deskew: bool = Field(True, description="Place each point at the pose its spoke was swept from (motion "
                          "during the turn).")
     """Under the constant-velocity motion: the antenna sweeps each bearing at another moment of its

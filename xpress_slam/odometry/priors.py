@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from ..geometry import se2
-from ..radar.config import PointsConfig
+from ..radar.points import N_AZIMUTH
 from ..radar.polar import cartesian_to_polar
 from ..radar.rotation import RotationEstimate, azimuth_spectrum, rotation_from_spectra
 from ..types import RadarFrame, RadarSettings
@@ -32,6 +32,20 @@ PRIOR_DESKEW_ROUNDS = 2
 
 NO_MODEL_ROUNDS = 3
 """(translation, yaw) rounds without a motion model (first turn, after a gap): phase correlation decides."""
+
+ROTATION_PRIOR = True
+"""ICP's yaw is seeded by cross-correlating consecutive polar images, instead of the constant-velocity yaw."""
+ROTATION_DOWNSAMPLE = 4
+"""The image priors work on frames downsampled by this factor (area average): for speed; the azimuth
+resolution (``radar.points.N_AZIMUTH``) is kept."""
+ROTATION_RANGE_WEIGHTING = True
+"""The yaw prior weights polar columns by range: far echoes pin the yaw best (a translation error moves
+them least in bearing)."""
+PRIOR_ITERATIONS = 1
+"""(translation, yaw) rounds of prior refinement per frame once a motion model exists."""
+TRANSLATION_MIN_RESPONSE = 0.05
+"""Phase-correlation peak needed to use its translation (as the first step's guess, before a motion model
+exists)."""
 
 
 @dataclass
@@ -52,16 +66,15 @@ class PriorGuess:
 class ImagePriors:
     """Yaw and translation priors between consecutive turns; keeps the last good turn's small image."""
 
-    def __init__(self, config: OdometryConfig, points_config: PointsConfig):
+    def __init__(self, config: OdometryConfig):
         self.config = config
-        self.points_config = points_config
         self.previous: np.ndarray | None = None
         """The last good turn's downsampled image, in the vessel frame at its stamp."""
 
     def guess(self, frame: RadarFrame, dt_s: float, predicted: np.ndarray, model_known: bool) -> PriorGuess:
         """The guessed motion from the previous good turn to ``frame``; ``predicted`` is the constant-velocity
         motion over ``dt_s``."""
-        if not self.config.rotation_prior:
+        if not ROTATION_PRIOR:
             return PriorGuess(predicted.copy(), float("nan"), 0.0, None, None)
         small = self._downsampled(frame.image)
         prev = self.previous
@@ -98,7 +111,7 @@ class ImagePriors:
         spec = azimuth_spectrum(self._polar(small, settings))
         est = self._yaw(prev, spec, predicted[:2, 2], settings)
         if not model_known or self.config.translation_prior != "constant_velocity":
-            for _ in range(self.config.prior_iterations if model_known else NO_MODEL_ROUNDS):
+            for _ in range(PRIOR_ITERATIONS if model_known else NO_MODEL_ROUNDS):
                 t_pc = self._translation(prev, small, est.yaw_rad, settings)
                 if t_pc is None:
                     break
@@ -131,7 +144,7 @@ class ImagePriors:
             prev = cv2.warpAffine(prev, m, prev.shape[::-1], flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                   borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         a = azimuth_spectrum(self._polar(prev, settings))
-        return rotation_from_spectra(a, spectrum, self.points_config.n_azimuth)
+        return rotation_from_spectra(a, spectrum, N_AZIMUTH)
 
     def _translation(self, prev: np.ndarray, small: np.ndarray, yaw_rad: float,
                      settings: RadarSettings) -> np.ndarray | None:
@@ -144,14 +157,14 @@ class ImagePriors:
         window = cv2.createHanningWindow(small.shape[::-1], cv2.CV_32F)
         (shift_cols, shift_rows), response = cv2.phaseCorrelate(prev.astype(np.float32), turned.astype(np.float32),
                                                                 window)
-        if response < self.config.translation_min_response:
+        if response < TRANSLATION_MIN_RESPONSE:
             return None
         return np.array([shift_rows * res, shift_cols * res])
 
     # ------------------------------------------------------------------ images
     def _downsampled(self, image: np.ndarray) -> np.ndarray:
-        """The frame at 1/``rotation_downsample`` resolution (area average)."""
-        k = self.config.rotation_downsample
+        """The frame at 1/``ROTATION_DOWNSAMPLE`` resolution (area average)."""
+        k = ROTATION_DOWNSAMPLE
         if k <= 1:
             return image
         size = image.shape[0] // k
@@ -165,13 +178,12 @@ class ImagePriors:
         """Polar image of a downsampled frame: blind zone zeroed, columns weighted by range (far echoes
         pin the yaw best: a translation error moves them least in bearing)."""
         res = self._resolution(small, settings)
-        pc = self.points_config
-        max_range = float(pc.max_range_m or settings.max_range_m)
+        max_range = float(settings.max_range_m)
         n_range = max(8, int(max_range / res))
-        polar = cartesian_to_polar(small, res, n_azimuth=pc.n_azimuth, n_range=n_range,
+        polar = cartesian_to_polar(small, res, n_azimuth=N_AZIMUTH, n_range=n_range,
                                    max_range_m=n_range * res).astype(np.float32)
         rng = (np.arange(n_range) + 0.5) * res
-        min_range = float(pc.min_range_m if pc.min_range_m is not None else settings.min_range_m)
-        weight = np.where(rng < min_range, 0.0, rng / max_range if self.config.rotation_range_weighting else 1.0)
+        min_range = float(settings.min_range_m)
+        weight = np.where(rng < min_range, 0.0, rng / max_range if ROTATION_RANGE_WEIGHTING else 1.0)
         return polar * weight[None, :].astype(np.float32)
 

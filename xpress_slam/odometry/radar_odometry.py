@@ -129,7 +129,7 @@ class RadarOdometry:
         """(vx, vy, vyaw) per second in the vessel frame (constant-velocity model)."""
         self.velocity_known = False
         self.last_stamp_ns: int | None = None
-        self.priors = ImagePriors(self.config, self.points_config)
+        self.priors = ImagePriors(self.config)
         self.judge = TurnJudge(self.config.min_points)
         self.n_frames = 0
         self._first: tuple[np.ndarray, np.ndarray] | None = None
@@ -211,10 +211,9 @@ class RadarOdometry:
 
     def _swept(self, frame: RadarFrame) -> np.ndarray:
         """The image's pixels inside the radar's range annulus."""
-        s, pc = frame.settings, self.points_config
+        s = frame.settings
         return range_mask(frame.image.shape[0], s.resolution_m * s.image_size_px / frame.image.shape[0],
-                          float(pc.min_range_m if pc.min_range_m is not None else s.min_range_m),
-                          float(pc.max_range_m or s.max_range_m))
+                          float(s.min_range_m), float(s.max_range_m))
 
     def _sigma(self) -> float:
         return max(self._threshold.sigma(), float(self.config.min_threshold_m or self._settings.resolution_m))
@@ -274,7 +273,7 @@ class RadarOdometry:
         self.n_frames += 1
 
     def _insert(self, points: np.ndarray, pose: np.ndarray) -> None:
-        spacing = float(self.config.map_point_spacing_m or self._settings.resolution_m)
+        spacing = float(self._settings.resolution_m)  # finer adds nothing to a map of radar pixels
         self._map.update(voxel_down_sample(points_to_3d(points), spacing), se2_to_se3(pose))
 
     def _bridge(self, index: int, stamp_ns: int, reason: str, timings: dict[str, float]) -> OdometryStep:

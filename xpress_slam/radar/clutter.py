@@ -54,6 +54,9 @@ TRAIN_AZIMUTH_DEG = 2.0
 SPREAD_K = 0.0
 """Training level = window mean + this many standard deviations (log); 0 = the mean alone.
 A higher level for spiky clutter (K-distributed sea, speckled rain), off by default."""
+MIN_EXTENT_M = 40.0
+"""Echoes shorter than this in range are dropped: sea spikes last about a pulse length, a land face and a
+vessel's hull longer (a lone buoy in clutter is lost with them)."""
 HOLD_DB = 3.0
 """An echo continues outward while this far (dB) above the level in front of its start."""
 GAP_M = 30.0
@@ -202,7 +205,7 @@ def compact_echo_mask(polar: np.ndarray, range_bin_m: float, cfg: ClutterFilterC
         level = np.where(near, np.minimum(level, carried), level)  # restarts hold to the carried level too
         start = visible & (cell >= level + margin)
     inside, start_level = _hold(start, visible, cell, level, hold_db, int(round(GAP_M / range_bin_m)))
-    return _keep_compact(inside, cell, start_level, int(round(cfg.min_extent_m / range_bin_m)),
+    return _keep_compact(inside, cell, start_level, int(round(MIN_EXTENT_M / range_bin_m)),
                          np.float32(RISE_DB) * counts, quiet)
 
 

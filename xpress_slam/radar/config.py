@@ -22,9 +22,6 @@ class PointsConfig(Section):
         "leading_edge", description="leading_edge (near edge of each echo), k_strongest or cfar.")
     """leading_edge: the near edge of each echo run; k_strongest: the k brightest bins per azimuth;
     cfar: the leading edge of cell-averaging CFAR detections."""
-    n_azimuth: int = Field(1024, ge=64, description="Azimuth bins of the polar resampling (1024 = 0.35 deg).")
-    min_range_m: float | None = Field(None, ge=0, description="Blind zone radius; None = the radar's min_range_m.")
-    max_range_m: float | None = Field(None, gt=0, description="Farthest range used; None = the radar's max_range_m.")
     threshold: float = Field(90.0, ge=0, le=255, description="Intensity (0-255) of an echo bin (the floor under "
                              "the CFAR threshold).")
     clutter_k: float = Field(3.0, ge=0, description="Per-range threshold median + k x (p75 - median) over azimuth; "
@@ -34,8 +31,6 @@ class PointsConfig(Section):
     fixed threshold only."""
     k_per_azimuth: int = Field(2, ge=1, description="Points kept per azimuth: the k nearest edges (or k strongest "
                                "bins).")
-    min_echo_bins: int = Field(2, ge=1, description="An echo spans at least this many range bins (no single-bin "
-                               "speckle).")
     min_echo_azimuth_deg: float = Field(1.0, ge=0, description="An echo spans at least this azimuth (opening: "
                                         "clutter spikes are narrower).")
     """A morphological opening: real echoes are smeared over the beam width (1-2 deg for X-band),
@@ -46,10 +41,6 @@ class PointsConfig(Section):
     at the target's near face: edges sit up to one pulse length (c tau / 2) too far out, on average
     about half of it, which makes the odometry over-estimate motion past features abeam. None = half
     the radar's pulse_length_m (dataset settings; 0 when unknown); 0 = off."""
-    cfar_scale: float = Field(2.0, gt=0, description="CA-CFAR: a detection exceeds scale x the mean of its "
-                              "training cells.")
-    voxel_size_m: float | None = Field(None, gt=0, description="Voxel subsampling of the output; None = off (the "
-                                       "odometry subsamples).")
 
 
 class ClutterFilterConfig(Section):
@@ -69,10 +60,6 @@ class ClutterFilterConfig(Section):
                           "turns it on).")
     """Off by default: in clear weather it costs a little (docs/weather.md)."""
     margin_db: float = Field(7.0, gt=0, description="Rise over the leading-window mean that starts an echo.")
-    min_extent_m: float = Field(40.0, ge=0, description="Echoes shorter than this in range are dropped (sea "
-                                "spikes).")
-    """Sea spikes last about a pulse length, a land face and a vessel's hull longer (a lone buoy in
-    clutter is lost with them)."""
     counts_per_db: float = Field(10.2, gt=0, description="Display counts per dB of echo power.")
     scan_correlation: bool = Field(False, description="Keep an echo only where a neighbouring turn saw one "
                                    "too (needs a sequence).")

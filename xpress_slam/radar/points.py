@@ -39,6 +39,12 @@ CFAR_WINDOW_BINS = 16
 """CA-CFAR (``detector: cfar``) training cells on each side along range."""
 CFAR_GUARD_BINS = 4
 """CA-CFAR guard cells on each side along range."""
+CFAR_SCALE = 2.0
+"""CA-CFAR: a detection exceeds this times the mean of its training cells (and ``threshold``)."""
+N_AZIMUTH = 1024
+"""Azimuth bins of the point extraction's polar resampling (0.35 deg: finer than an X-band beam, 1-2 deg)."""
+MIN_ECHO_BINS = 2
+"""An echo spans at least this many range bins (no single-bin speckle)."""
 
 
 @dataclass(frozen=True)
@@ -61,19 +67,19 @@ class PolarGeometry:
 
 
 def polar_geometry(frame: RadarFrame, cfg: PointsConfig) -> PolarGeometry:
-    """The polar sampling of a frame under ``cfg`` (gates default to the radar's settings)."""
+    """The polar sampling of a frame under ``cfg``: the radar's range annulus (its settings' min and max range)."""
     s = frame.settings
     size = frame.image.shape[0]
     range_bin = float(s.resolution_m)  # the range bin: the image resolution (finer adds nothing)
-    max_range = float(cfg.max_range_m if cfg.max_range_m is not None else s.max_range_m)
+    max_range = float(s.max_range_m)
     max_range = min(max_range, size / 2.0 * s.resolution_m * np.sqrt(2.0))
-    min_range = float(cfg.min_range_m if cfg.min_range_m is not None else s.min_range_m)
+    min_range = float(s.min_range_m)
     n_range = int(np.ceil(max_range / range_bin))
     centres = (np.arange(n_range) + 0.5) * range_bin
     first = int(np.searchsorted(centres, min_range, side="left"))
     last = int(np.searchsorted(centres, max_range, side="right")) - 1
     offset = cfg.range_offset_m if cfg.range_offset_m is not None else 0.5 * float(s.pulse_length_m or 0.0)
-    return PolarGeometry(int(cfg.n_azimuth), n_range, range_bin, max(first, 1), last, float(offset))
+    return PolarGeometry(N_AZIMUTH, n_range, range_bin, max(first, 1), last, float(offset))
 
 
 def polar_image(frame: RadarFrame, cfg: PointsConfig) -> tuple[np.ndarray, PolarGeometry]:
@@ -139,7 +145,7 @@ def _leading_edges(mask: np.ndarray, geo: PolarGeometry, k: int, min_bins: int,
     return az[keep], rb[keep]
 
 
-def _cfar_threshold(polar_f: np.ndarray, cfg: PointsConfig) -> np.ndarray:
+def _cfar_threshold(polar_f: np.ndarray) -> np.ndarray:
     """Per-bin CA-CFAR threshold: scale x the mean of the training cells on both sides along range."""
     w, g = CFAR_WINDOW_BINS, CFAR_GUARD_BINS
     n = polar_f.shape[1]
@@ -155,7 +161,7 @@ def _cfar_threshold(polar_f: np.ndarray, cfg: PointsConfig) -> np.ndarray:
     inner, n_inner = box(j - g, j + g + 1)
     cells = np.maximum(n_outer - n_inner, 1.0)
     mean = (outer - inner) / cells
-    return cfg.cfar_scale * mean
+    return CFAR_SCALE * mean
 
 
 def points_from_polar(polar: np.ndarray, geo: PolarGeometry, cfg: PointsConfig,
@@ -179,7 +185,7 @@ def points_from_polar(polar: np.ndarray, geo: PolarGeometry, cfg: PointsConfig,
     else:
         if cfg.detector == "cfar":
             pf = polar.astype(np.float32)
-            local = np.maximum(_cfar_threshold(pf, cfg), thr)
+            local = np.maximum(_cfar_threshold(pf), thr)
             mask = pf >= local
         else:
             local = None
@@ -190,7 +196,7 @@ def points_from_polar(polar: np.ndarray, geo: PolarGeometry, cfg: PointsConfig,
             else:
                 mask = polar >= thr
         mask = _open_along_azimuth(mask, _azimuth_bins(cfg.min_echo_azimuth_deg, geo.n_azimuth))
-        az, rb_i = _leading_edges(mask, geo, cfg.k_per_azimuth, cfg.min_echo_bins, MIN_GAP_BINS)
+        az, rb_i = _leading_edges(mask, geo, cfg.k_per_azimuth, MIN_ECHO_BINS, MIN_GAP_BINS)
         rb = rb_i.astype(float)
         if SUBPIXEL and len(rb):
             lo = polar[az, rb_i - 1].astype(float)
@@ -203,9 +209,6 @@ def points_from_polar(polar: np.ndarray, geo: PolarGeometry, cfg: PointsConfig,
     if geo.range_offset_m:
         rng = np.maximum(rng - geo.range_offset_m, 0.0)
     pts = np.stack([rng * np.cos(bearing), -rng * np.sin(bearing)], axis=-1)
-    if cfg.voxel_size_m is not None and len(pts):
-        keep = voxel_subsample_index(pts, cfg.voxel_size_m)
-        pts, bearing = pts[keep], bearing[keep]
     return (pts, bearing) if return_bearing else pts
 
 
