@@ -34,8 +34,8 @@ from xpress_slam.place_recognition import make_place_recognizer
 from xpress_slam.place_recognition.base import l2_normalize
 from xpress_slam.config import XpressSlamConfig
 from xpress_slam.multisession.config import inter_session_place_recognition
-from xpress_slam.place_recognition.config import XpressConfig
-from xpress_slam.place_recognition.xpress import CURVE_AZIMUTHS, XpressRecognizer, polar_curve_histogram
+from xpress_slam.place_recognition.xpress import (CURVE_AZIMUTHS, QUERY_SHIFTS, QueryShifts, XpressRecognizer,
+                                                 polar_curve_histogram)
 
 
 def describe(seq, indices, recognizer, sizes=(), grids=()):
@@ -52,7 +52,7 @@ def describe(seq, indices, recognizer, sizes=(), grids=()):
             other[n].append(l2_normalize(polar_curve_histogram(d.ellipses, frame.image.shape[0], n,
                                                                CURVE_AZIMUTHS)))
         for g, grid in enumerate(grids):
-            shifted[g].append(XpressRecognizer(grid).query_vectors(d))
+            shifted[g].append(XpressRecognizer(recognizer.config, grid).query_vectors(d))
     return (_stack(hist), np.array(count), {n: np.array(v) for n, v in other.items()},
             [_stack(v) for v in shifted])
 
@@ -69,16 +69,15 @@ def best_over_shifts(query: tuple[np.ndarray, np.ndarray], database: np.ndarray)
     return (np.einsum("qsn,dn->qsd", vectors, database) - penalty[:, :, None]).max(axis=1)
 
 
-def parse_grids(text: str, base: XpressConfig) -> list[XpressConfig]:
-    """"25,50x8;100x16" -> XPRESS configs with those rings of shifted centres."""
+def parse_grids(text: str, base: QueryShifts = QUERY_SHIFTS) -> list[QueryShifts]:
+    """"25,50x8;100x16" -> those rings of shifted query centres (the rest as ``base``)."""
     out = []
     for item in filter(None, (t.strip() for t in text.split(";"))):
         item, _, pen = item.partition("p")
         radii, _, n = item.partition("x")
-        out.append(base.model_copy(update={
-            "query_shifts": True, "query_shift_radii_m": [float(r) for r in radii.split(",") if r],
-            "query_shift_directions": int(n or base.query_shift_directions),
-            "query_shift_penalty_per_100m": float(pen) if pen else base.query_shift_penalty_per_100m}))
+        out.append(QueryShifts(radii_m=tuple(float(r) for r in radii.split(",") if r),
+                               directions=int(n or base.directions),
+                               penalty_per_100m=float(pen) if pen else base.penalty_per_100m))
     return out
 
 
@@ -117,7 +116,7 @@ def main() -> None:
     qt = q_seq.ground_truth.interpolate(q_seq.stamps_ns[q_idx])
     dt = d_seq.ground_truth.interpolate(d_seq.stamps_ns[d_idx])
     sizes = [int(v) for v in args.sweep_sizes.split(",") if v]
-    grids = parse_grids(args.shift_grids, cfg.xpress)
+    grids = parse_grids(args.shift_grids)
     qh, qc, q_other, q_grids = describe(q_seq, q_idx, rec, sizes, grids)
     db_rec = make_place_recognizer("xpress", full.place_recognition)  # the database frames: own ship only
     dh, dc, d_other, _ = describe(d_seq, d_idx, db_rec, sizes)
@@ -143,15 +142,15 @@ def main() -> None:
           f"{n} queries with a true revisit within {args.radius:.0f} m; cluster-count window max(p, r l_Q) with "
           f"p = {p}, r = {cfg.xpress.cluster_count_relative:g}, "
           f"minimum cluster {cfg.xpress.min_cluster_size_px} px, {cfg.xpress.descriptor_size} range bins; "
-          + (f"query centres: own ship + rings {cfg.xpress.query_shift_radii_m} m x "
-             f"{cfg.xpress.query_shift_directions}, penalty {cfg.xpress.query_shift_penalty_per_100m:g} per 100 m"
+          + (f"query centres: own ship + rings {list(QUERY_SHIFTS.radii_m)} m x "
+             f"{QUERY_SHIFTS.directions}, penalty {QUERY_SHIFTS.penalty_per_100m:g} per 100 m"
              if cfg.xpress.query_shifts else "query from the own ship only"))
     print(f"Recall@1: {top1_ok[has].mean():.3f}")
-    k = full.multi_session.top_k
+    k = full.backend.candidates.top_k
     topk = np.argsort(-np.where(allowed, sim, -np.inf), axis=1, kind="stable")[:, :k]
     topk_ok = (np.take_along_axis(np.hypot(*(dt.xy[None, :, :] - qt.xy[:, None, :]).transpose(2, 0, 1)), topk, 1)
                <= args.radius).any(axis=1)
-    print(f"Recall@{k} (multi_session.top_k, the matches a multi-session run verifies): {topk_ok[has].mean():.3f}")
+    print(f"Recall@{k} (backend.candidates.top_k, the matches a multi-session run verifies per session): {topk_ok[has].mean():.3f}")
     fail = has & ~top1_ok
     print(f"failed queries: {int(fail.sum())}; of them every true place excluded by the count prefilter: "
           f"{int((fail & excluded).sum())}, outranked by another place: {int((fail & ~excluded).sum())}")
@@ -180,8 +179,8 @@ def main() -> None:
     for grid, qv in zip(grids, q_grids):
         ok = np.where(allowed, best_over_shifts(qv, dh), -np.inf)
         hit = (np.hypot(*(dt.xy[ok.argmax(axis=1)] - qt.xy).T) <= args.radius) & np.isfinite(ok.max(axis=1))
-        label = ",".join(f"{r:g}" for r in grid.query_shift_radii_m) or "none"
-        print(f"| {label} x {grid.query_shift_directions}, penalty {grid.query_shift_penalty_per_100m:g} / 100 m "
+        label = ",".join(f"{r:g}" for r in grid.radii_m) or "none"
+        print(f"| {label} x {grid.directions}, penalty {grid.penalty_per_100m:g} / 100 m "
               f"| {hit[has].mean():.3f} |")
     buckets("heading difference", heading, ((0, 30), (30, 150), (150, 181)), "deg", has, top1_ok)
     buckets("distance of the passes", dist, ((0, 25), (25, 50), (50, 100.01)), "m", has, top1_ok)

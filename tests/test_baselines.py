@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from xpress_slam.errors import ConfigError
-from xpress_slam.place_recognition import METHODS, NotFittedError, PlaceRecognitionConfig, make_place_recognizer
+from xpress_slam.place_recognition import METHODS, NotFittedError, make_place_recognizer
 from xpress_slam.place_recognition.referee import REFEREE
 from xpress_slam.place_recognition.scan_context import SCAN_CONTEXT
 from xpress_slam.radar.polar import frame_polar
@@ -93,9 +93,10 @@ def test_referee_free_space_is_rotation_invariant_and_a_referee_gives_the_yaw(ya
 
 
 def _small_radvlad(method: str, **radvlad) -> tuple:
-    cfg = PlaceRecognitionConfig()
-    cfg.radvlad = cfg.radvlad.model_copy(update={"n_clusters": 8, "n_range": 64, **radvlad})
-    return make_place_recognizer(method, cfg), cfg
+    from xpress_slam.place_recognition.radvlad import RadVladRecognizer, RadVladSettings
+
+    settings = RadVladSettings(**{"n_clusters": 8, "n_range": 64, **radvlad})
+    return RadVladRecognizer(settings, use_fft=method == "fft-radvlad"), settings
 
 
 @pytest.mark.parametrize("method", ["radvlad", "fft-radvlad"])
@@ -132,7 +133,7 @@ def test_radvlad_without_a_reference_fits_its_vocabulary_on_the_growing_database
     assert not np.allclose(pr.centres, first)
     pr.add(6, descs[6])  # the vocabulary stays from now on
     # the same database as one fitted on those six frames up front, then filled
-    ref = make_place_recognizer(method, cfg)
+    ref = type(pr)(cfg, use_fft=pr.use_fft)
     ref.fit(descs[:6])
     for i, d in enumerate(descs):
         ref.add(i, d)
@@ -159,9 +160,9 @@ def test_every_method_follows_the_interface(method):
     frames = [_frame(_scene(s), s) for s in range(3)]
     descs = [pr.describe(f) for f in frames]
     if pr.needs_fit:
-        cfg = PlaceRecognitionConfig()
-        cfg.radvlad.n_clusters = 8
-        pr = make_place_recognizer(method, cfg)
+        from xpress_slam.place_recognition.radvlad import RadVladSettings
+
+        pr = type(pr)(RadVladSettings(n_clusters=8), use_fft=pr.use_fft)
         descs = [pr.describe(f) for f in frames]
         pr.fit(descs)
     assert pr.query(descs[0]) == []

@@ -45,7 +45,7 @@ def test_dump_config_comments_every_key_and_reads_back_as_the_defaults(tmp_path,
     assert len(keys) == len(dict(_fields(XpressSlamConfig)))
     assert [line for line in keys if "  # " not in line and not line.endswith(":")] == []  # a leaf: key: value  # why
     described = {line.split(":")[0].strip(): line.split("  # ", 1)[1] for line in keys if "  # " in line}
-    assert described["top_k"] == "Matches verified per keyframe query and other session."  # the last top_k
+    assert described["top_k"] == "Matches verified per keyframe query (and other session)."
     assert "# Keyframes, loop closure and the pose graph." in text.splitlines()  # a section's comment above it
     assert XpressSlamConfig.model_validate(yaml.safe_load(text)) == XpressSlamConfig()
     dumped = tmp_path / "dumped.yaml"

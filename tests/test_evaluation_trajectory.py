@@ -111,7 +111,7 @@ def test_gps_gaps_are_excluded_and_counted_origin_defaults_to_first_fix():
     fixes = truth.interpolate(t_fix)
     gap = (t_fix > truth.stamps_ns[20]) & (t_fix < truth.stamps_ns[30])  # ~25 s without fixes
     gps = as_gps(fixes.subset(~gap))
-    cfg = EvaluationConfig(max_gps_gap_s=5.0)
+    cfg = EvaluationConfig()
     ref = gps_reference(gps, None, truth.stamps_ns, cfg)
     used = np.isin(truth.stamps_ns, ref.stamps_ns)
     assert not used[21:30].any() and used[:21].all() and used[30:].all()
@@ -229,7 +229,7 @@ def test_gps_at_stamps_and_position_errors_mark_the_stamps_without_a_fix():
     xy, valid = gps_at_stamps(gps, ORIGIN, truth.stamps_ns, max_gap_s=5.0)
     assert valid.tolist() == [True] * 4 + [False] * 3 + [True] * 3
     assert np.isnan(xy[~valid]).all() and np.allclose(xy[valid], truth.xy[valid], atol=1e-3)
-    ref = gps_reference(gps, ORIGIN, truth.stamps_ns, EvaluationConfig(max_gps_gap_s=5.0))
+    ref = gps_reference(gps, ORIGIN, truth.stamps_ns, EvaluationConfig())
     shifted = Trajectory(truth.stamps_ns, truth.x + 3.0, truth.y + 4.0, truth.yaw)
     err = position_errors(shifted, ref)
     assert np.isnan(err[4:7]).all() and np.allclose(err[valid], 5.0, atol=1e-3)

@@ -340,8 +340,13 @@ def _seen_from(ellipses: np.ndarray, offset_px: np.ndarray) -> np.ndarray:
 def _shift_config(**kw):
     from xpress_slam.place_recognition.config import XpressConfig
 
-    kw = {"query_shift_penalty_per_100m": 0.0, **kw}
-    return XpressConfig(query_shifts=True, query_shift_radii_m=[39.0, 78.0], query_shift_directions=8, **kw)
+    return XpressConfig(query_shifts=True, **kw)
+
+
+def _shifts(penalty_per_100m: float = 0.0):
+    from xpress_slam.place_recognition.xpress import QueryShifts
+
+    return QueryShifts(radii_m=(39.0, 78.0), directions=8, penalty_per_100m=penalty_per_100m)
 
 
 def test_a_query_shifted_by_a_known_offset_matches_its_unshifted_self_best_at_that_shift():
@@ -352,10 +357,10 @@ def test_a_query_shifted_by_a_known_offset_matches_its_unshifted_self_best_at_th
 
     cfg = _shift_config()
     place = _place(0)
-    offsets = query_shift_offsets_px(cfg, RES_M)
+    offsets = query_shift_offsets_px(_shifts(), RES_M)
     assert offsets.shape == (17, 2) and np.allclose(offsets[0], 0) and np.allclose(offsets[9], [12.0, 0.0])
     seen = _descriptor(_seen_from(place, offsets[9]), cfg)  # the database frame: the ship 78 m east
-    rec = XpressRecognizer(cfg)
+    rec = XpressRecognizer(cfg, _shifts())
     cos = rec.query_vectors(_descriptor(place, cfg))[0] @ l2_normalize(seen.histogram)
     assert int(np.argmax(cos)) == 9 and cos[9] > 0.999
     assert cos[0] < 0.95
@@ -378,8 +383,8 @@ def test_shifted_queries_keep_xpress_rotation_invariant():
     turned = place.copy()
     turned[:, 0], turned[:, 1] = c - (place[:, 1] - c), c + (place[:, 0] - c)
     turned[:, 4] = place[:, 4] + np.pi / 2
-    seen = l2_normalize(_descriptor(_seen_from(place, query_shift_offsets_px(cfg, RES_M)[3]), cfg).histogram)
-    rec = XpressRecognizer(cfg)
+    seen = l2_normalize(_descriptor(_seen_from(place, query_shift_offsets_px(_shifts(), RES_M)[3]), cfg).histogram)
+    rec = XpressRecognizer(cfg, _shifts())
     best = (rec.query_vectors(_descriptor(place, cfg))[0] @ seen).max()
     best_turned = (rec.query_vectors(_descriptor(turned, cfg))[0] @ seen).max()
     assert best > 0.999 and best_turned > 0.99
@@ -391,8 +396,8 @@ def test_shifted_query_top_k_is_the_best_cosine_over_the_shifts():
     from xpress_slam.place_recognition.base import l2_normalize
     from xpress_slam.place_recognition.xpress import XpressRecognizer
 
-    cfg = _shift_config(cluster_count_tolerance=100, query_shift_penalty_per_100m=0.2)
-    rec = XpressRecognizer(cfg)
+    cfg = _shift_config(cluster_count_tolerance=100)
+    rec = XpressRecognizer(cfg, _shifts(penalty_per_100m=0.2))
     db = [_descriptor(_seen_from(_place(k), np.array([k % 5 - 2.0, k % 3 - 1.0]) * 6), cfg) for k in range(40)]
     for k, d in enumerate(db):
         rec.add(k, d)

@@ -138,10 +138,13 @@ def _write_moana(seq: _LoopSequence, root) -> None:
     w.finish(seq.settings, GpsTrack(seq.stamps_ns, lat, lon), geodetic_origin=origin)
 
 
-def test_cli_writes_the_tables_curves_and_figure(tmp_path):
+def test_cli_writes_the_tables_curves_and_figure(tmp_path, monkeypatch):
     import json
 
     from xpress_slam.cli.app import main
+    from xpress_slam.place_recognition import radvlad
+
+    monkeypatch.setattr(radvlad, "RADVLAD", radvlad.RadVladSettings(n_clusters=8, n_range=64))
 
     data = tmp_path / "loop"
     _write_moana(_LoopSequence(n=60), data)
@@ -166,8 +169,7 @@ def test_cli_writes_the_tables_curves_and_figure(tmp_path):
 def _small_config(tmp_path):
     path = tmp_path / "pr.yaml"
     path.write_text("evaluation:\n  place_recognition:\n    exclude_recent_frames: 10\n"
-                    "place_recognition:\n  xpress:\n    min_cluster_size_px: 4\n"
-                    "  radvlad:\n    n_clusters: 8\n    n_range: 64\n")
+                    "place_recognition:\n  xpress:\n    min_cluster_size_px: 4\n")
     return path
 
 

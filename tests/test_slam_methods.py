@@ -8,19 +8,19 @@ import pytest
 
 from xpress_slam.config import load_config
 from xpress_slam.pipeline import SlamPipeline
-from xpress_slam.place_recognition import METHODS, make_place_recognizer
+from xpress_slam.place_recognition import METHODS, make_place_recognizer, radvlad
 
 # the small_loop sequence (80 frames) revisits its start ~55 frames later; keyframes every 4 frames
 # give about six revisiting keyframes. No odometry candidate: every loop comes from the method.
 # RadVLAD with a smaller vocabulary (the same algorithm, a cheaper k-means).
 OVERRIDES = {"backend": {"keyframes": {"every_frames": 4}, "verification_workers": 0,
-                         "candidates": {"recent_window_frames": 30, "odometry_radius_m": 0.0}},
-             "place_recognition": {"radvlad": {"n_clusters": 8, "n_range": 64}}}
+                         "candidates": {"recent_window_frames": 30, "odometry_radius_m": 0.0}}}
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_slam_accepts_right_loops_with_every_method(small_sequence, method):
-    cfg = load_config(None, {**OVERRIDES, "place_recognition": {**OVERRIDES["place_recognition"], "method": method}})
+def test_slam_accepts_right_loops_with_every_method(small_sequence, method, monkeypatch):
+    monkeypatch.setattr(radvlad, "RADVLAD", radvlad.RadVladSettings(n_clusters=8, n_range=64))
+    cfg = load_config(None, {**OVERRIDES, "place_recognition": {"method": method}})
     res = SlamPipeline(cfg).run(small_sequence)
     assert res.candidates and all(c.source == "place recognition" for c in res.candidates)
     assert len(res.accepted) >= 3

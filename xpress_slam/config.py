@@ -150,6 +150,16 @@ REMOVED_KEYS = {
     **{f"odometry.{k}": constant(k.upper(), "odometry.priors")
        for k in ("rotation_prior", "rotation_downsample", "rotation_range_weighting", "prior_iterations",
                  "translation_min_response")},
+    "place_recognition.radvlad": constant("RADVLAD", "place_recognition.radvlad"),
+    "place_recognition.xpress.cluster_count_fallback": constant("CLUSTER_COUNT_FALLBACK", "place_recognition.xpress"),
+    **{f"place_recognition.xpress.query_shift_{k}": constant("QUERY_SHIFTS", "place_recognition.xpress")
+       for k in ("radii_m", "directions", "penalty_per_100m")},
+    "multi_session.top_k": "backend.candidates.top_k (one setting for intra- and inter-session queries)",
+    "multi_session.min_score": "backend.candidates.min_score (one setting for intra- and inter-session queries)",
+    "multi_session.localize_min_loops": "multi_session.min_loops (one setting for joining and relocalising)",
+    "evaluation.max_gps_gap_s": constant("MAX_GPS_GAP_S", "evaluation.trajectory"),
+    "evaluation.place_recognition.query_stride": constant("QUERY_STRIDE", "place_recognition.experiment"),
+    "evaluation.place_recognition.exclude_recent_s": constant("EXCLUDE_RECENT_S", "place_recognition.experiment"),
     "experiment": PR_SWEEP_GRID,
     "place_recognition.evaluation.sweep_descriptor_sizes": PR_SWEEP_GRID,
     "place_recognition.evaluation.sweep_cluster_tolerances": PR_SWEEP_GRID,

@@ -20,7 +20,7 @@ class LoopCandidateConfig(Section):
     """Which place-recognition results become loop candidates (the method is
     ``place_recognition.method``)."""
 
-    top_k: int = Field(3, ge=1, description="Matches verified per keyframe query.")
+    top_k: int = Field(3, ge=1, description="Matches verified per keyframe query (and other session).")
     recent_window_frames: int = Field(50, ge=0, description="Frames this close to the query are never "
                                       "candidates (odometry's job).")
     """50 as the paper's place-recognition evaluation."""

@@ -23,28 +23,23 @@ class LoopEvaluationConfig(Section):
 
 
 class PrEvaluationConfig(Section):
-    """The paper's place-recognition protocol (IV-B/C), used by ``pr-eval``."""
+    """The paper's place-recognition protocol (IV-B/C), used by ``pr-eval``; its query stride is
+    ``place_recognition.experiment.QUERY_STRIDE``."""
 
-    query_stride: int = Field(5, ge=1, description="Queries are every n-th frame (the paper: 5).")
     revisit_radius_m: float = Field(100.0, gt=0.0, description="A match is true when the two GPS positions are "
                                     "this close (ablation: 10/50/200).")
     exclude_recent_frames: int = Field(50, ge=0, description="Intra-session: database frames newer than query - n "
                                        "are not considered.")
-    exclude_recent_s: float = Field(0.0, ge=0.0, description="Intra-session: also exclude frames less than this "
-                                    "many seconds old (0 = off).")
-    """The stricter of the two windows applies."""
 
 
 class EvaluationConfig(Section):
-    """Trajectory evaluation against GPS: association, alignment, segment lengths of the drift."""
+    """Trajectory evaluation against GPS: alignment, segment lengths of the drift (GPS association:
+    ``evaluation.trajectory.MAX_GPS_GAP_S``)."""
 
     alignment: Literal["umeyama", "first"] = Field(
         "umeyama", description="Headline ATE alignment: 'umeyama' (SE(2) least squares) or 'first' (first pose).")
     """'umeyama' is SE(2) least squares without scale, as evo's align. Both alignments are always computed
     and reported by name; this chooses the headline."""
-    max_gps_gap_s: float = Field(5.0, gt=0, description="A radar stamp gets a GPS position only between fixes at "
-                                 "most this far apart.")
-    """Other frames are excluded from the metrics and counted."""
     segment_lengths_m: list[float] = Field(
         [200.0, 400.0, 800.0, 1600.0], min_length=1, description="Travelled-distance segments of the KITTI-style "
         "relative error.")

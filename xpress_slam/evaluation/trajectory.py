@@ -2,7 +2,7 @@
 
 * **Reference**: GPS fixes projected to local metres (``geodesy.LocalFrame`` about ``origin``), linearly
   interpolated at the estimate's stamps; a stamp gets a position only when the fixes either side are
-  at most ``max_gps_gap_s`` apart (frames without one are excluded and counted). ``origin`` is the
+  at most ``MAX_GPS_GAP_S`` apart (frames without one are excluded and counted). ``origin`` is the
   sequence's ``geodetic_origin`` or, when it has none, the first GPS fix.
 * **Alignment** (both always computed, each named): ``umeyama`` - the SE(2) least-squares fit of the
   estimated positions onto the reference, without scale (Umeyama 1991, as evo's ``align``);
@@ -37,6 +37,9 @@ from .config import EvaluationConfig
 ALIGNMENTS = ("umeyama", "first")
 
 
+MAX_GPS_GAP_S = 5.0
+"""A radar stamp gets a GPS position only between fixes at most this far apart (other frames are excluded
+from the metrics and counted): GPS logs at 1 Hz or faster, and the ship moves tens of metres in 5 s."""
 SEGMENT_STEP_FRAMES = 1
 """A KITTI-style segment starts at every n-th frame (every frame: the most segments)."""
 SEGMENT_FIT_HALF_WINDOW_M = 200.0
@@ -137,7 +140,7 @@ def gps_reference(gps: GpsTrack, origin: tuple[float, float] | None, stamps_ns: 
     cfg = cfg or EvaluationConfig()
     if gps is None or len(gps) < 2:
         raise EvaluationError("need at least two GPS fixes to build a reference")
-    pos, valid = gps_at_stamps(gps, origin, stamps_ns, cfg.max_gps_gap_s)
+    pos, valid = gps_at_stamps(gps, origin, stamps_ns, MAX_GPS_GAP_S)
     stamps = np.asarray(stamps_ns, np.int64)[valid]
     xy = pos[valid]
     yaw = course_over_ground(xy, COURSE_WINDOW_M)
@@ -379,7 +382,7 @@ def _against_gps(est: Trajectory, ref: Trajectory, cfg: EvaluationConfig) -> Tra
     """Metrics of ``est`` against the GPS reference at its stamps (``gps_reference``)."""
     if len(ref) < 2:
         raise EvaluationError(f"only {len(ref)} of {len(est)} frames have a GPS fix within "
-                              f"{cfg.max_gps_gap_s} s; nothing to evaluate")
+                              f"{MAX_GPS_GAP_S} s; nothing to evaluate")
     return evaluate_against_reference(est, ref, cfg, n_frames=len(est), reference_has_heading=False)
 
 

@@ -15,7 +15,8 @@ if TYPE_CHECKING:
 
 class MultiSessionConfig(Section):
     """How sessions are joined: every keyframe of a later session queries the keyframes of each earlier
-    one (``place_recognition.method``), its matches go through the loop verification
+    one (``place_recognition.method``; its ``backend.candidates.top_k`` matches, scoring at least
+    ``backend.candidates.min_score``), which go through the loop verification
     (``backend.verification``, without an odometry guess: the sessions' frames are unrelated) and the
     set-consistency step (``backend.consistency``) per pair of sessions."""
 
@@ -23,17 +24,13 @@ class MultiSessionConfig(Section):
                                   "(xpress.query_shifts).")
     """Two sessions' passes lie tens of metres apart, which changes V_ESS (docs/multi_session.md); also
     what ``pr-eval --db`` queries with."""
-    top_k: int = Field(3, ge=1, description="Matches verified per keyframe query and other session.")
-    min_score: float | None = Field(None, description="Scores below this are not verified; None = the "
-                                    "method's own threshold.")
-    """Each method's scores have their own scale (``PlaceRecognizer.min_score``)."""
     min_inlier_ratio: float | None = Field(0.35, ge=0.0, le=1.0, description="Overlap gate between sessions; "
                                            "None = backend.verification's.")
     """Also the coarse-overlap gate. Other days see other vessels, clutter and rain, so two sessions'
     local maps share less than two laps of one session do; 0.35 was chosen on held-out sessions
     (docs/multi_session.md), the set-consistency step and ``min_loops`` guarding it."""
-    min_loops: int = Field(2, ge=1, description="Consistent inter-session loops needed to place one session by "
-                           "another.")
+    min_loops: int = Field(2, ge=1, description="Consistent loops needed to place a session in another (or in "
+                           "a map).")
     """A wrong inter-session loop is worse than none."""
     transform_tolerance_m: float | None = Field(8.0, gt=0.0, description="Two loops must place a session alike "
                                                 "within this (m), plus a share of the path.")
@@ -43,8 +40,6 @@ class MultiSessionConfig(Section):
     (the trajectories' drift); the largest set of loops that all agree is kept, the rest rejected
     ('transform'), before the session is placed. None = off (PCM alone). Chosen on held-out
     sessions (docs/multi_session.md)."""
-    localize_min_loops: int = Field(2, ge=1, description="Relocalisation: consistent loops to the map needed for "
-                                    "the first fix.")
 
 
 def inter_session_place_recognition(config: "XpressSlamConfig") -> PlaceRecognitionConfig:

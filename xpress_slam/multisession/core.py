@@ -143,17 +143,17 @@ class InterSessionCandidate(MatchCandidate):
 def match_sessions(query: SessionKeyframes, database: SessionKeyframes, query_index: int, match_index: int,
                    config: XpressSlamConfig, verifier: LoopVerifier | None = None,
                    progress: Callable[[int], None] | None = None) -> list[InterSessionCandidate]:
-    """Every keyframe of ``query`` against the keyframes of ``database``: the ``top_k`` matches
-    verified best first, up to the first accepted one (``LoopVerifier`` without an odometry guess)."""
-    ms = config.multi_session
+    """Every keyframe of ``query`` against the keyframes of ``database``: the ``backend.candidates.top_k``
+    matches verified best first, up to the first accepted one (``LoopVerifier`` without an odometry guess)."""
+    cand = config.backend.candidates
     verifier = verifier or inter_session_verifier(config)
     recognizer = make_place_recognizer(config.place_recognition.method, inter_session_place_recognition(config))
     for k, d in enumerate(database.descriptors):
         recognizer.add(k, d)
     out = []
-    min_score = recognizer.threshold(ms.min_score)
+    min_score = recognizer.threshold(cand.min_score)
     for q, desc in enumerate(query.descriptors):
-        for rank, m in enumerate(recognizer.query(desc, k=ms.top_k)):
+        for rank, m in enumerate(recognizer.query(desc, k=cand.top_k)):
             if m.score < min_score:
                 res = VerificationResult(False, f"descriptor score {m.score:.3f} < {min_score:.3f}",
                                          gate="descriptor")

@@ -2,7 +2,7 @@
 
 The new session's keyframes are taken in time order (as a ship would get them). Until the first fix
 each one queries the map's keyframes (``place_recognition.method``) and its matches are verified
-without a guess (``LoopVerifier``); the first fix is the first keyframe at which ``localize_min_loops``
+without a guess (``LoopVerifier``); the first fix is the first keyframe at which ``multi_session.min_loops``
 verified loops of the last ``LOCALIZE_WINDOW_KEYFRAMES`` keyframes are mutually consistent (PCM,
 ``backend.consistency``; the map's keyframe poses taken as exact). From then on every frame is placed
 by the odometry from the last fix, and every later keyframe's matches are verified with that
@@ -31,7 +31,7 @@ from .core import (TRANSFORM_TOLERANCE_PER_M, InterSessionCandidate, SessionKeyf
                    placement_agreement)
 
 LOCALIZE_WINDOW_KEYFRAMES = 6
-"""The first fix needs ``multi_session.localize_min_loops`` mutually consistent loops to the map among
+"""The first fix needs ``multi_session.min_loops`` mutually consistent loops to the map among
 the verified loops of this many consecutive keyframes."""
 
 
@@ -143,9 +143,9 @@ class _Localizer:
     def query(self, q: int, guess_of: np.ndarray | None) -> InterSessionCandidate | None:
         """Keyframe ``q``'s matches in the map, verified in rank order (with the odometry from ``guess_of``
         as the guess when given); the first accepted one, or None."""
-        ms, f = self.cfg.multi_session, int(self.session.frames[q])
-        for rank, m in enumerate(self.recognizer.query(self.session.descriptors[q], k=ms.top_k)):
-            if m.score < self.recognizer.threshold(ms.min_score):
+        cand, f = self.cfg.backend.candidates, int(self.session.frames[q])
+        for rank, m in enumerate(self.recognizer.query(self.session.descriptors[q], k=cand.top_k)):
+            if m.score < self.recognizer.threshold(cand.min_score):
                 continue
             guess = None if guess_of is None else relative_pose(self.map.poses[m.frame_id], guess_of @ self.odo[f])
             travelled = 0.0 if self.fixes == [] else float(self.dist[f] - self.dist[self.fixes[-1]])
@@ -187,12 +187,12 @@ class _Localizer:
         self.window.append((c.match_keyframe, c))
         self.window = [(m, w) for m, w in self.window
                        if q - _kf_of(self.session, w.query_frame) < LOCALIZE_WINDOW_KEYFRAMES]
-        if len(self.window) < ms.localize_min_loops:
+        if len(self.window) < ms.min_loops:
             return
         res = self.consistent(self.window)
         kept = self.agreeing([self.window[k][1] for k in res.kept])
         kept = [res.kept[k] for k in kept]
-        if len(kept) < ms.localize_min_loops:
+        if len(kept) < ms.min_loops:
             return
         self.used.update(id(self.window[k][1]) for k in kept)
         _, last = self.window[kept[-1]]

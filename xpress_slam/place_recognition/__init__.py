@@ -26,8 +26,8 @@ _FACTORIES: dict[str, Callable[[PlaceRecognitionConfig], PlaceRecognizer]] = {
     "ringkey": lambda c: RingKeyRecognizer(c),
     "scancontext": lambda c: ScanContextRecognizer(c),
     "referee": lambda c: RefereeRecognizer(c),
-    "radvlad": lambda c: RadVladRecognizer(c, use_fft=False),
-    "fft-radvlad": lambda c: RadVladRecognizer(c, use_fft=True),
+    "radvlad": lambda c: RadVladRecognizer(use_fft=False),
+    "fft-radvlad": lambda c: RadVladRecognizer(use_fft=True),
 }
 METHODS: tuple[str, ...] = tuple(_FACTORIES)
 """Names accepted by ``make_place_recognizer``."""

@@ -45,7 +45,7 @@ class PlaceRecognizer(ABC):
     gives_yaw: bool = False
     min_score: float = -math.inf
     """This method's default threshold of the loop-closure stage (``backend.candidates.min_score``,
-    ``multi_session.min_score``: None = this): a match scoring lower is not verified. The defaults
+    for intra- and inter-session matches: None = this): a match scoring lower is not verified. The defaults
     let every match through to the geometric verification, which decides."""
 
     def threshold(self, min_score: float | None = None) -> float:

@@ -46,43 +46,14 @@ class XpressConfig(Section):
     """Not in the paper: weather adds or removes clusters in proportion to what a frame holds (a
     shower over an island group breaks up or hides several), so a fixed p excludes the true match of
     a busy frame while it suits a sparse one (docs/weather.md)."""
-    cluster_count_fallback: bool = Field(True, description="Search the whole database when the window holds no "
-                                         "frame (False = paper).")
     query_shifts: bool = Field(False, description="Also describe each query from shifted own-ship positions "
                                "(inter-session).")
     """Not in the paper. V_ESS is a histogram over range from the own ship, so two passes tens of metres
     apart describe one place differently. With this on, a query's ellipses are also summed over range
-    from centres on rings about the own ship (``query_shift_radii_m`` x ``query_shift_directions``), the
+    from centres on rings about the own ship (``xpress.QUERY_SHIFTS``), the
     database searched once per centre and each frame scored by its best cosine over the centres. Off
     within a session (its laps lie close); ``multi_session.shifted_queries`` turns it on between
     sessions (docs/multi_session.md)."""
-    query_shift_radii_m: list[float] = Field(default_factory=lambda: [25.0, 50.0, 75.0, 100.0],
-                                             description="Radii (m) of the rings of shifted query centres.")
-    query_shift_directions: int = Field(12, ge=1, description="Centres per ring, evenly spaced in azimuth.")
-    query_shift_penalty_per_100m: float = Field(0.05, ge=0.0, description="A shifted centre's cosine is lowered "
-                                                "by this per 100 m of shift.")
-    """Every extra centre also lifts wrong places; the penalty keeps a far centre from outscoring the own
-    ship on a near-identical view (complex_island's many islands). Grid and penalty were chosen on
-    held-out sessions (docs/multi_session.md)."""
-
-
-class RadVladConfig(Section):
-    """RadVLAD and FFT-RadVLAD (Gadd and Newman 2024)."""
-
-    n_range: int = Field(512, ge=8, description="Each azimuth row is resized to this many range values (the "
-                         "paper's 512).")
-    n_clusters: int = Field(64, ge=2, description="k-means vocabulary size (the paper's 64); VLAD length "
-                            "n_clusters x n_range.")
-    fit_min_frames: int = Field(10, ge=1, description="No reference session (SLAM): fit the vocabulary at "
-                                "this many frames.")
-    """Multi-session too. 10 keyframes are the 50-frame recent window at the default keyframe spacing;
-    a query before the first fit returns no match."""
-    refit_growth: float = Field(2.0, gt=1.0, description="... and again each time the database grows by this "
-                                "factor ...")
-    refit_max_frames: int = Field(160, ge=1, description="... up to this many frames; then the vocabulary "
-                                  "stays.")
-    """Until then every frame's rows (radvlad.N_AZIMUTH x n_range floats) are kept to recompute its VLAD with
-    the new vocabulary."""
 
 
 class PlaceRecognitionConfig(Section):
@@ -91,4 +62,3 @@ class PlaceRecognitionConfig(Section):
     method: Literal["xpress", "ringkey", "scancontext", "referee", "radvlad", "fft-radvlad"] = Field(
         "xpress", description="The method the SLAM pipeline uses for loop candidates.")
     xpress: XpressConfig = Field(default_factory=XpressConfig, description="XPRESS (the paper's method).")
-    radvlad: RadVladConfig = Field(default_factory=RadVladConfig, description="RadVLAD and FFT-RadVLAD.")

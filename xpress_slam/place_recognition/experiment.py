@@ -1,8 +1,8 @@
 """The paper's place-recognition experiment: run methods over sequences, then score them. No file I/O.
 
-``run_intra_session``: every frame is described and added in order; every ``query_stride``-th frame
+``run_intra_session``: every frame is described and added in order; every ``QUERY_STRIDE``-th frame
 first queries the database restricted to ids <= index - ``exclude_recent_frames``.
-``run_inter_session``: the whole database sequence is added, then every ``query_stride``-th frame of
+``run_inter_session``: the whole database sequence is added, then every ``QUERY_STRIDE``-th frame of
 the query sequence queries all of it. Methods that need a vocabulary (RadVLAD) are fitted on every
 ``vocabulary_stride``-th frame of the database sequence first. ``evaluate`` turns a run plus the GPS
 positions into the paper's metrics for any revisit radius (the radius does not change the runs).
@@ -26,6 +26,12 @@ from ..types import Sequence
 from .base import PlaceRecognizer
 from .config import PlaceRecognitionConfig
 from .xpress import XpressDescriptor, XpressRecognizer
+
+QUERY_STRIDE = 5
+"""Queries are every n-th frame of the query sequence (the paper's protocol, IV-B)."""
+EXCLUDE_RECENT_S = 0.0
+"""Intra-session: database frames less than this many seconds older than the query are excluded too
+(0 = off; ``evaluation.place_recognition.exclude_recent_frames`` is the paper's window)."""
 
 log = logging.getLogger(__name__)
 
@@ -69,8 +75,7 @@ def _describe_key(rec: PlaceRecognizer) -> object:
     or in how they query)."""
     if isinstance(rec, XpressRecognizer):
         return ("xpress", tuple(sorted(rec.config.model_dump(
-            exclude={"cluster_count_tolerance", "cluster_count_relative", "cluster_count_fallback", "query_shifts",
-                     "query_shift_radii_m", "query_shift_directions", "query_shift_penalty_per_100m"}).items())))
+            exclude={"cluster_count_tolerance", "cluster_count_relative", "query_shifts"}).items())))
     return id(rec)
 
 
@@ -160,7 +165,7 @@ def recent_window_max_id(stamps_ns: np.ndarray, i: int, exclude_frames: int, exc
 def run_intra_session(sequence: Sequence, recognizers: dict[str, PlaceRecognizer], xy: np.ndarray,
                       cfg: PrEvaluationConfig | None = None, vocabulary_stride: int = 5,
                       advance: Callable[[int], None] | None = None, n_frames: int | None = None) -> PrExperiment:
-    """Queries every query_stride-th frame against the earlier frames outside the recent window."""
+    """Queries every QUERY_STRIDE-th frame against the earlier frames outside the recent window."""
     cfg = cfg or PrEvaluationConfig()
     n = len(sequence) if n_frames is None else min(n_frames, len(sequence))
     _fit_all(recognizers, sequence, vocabulary_stride, advance)
@@ -171,8 +176,8 @@ def run_intra_session(sequence: Sequence, recognizers: dict[str, PlaceRecognizer
     stamps = np.asarray(sequence.stamps_ns, np.int64)[:n]
     for i, frame in readable_frames(sequence, range(n), skipped):
         descs = describer(frame)
-        max_id = recent_window_max_id(stamps, i, cfg.exclude_recent_frames, cfg.exclude_recent_s)
-        is_query = i % cfg.query_stride == 0 and max_id >= 0 and np.all(np.isfinite(xy[i]))
+        max_id = recent_window_max_id(stamps, i, cfg.exclude_recent_frames, EXCLUDE_RECENT_S)
+        is_query = i % QUERY_STRIDE == 0 and max_id >= 0 and np.all(np.isfinite(xy[i]))
         for name, rec in recognizers.items():
             d = descs[name]
             if isinstance(d, XpressDescriptor) and counts[i] < 0:
@@ -193,7 +198,7 @@ def run_inter_session(database: Sequence, queries: Sequence, recognizers: dict[s
                       db_xy: np.ndarray, query_xy: np.ndarray, cfg: PrEvaluationConfig | None = None,
                       vocabulary_stride: int = 5, advance: Callable[[int], None] | None = None,
                       n_frames: int | None = None) -> PrExperiment:
-    """Queries every query_stride-th frame of ``queries`` against all of ``database``."""
+    """Queries every QUERY_STRIDE-th frame of ``queries`` against all of ``database``."""
     cfg = cfg or PrEvaluationConfig()
     n_db = len(database) if n_frames is None else min(n_frames, len(database))
     n_q = len(queries) if n_frames is None else min(n_frames, len(queries))
@@ -208,7 +213,7 @@ def run_inter_session(database: Sequence, queries: Sequence, recognizers: dict[s
             advance(1)
     accs = _empty_runs(recognizers, n_q, False)
     counts = np.full(n_q, -1, np.int64)
-    q_idx = [i for i in range(0, n_q, cfg.query_stride) if np.all(np.isfinite(query_xy[i]))]
+    q_idx = [i for i in range(0, n_q, QUERY_STRIDE) if np.all(np.isfinite(query_xy[i]))]
     for i, frame in readable_frames(queries, q_idx, skipped):
         descs = describer(frame)
         for name, rec in recognizers.items():

@@ -8,8 +8,8 @@ centre, signed square root, global L2 normalisation; retrieval is Euclidean near
 
 The vocabulary comes from one of two places. ``fit(descriptors)`` of a reference session fixes it
 (the place-recognition evaluation). Without, the database fits it on its own frames as it grows (SLAM,
-multi-session): once it holds ``fit_min_frames`` frames, again after each growth by ``refit_growth``,
-up to ``refit_max_frames``; every stored VLAD is then recomputed from the frame's kept rows, and a
+multi-session): once it holds ``RADVLAD.fit_min_frames`` frames, again after each growth by
+``refit_growth``, up to ``refit_max_frames``; every stored VLAD is then recomputed from the frame's kept rows, and a
 query before the first fit returns no match.
 """
 
@@ -25,7 +25,6 @@ import numpy as np
 from ..radar.polar import frame_polar, frame_range_m
 from ..types import RadarFrame
 from .base import Match, NotFittedError, PlaceRecognizer, VectorDatabase, l2_normalize
-from .config import PlaceRecognitionConfig, RadVladConfig
 
 N_AZIMUTH = 360
 """Azimuth rows of the polar scan; each row is one local descriptor."""
@@ -37,6 +36,30 @@ SEED = 0
 """Seed of the training-row draw and of k-means (the same vocabulary every run)."""
 VOCABULARY_STRIDE = 5
 """pr-eval fits the vocabulary on every n-th frame of the database sequence."""
+
+
+@dataclass(frozen=True)
+class RadVladSettings:
+    """The sizes of RadVLAD's descriptor and vocabulary, and when a database without a reference session
+    fits its own vocabulary."""
+
+    n_range: int = 512
+    """Each azimuth row is resized to this many range values (the paper's 512)."""
+    n_clusters: int = 64
+    """k-means vocabulary size (the paper's 64); the VLAD has n_clusters x n_range values."""
+    fit_min_frames: int = 10
+    """No reference session (SLAM, multi-session): the vocabulary is fitted at this many frames (10 keyframes
+    are the 50-frame recent window at the default keyframe spacing; a query before the first fit returns no
+    match) ..."""
+    refit_growth: float = 2.0
+    """... and again each time the database grows by this factor ..."""
+    refit_max_frames: int = 160
+    """... up to this many frames; then the vocabulary stays. Until then every frame's rows (N_AZIMUTH x
+    n_range floats) are kept to recompute its VLAD with the new vocabulary."""
+
+
+RADVLAD = RadVladSettings()
+"""The paper's sizes; a ``RadVladRecognizer`` made without settings uses these."""
 
 
 log = logging.getLogger(__name__)
@@ -87,10 +110,8 @@ class RadVladRecognizer(PlaceRecognizer):
     min_score = -1.0
     """A cosine: the lowest possible, every match is verified."""
 
-    def __init__(self, config: PlaceRecognitionConfig | RadVladConfig | None = None, use_fft: bool = False):
-        if isinstance(config, PlaceRecognitionConfig):
-            config = config.radvlad
-        self.config = config or RadVladConfig()
+    def __init__(self, settings: RadVladSettings | None = None, use_fft: bool = False):
+        self.config = settings or RADVLAD
         self.use_fft = bool(use_fft)
         self.name = "fft-radvlad" if use_fft else "radvlad"
         self.centres: np.ndarray | None = None

@@ -242,13 +242,34 @@ def ellipse_histogram(ellipses: np.ndarray, size_px: int, config: XpressConfig) 
     return range_histogram(draw_ellipses(ellipses, size_px, ELLIPSE_THICKNESS_PX), config.descriptor_size)
 
 
-def query_shift_offsets_px(config: XpressConfig, resolution_m: float) -> np.ndarray:
+@dataclass(frozen=True)
+class QueryShifts:
+    """Where a query's shifted centres lie (``XpressConfig.query_shifts``): ``directions`` centres evenly
+    spaced in azimuth on each ring of ``radii_m`` about the own ship; a shifted centre's cosine is lowered
+    by ``penalty_per_100m`` per 100 m of shift."""
+
+    radii_m: tuple[float, ...] = (25.0, 50.0, 75.0, 100.0)
+    directions: int = 12
+    penalty_per_100m: float = 0.05
+
+
+QUERY_SHIFTS = QueryShifts()
+"""The shifted query centres of inter-session queries. Every extra centre also lifts wrong places; the
+penalty keeps a far centre from outscoring the own ship on a near-identical view (complex_island's many
+islands). Grid and penalty were chosen on held-out sessions (docs/multi_session.md,
+``benchmarks/inter_session_recognition.py --shift-grids``)."""
+
+CLUSTER_COUNT_FALLBACK = True
+"""A query whose cluster-count window holds no frame searches the whole database (False = the paper)."""
+
+
+def query_shift_offsets_px(shifts: QueryShifts, resolution_m: float) -> np.ndarray:
     """(S, 2) image offsets (x, y) in pixels of the shifted query centres, the own ship (0, 0) first,
-    then ``query_shift_directions`` centres on each ring of ``query_shift_radii_m``."""
+    then ``shifts.directions`` centres on each ring of ``shifts.radii_m``."""
     out = [np.zeros((1, 2))]
-    n = int(config.query_shift_directions)
+    n = int(shifts.directions)
     angle = 2.0 * np.pi * np.arange(n) / n
-    for r in config.query_shift_radii_m:
+    for r in shifts.radii_m:
         if r > 0:
             out.append((r / resolution_m) * np.stack([np.cos(angle), np.sin(angle)], axis=1))
     return np.concatenate(out)
@@ -275,16 +296,19 @@ def blind_radius_px(frame: RadarFrame) -> float:
 
 class XpressRecognizer(PlaceRecognizer):
     """XPRESS database: cluster-count prefilter |l_F - l_Q| <= max(p, r l_Q), nearest V_ESS, cosine score;
-    the whole database when the window is empty (``cluster_count_fallback``)."""
+    the whole database when the window is empty (``CLUSTER_COUNT_FALLBACK``). ``shifts``: the centres of
+    shifted queries (``QUERY_SHIFTS`` unless given)."""
 
     name = "xpress"
     min_score = -1.0
     """A cosine: the lowest possible, every match is verified."""
 
-    def __init__(self, config: PlaceRecognitionConfig | XpressConfig | None = None):
+    def __init__(self, config: PlaceRecognitionConfig | XpressConfig | None = None,
+                 shifts: QueryShifts | None = None):
         if isinstance(config, PlaceRecognitionConfig):
             config = config.xpress
         self.config = config or XpressConfig()
+        self.shifts = shifts or QUERY_SHIFTS
         self.index = ClusterCountIndex(self.config.cluster_count_tolerance)
 
     def describe(self, frame: RadarFrame) -> XpressDescriptor:
@@ -300,12 +324,12 @@ class XpressRecognizer(PlaceRecognizer):
 
     def query(self, descriptor: XpressDescriptor, k: int = 1, max_id: int | None = None) -> list[Match]:
         """The k best frames; with ``query_shifts`` scored by their best cosine over the shifted centres
-        (each lowered by ``query_shift_penalty_per_100m`` for its distance from the own ship)."""
+        (each lowered by ``shifts.penalty_per_100m`` for its distance from the own ship)."""
         vecs, penalty = self.query_vectors(descriptor)
         count = descriptor.cluster_count
         tol = self.tolerance(count)
         ids, scores = self.index.query(vecs[0], count, k, max_id, tolerance=tol)
-        if len(ids) == 0 and self.config.cluster_count_fallback and len(self.index):
+        if len(ids) == 0 and CLUSTER_COUNT_FALLBACK and len(self.index):
             tol = self.index.max_count_spread()
             ids, scores = self.index.query(vecs[0], count, k, max_id, tolerance=tol)
         if len(vecs) == 1:
@@ -328,9 +352,9 @@ class XpressRecognizer(PlaceRecognizer):
         cfg = self.config
         if not cfg.query_shifts or descriptor.size_px <= 0 or descriptor.resolution_m <= 0:
             return own, np.zeros(1)
-        offsets = query_shift_offsets_px(cfg, descriptor.resolution_m)
+        offsets = query_shift_offsets_px(self.shifts, descriptor.resolution_m)
         shifted = shifted_histograms(descriptor.ellipses, descriptor.size_px, offsets[1:], cfg)
-        penalty = cfg.query_shift_penalty_per_100m * np.hypot(*offsets.T) * descriptor.resolution_m / 100.0
+        penalty = self.shifts.penalty_per_100m * np.hypot(*offsets.T) * descriptor.resolution_m / 100.0
         return np.concatenate([own, l2_normalize(shifted)]), penalty
 
     def __len__(self) -> int:

@@ -15,7 +15,7 @@ from ..datasets.filtered import with_clutter_filter
 from pydantic import ValidationError
 
 from ..errors import ConfigError, DataError, XpressSlamError
-from ..evaluation.trajectory import default_origin, gps_at_stamps
+from ..evaluation.trajectory import MAX_GPS_GAP_S, default_origin, gps_at_stamps
 from ..executor import Executor, Task
 from ..io.pr_results import SWEEP_COLUMNS, TABLE_COLUMNS, write_curves, write_queries
 from ..io.report import write_pr_report
@@ -25,7 +25,7 @@ from ..multisession.config import inter_session_place_recognition
 from ..place_recognition import DISPLAY_NAMES, METHODS, make_place_recognizer
 from ..place_recognition.base import PlaceRecognizer
 from ..place_recognition.radvlad import VOCABULARY_STRIDE
-from ..place_recognition.experiment import (SWEEP_GRID, PrExperiment, PrSweepConfig, evaluate, run_inter_session,
+from ..place_recognition.experiment import (QUERY_STRIDE, SWEEP_GRID, PrExperiment, PrSweepConfig, evaluate, run_inter_session,
                                             run_intra_session, summary_rows, sweep_rows, sweep_variants)
 from ..place_recognition.xpress import XpressRecognizer
 from ..types import Sequence
@@ -118,7 +118,7 @@ def run_experiment(dataset: Path, db: Path | None, cfg: XpressSlamConfig, format
                    monitor: Monitor = QUIET, jump: int = 0) -> PrExperiment:
     """Open the query (and database) sequence from frame ``jump`` and run the recognizers over it, intra- or inter-session."""
     ev = cfg.evaluation.place_recognition
-    gap_s = cfg.evaluation.max_gps_gap_s
+    gap_s = MAX_GPS_GAP_S
     # through the shared clutter front-end when cfg.clutter_filter.enabled (the sweep's tasks too)
     query_seq = with_clutter_filter(open_window(dataset, cfg.dataset, format, jump), cfg.clutter_filter)
     stride = VOCABULARY_STRIDE
@@ -136,7 +136,7 @@ def run_experiment(dataset: Path, db: Path | None, cfg: XpressSlamConfig, format
     db_xy, q_xy = _positions(db_seq, origin, gap_s), _positions(query_seq, origin, gap_s)
     n_db = len(db_seq) if max_frames is None else min(max_frames, len(db_seq))
     n_q = len(query_seq) if max_frames is None else min(max_frames, len(query_seq))
-    total = n_db + len(range(0, n_q, ev.query_stride)) + (
+    total = n_db + len(range(0, n_q, QUERY_STRIDE)) + (
         len(range(0, n_db, stride)) if any(r.needs_fit for r in recs.values()) else 0)
     with monitor.progress(f"pr-eval {query_seq.name} vs {db_seq.name}", total) as advance:
         return run_inter_session(db_seq, query_seq, recs, db_xy, q_xy, ev, stride, advance, n_frames=max_frames)
