@@ -9,7 +9,6 @@ import pytest
 
 from xpress_slam.evaluation.clutter import clutter_truth, score_clutter_filter
 from xpress_slam.place_recognition.config import XpressConfig
-from xpress_slam.place_recognition import xpress
 from xpress_slam.place_recognition.xpress import XpressDescriptor, XpressRecognizer
 from xpress_slam.radar.clutter import ClutterFilter
 from xpress_slam.radar.config import ClutterFilterConfig, PointsConfig
@@ -111,9 +110,8 @@ def _descriptor(count: int) -> XpressDescriptor:
     (0.5, False, 15, False),  # max(10, 8) < 45
     (0.5, True, 15, True),  # nothing in the window: the whole database
 ])
-def test_cluster_count_window_follows_the_count(relative, fallback, query_count, found, monkeypatch):
-    monkeypatch.setattr(xpress, "CLUSTER_COUNT_FALLBACK", fallback)
-    rec = XpressRecognizer(XpressConfig(cluster_count_relative=relative))
+def test_cluster_count_window_follows_the_count(relative, fallback, query_count, found):
+    rec = XpressRecognizer(XpressConfig(cluster_count_relative=relative, cluster_count_fallback=fallback))
     rec.add(7, _descriptor(60))
     matches = rec.query(_descriptor(query_count))
     assert (len(matches) == 1 and matches[0].frame_id == 7) == found

@@ -151,7 +151,7 @@ REMOVED_KEYS = {
        for k in ("rotation_prior", "rotation_downsample", "rotation_range_weighting", "prior_iterations",
                  "translation_min_response")},
     "place_recognition.radvlad": constant("RADVLAD", "place_recognition.radvlad"),
-    "place_recognition.xpress.cluster_count_fallback": constant("CLUSTER_COUNT_FALLBACK", "place_recognition.xpress"),
+    "backend.keyframes.every_m": constant("KEYFRAME_EVERY_M", "backend.loop_closure"),
     **{f"place_recognition.xpress.query_shift_{k}": constant("QUERY_SHIFTS", "place_recognition.xpress")
        for k in ("radii_m", "directions", "penalty_per_100m")},
     "multi_session.top_k": "backend.candidates.top_k (one setting for intra- and inter-session queries)",

@@ -10,10 +10,10 @@ from ..config_base import Section
 
 
 class KeyframeConfig(Section):
-    """When a frame becomes a keyframe: every ``every_frames`` frames or ``every_m`` metres travelled."""
+    """When a frame becomes a keyframe: every ``every_frames`` frames (by distance travelled too:
+    ``loop_closure.KEYFRAME_EVERY_M``, off)."""
 
     every_frames: int = Field(5, ge=1, description="Every n-th frame is a keyframe (the paper queries every 5th).")
-    every_m: float = Field(0.0, ge=0.0, description="Also a keyframe after this much odometry travel (0 = off).")
 
 
 class LoopCandidateConfig(Section):

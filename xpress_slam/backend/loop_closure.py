@@ -38,6 +38,9 @@ from .consistency import ConsistencyResult, consistent_loops
 from .verification import (POLAR_N_AZIMUTH, POLAR_N_RANGE, VOXEL_SIZE_PX, KeyframeData, LoopVerifier, VerificationResult,
                            align_onto, persistent_points)
 
+KEYFRAME_EVERY_M = 0.0
+"""A frame is also a keyframe after this much odometry travel since the last one (0 = off: keyframes come
+every ``backend.keyframes.every_frames`` frames, as the paper's queries)."""
 LOCAL_MAP_FRAMES = 3
 """Frames (the keyframe and those before it) in a keyframe's local map."""
 LOCAL_MAP_ALIGN_PX = 3.0
@@ -265,7 +268,7 @@ class LoopClosure:
             return True
         if index - self._last_kf >= k.every_frames:
             return True
-        return k.every_m > 0 and distance_m - self._last_kf_distance >= k.every_m
+        return KEYFRAME_EVERY_M > 0 and distance_m - self._last_kf_distance >= KEYFRAME_EVERY_M
 
     def _nearest_keyframe(self, pose: np.ndarray, max_id: int, exclude: set[int]) -> int | None:
         """The keyframe (id <= max_id, not in ``exclude``) nearest to ``pose`` by the odometry, if within

@@ -372,7 +372,7 @@ class LoopVerifier:
     def _refine(self, candidate: KeyframeData, query: KeyframeData, tree: cKDTree,
                 guesses: list[tuple[str, np.ndarray]], res: VerificationResult) -> list[tuple]:
         """ICP from each guess; the best overlap's solution goes into ``res``. Returns its rivals: other
-        solutions as good within ``ambiguity_margin`` but more than ``ambiguity_distance_px`` away."""
+        solutions as good within ``AMBIGUITY_MARGIN`` but more than ``AMBIGUITY_DISTANCE_PX`` away."""
         px_m = float(candidate.resolution_m)
         maps = self._voxel_maps(candidate.points, px_m)
         solutions = []

@@ -46,6 +46,8 @@ class XpressConfig(Section):
     """Not in the paper: weather adds or removes clusters in proportion to what a frame holds (a
     shower over an island group breaks up or hides several), so a fixed p excludes the true match of
     a busy frame while it suits a sparse one (docs/weather.md)."""
+    cluster_count_fallback: bool = Field(True, description="Search the whole database when the window holds no "
+                                         "frame (False = paper).")
     query_shifts: bool = Field(False, description="Also describe each query from shifted own-ship positions "
                                "(inter-session).")
     """Not in the paper. V_ESS is a histogram over range from the own ship, so two passes tens of metres

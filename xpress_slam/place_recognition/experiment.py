@@ -75,7 +75,8 @@ def _describe_key(rec: PlaceRecognizer) -> object:
     or in how they query)."""
     if isinstance(rec, XpressRecognizer):
         return ("xpress", tuple(sorted(rec.config.model_dump(
-            exclude={"cluster_count_tolerance", "cluster_count_relative", "query_shifts"}).items())))
+            exclude={"cluster_count_tolerance", "cluster_count_relative", "cluster_count_fallback",
+                     "query_shifts"}).items())))
     return id(rec)
 
 

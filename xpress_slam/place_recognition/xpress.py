@@ -259,9 +259,6 @@ penalty keeps a far centre from outscoring the own ship on a near-identical view
 islands). Grid and penalty were chosen on held-out sessions (docs/multi_session.md,
 ``benchmarks/inter_session_recognition.py --shift-grids``)."""
 
-CLUSTER_COUNT_FALLBACK = True
-"""A query whose cluster-count window holds no frame searches the whole database (False = the paper)."""
-
 
 def query_shift_offsets_px(shifts: QueryShifts, resolution_m: float) -> np.ndarray:
     """(S, 2) image offsets (x, y) in pixels of the shifted query centres, the own ship (0, 0) first,
@@ -296,7 +293,7 @@ def blind_radius_px(frame: RadarFrame) -> float:
 
 class XpressRecognizer(PlaceRecognizer):
     """XPRESS database: cluster-count prefilter |l_F - l_Q| <= max(p, r l_Q), nearest V_ESS, cosine score;
-    the whole database when the window is empty (``CLUSTER_COUNT_FALLBACK``). ``shifts``: the centres of
+    the whole database when the window is empty (``cluster_count_fallback``). ``shifts``: the centres of
     shifted queries (``QUERY_SHIFTS`` unless given)."""
 
     name = "xpress"
@@ -329,7 +326,7 @@ class XpressRecognizer(PlaceRecognizer):
         count = descriptor.cluster_count
         tol = self.tolerance(count)
         ids, scores = self.index.query(vecs[0], count, k, max_id, tolerance=tol)
-        if len(ids) == 0 and CLUSTER_COUNT_FALLBACK and len(self.index):
+        if len(ids) == 0 and self.config.cluster_count_fallback and len(self.index):
             tol = self.index.max_count_spread()
             ids, scores = self.index.query(vecs[0], count, k, max_id, tolerance=tol)
         if len(vecs) == 1:

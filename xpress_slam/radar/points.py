@@ -4,7 +4,7 @@ The Cartesian frame is resampled to polar (``radar.polar.frame_polar``: row i = 
 ``360 i / n_azimuth`` clockwise from the bow), each azimuth is searched along range, and each detection
 (bearing b, range r) becomes the point ``x = r cos b, y = -r sin b``. Detectors:
 
-* ``leading_edge`` (default): the first bin of each run of at least ``min_echo_bins`` bins at or above
+* ``leading_edge`` (default): the first bin of each run of at least ``MIN_ECHO_BINS`` bins at or above
   ``threshold``, the ``k_per_azimuth`` nearest per azimuth. X-band echoes are smeared in range by the
   pulse length; their near edge is the target's near face, sharp and repeatable from turn to turn,
   whereas taking every echo pixel weights the smear and leaves identity as a near-optimum of ICP.
