@@ -29,6 +29,7 @@ def full_and_resumed(small_slam, small_sequence):
     return full, part, resumed
 
 
+@pytest.mark.slow
 def test_interrupted_run_keeps_what_is_done(full_and_resumed):
     full, part, _ = full_and_resumed
     assert part.interrupted and part.checkpoint is not None and part.n_frames == STOP_AT + 1
@@ -37,6 +38,7 @@ def test_interrupted_run_keeps_what_is_done(full_and_resumed):
     assert len(part.optimized) == STOP_AT + 1
 
 
+@pytest.mark.slow
 def test_resumed_run_equals_the_uninterrupted_one(full_and_resumed):
     """Same poses to 1e-6 m, same candidates, decisions and loops."""
     full, _, resumed = full_and_resumed
@@ -66,6 +68,7 @@ def test_resume_on_turns_with_intra_scan_motion_equals_the_uninterrupted_run(dis
     assert full.keyframes == resumed.keyframes
 
 
+@pytest.mark.slow
 def test_checkpoint_of_another_sequence_is_refused(small_sequence, small_slam, full_and_resumed):
     from xpress_slam.errors import XpressSlamError
     from tests.test_gaps import FrameSubset
@@ -99,6 +102,7 @@ def test_journaled_graph_pickles_by_replay():
         loads_state(pickle.dumps({"version": -1}))
 
 
+@pytest.mark.slow
 def test_cli_ctrl_c_then_resume_equals_an_uninterrupted_run(small_sequence_dir, tmp_path, monkeypatch, capsys):
     """A real SIGINT (sent while frame 10 is read) stops the run after a frame with one line and exit 130;
     ``run --resume`` then writes the same poses and loops as a run never interrupted."""
@@ -121,7 +125,10 @@ def test_cli_ctrl_c_then_resume_equals_an_uninterrupted_run(small_sequence_dir, 
     assert main(["run", *args, "--out", str(out)]) == 130
     err = " ".join(capsys.readouterr().err.split())
     assert "Ctrl-C: stopping after this frame" in err and "continue with: xpress-slam run --resume" in err
-    run = (out / small_sequence_dir.name / "run" / "latest").resolve()
+    kind = out / small_sequence_dir.name / "run"
+    assert not (kind / "latest").exists()  # 'latest' names complete runs only
+    (run,) = [p for p in kind.iterdir() if p.is_dir()]
+    assert f"--resume {run}" in err
     metrics = json.loads((run / "metrics.json").read_text())
     assert metrics["interrupted"] and metrics["resumable"] and 9 <= metrics["n_frames"] <= 12
     assert (run / "checkpoint.pkl").is_file()
@@ -129,6 +136,7 @@ def test_cli_ctrl_c_then_resume_equals_an_uninterrupted_run(small_sequence_dir, 
 
     assert main(["run", "--resume", str(run)]) == 0
     assert not (run / "checkpoint.pkl").exists()
+    assert (kind / "latest").resolve() == run
     full = (tmp_path / "full" / small_sequence_dir.name / "run" / "latest").resolve()
     for name in ("odometry.tum", "optimized.tum"):
         a, b = np.loadtxt(full / name), np.loadtxt(run / name)

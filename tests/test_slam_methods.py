@@ -17,6 +17,7 @@ OVERRIDES = {"backend": {"keyframes": {"every_frames": 4}, "verification_workers
                          "candidates": {"recent_window_frames": 30, "odometry_radius_m": 0.0}}}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", METHODS)
 def test_slam_accepts_right_loops_with_every_method(small_sequence, method, monkeypatch):
     monkeypatch.setattr(radvlad, "RADVLAD", radvlad.RadVladSettings(n_clusters=8, n_range=64))

@@ -160,6 +160,8 @@ REMOVED_KEYS = {
     "evaluation.max_gps_gap_s": constant("MAX_GPS_GAP_S", "evaluation.trajectory"),
     "evaluation.place_recognition.query_stride": constant("QUERY_STRIDE", "place_recognition.experiment"),
     "evaluation.place_recognition.exclude_recent_s": constant("EXCLUDE_RECENT_S", "place_recognition.experiment"),
+    "evaluation.loops.wrong_loop_error_m": constant("WRONG_LOOP_ERROR_M", "evaluation.loops"),
+    "evaluation.loops.wrong_loop_error_deg": constant("WRONG_LOOP_ERROR_DEG", "evaluation.loops"),
     "experiment": PR_SWEEP_GRID,
     "place_recognition.evaluation.sweep_descriptor_sizes": PR_SWEEP_GRID,
     "place_recognition.evaluation.sweep_cluster_tolerances": PR_SWEEP_GRID,

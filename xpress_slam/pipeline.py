@@ -28,6 +28,7 @@ from .checkpoint import dumps_state
 from .odometry import OdometryStep
 from .odometry.deskew import deskew_image
 from .odometry.pipeline import FrameLoopState, new_state, odometry_steps, restore_state
+from .odometry.timed import with_found_timing
 from .types import RadarFrame, Sequence, Trajectory
 
 PREFETCH_FRAMES = True
@@ -113,6 +114,8 @@ class SlamResult:
     ('missing': unreadable; the other reasons from ``odometry.turn_judge``)."""
     source: dict[str, Any] | None = None
     """Where the frames came from ({'path', 'format'}), set by the caller for metrics.json and ``--resume``."""
+    timing: dict[str, Any] | None = None
+    """The radar's timing the run used, each item stated or found (``odometry.timed.timing_record``)."""
 
     @property
     def n_frames(self) -> int:
@@ -168,7 +171,7 @@ class SlamResult:
             "optimized": self.metrics_optimized.to_dict() if self.metrics_optimized else None,
             "notes": list(self.notes),
             "interrupted": self.interrupted, "resumable": self.checkpoint is not None,
-            "resumed_from_frame": self.resumed_from_frame, "source": self.source,
+            "resumed_from_frame": self.resumed_from_frame, "source": self.source, "timing": self.timing,
         }
         return out
 
@@ -257,6 +260,7 @@ class SlamPipeline:
         A KeyboardInterrupt inside a frame ends the run too, without a checkpoint.
         """
         sequence = with_clutter_filter(sequence, self.config.clutter_filter)  # before any stage uses a frame
+        sequence = with_found_timing(sequence, self.config)  # the radar's timing, stated or found
         if len(sequence) == 0:
             raise XpressSlamError(f"sequence {sequence.name!r} has no frames")
         state = self._start(sequence, resume)
@@ -404,7 +408,7 @@ def judge_candidates(candidates: list[LoopCandidate], truth: Trajectory, keyfram
         np.array([c.query_frame for c in candidates], np.int64), np.array([c.match_frame for c in candidates], np.int64),
         rel, np.array([c.accepted for c in candidates], bool), truth.se2(), np.array(keyframes, np.int64),
         config.backend.candidates.recent_window_frames, config.evaluation.loops)
-    wrong = is_wrong(np.nan_to_num(err_m, nan=np.inf), np.nan_to_num(err_deg, nan=np.inf), config.evaluation.loops)
+    wrong = is_wrong(np.nan_to_num(err_m, nan=np.inf), np.nan_to_num(err_deg, nan=np.inf))
     for k, c in enumerate(candidates):
         c.true_distance_m = float(np.hypot(truth.x[c.query_frame] - truth.x[c.match_frame],
                                            truth.y[c.query_frame] - truth.y[c.match_frame]))

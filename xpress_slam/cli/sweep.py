@@ -29,7 +29,7 @@ def sweep_cmd(
     """The full SLAM pipeline for every setting of a parameter grid (the cross product of its value lists)
     on every sequence under ROOT: one task per (setting, sequence), in parallel as in `batch`.
 
-    Writes into <out>/sweep/sweep/<time>/ (plus a latest link): runs.csv/.md (one row per setting and sequence), settings.csv/.md
+    Writes into <out>/<grid file's name>/sweep/<time>/ (plus a latest link): runs.csv/.md (one row per setting and sequence), settings.csv/.md
     (per setting: the mean headline metrics and the loop-closed ATE of each sequence), sweep.png,
     grid.yaml, and every run folder under runs/<setting>/<sequence>/. Exit code 1 when a task failed.
 
@@ -45,7 +45,7 @@ def sweep_cmd(
     table.caption = (f"means over the sequences that ran; per setting: {run.files['settings']['md']}; "
                      f"every run: {run.files['runs']['md']}; plot: {run.plot}")
     console.print(table)
-    exit_on_failures(run, "run(s)")
+    exit_on_failures(run, "run")
 
 
 def _settings_table(title: str, per_setting: list[dict]) -> Table:
@@ -54,8 +54,7 @@ def _settings_table(title: str, per_setting: list[dict]) -> Table:
     for col in ("setting", "ok / failed", "ATE closed (m)", "ATE odo (m)", "loops", "wrong", "recall (%)"):
         table.add_column(col, justify="left" if col == "setting" else "right")
     for r in per_setting:
-        recall = r.get("mean_loop_recall")
         table.add_row(r["setting"], f"{r['sequences_ok']} / {r['sequences_failed']}", fmt(r["mean_ate_loop_closed_m"]),
                       fmt(r["mean_ate_odometry_m"]), fmt(r["mean_loops_accepted"], 1),
-                      fmt(r["mean_wrong_loops"], 1), fmt(100 * recall if recall is not None else None, 1))
+                      fmt(r["mean_wrong_loops"], 1), fmt(r.get("mean_loop_recall_pct"), 1))
     return table

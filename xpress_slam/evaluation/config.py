@@ -11,12 +11,8 @@ from ..config_base import Section
 
 class LoopEvaluationConfig(Section):
     """Loop closures against ground truth: a loop is judged by its relative pose, never by how far apart
-    the two passes are."""
+    the two passes are (``evaluation.loops.WRONG_LOOP_ERROR_M`` / ``WRONG_LOOP_ERROR_DEG``)."""
 
-    wrong_loop_error_m: float = Field(10.0, gt=0, description="A loop whose relative pose is this far off the "
-                                      "truth in translation is wrong ...")
-    wrong_loop_error_deg: float = Field(2.0, gt=0, description="... or more than this off in yaw (checked on its "
-                                        "own).")
     recall_radius_m: float = Field(500.0, gt=0, description="Loop recall: keyframes with an earlier one truly "
                                    "this close need a correct loop.")
     """The earlier keyframe must lie outside the recent window (``backend.candidates.recent_window_frames``)."""

@@ -1,7 +1,7 @@
 """Evaluation of loop closures by their relative pose against ground truth. Pure maths.
 
 A loop says "keyframe ``j`` is at ``relative`` seen from keyframe ``i``". It is **wrong** when that
-relative pose is more than ``wrong_loop_error_m`` (translation) or ``wrong_loop_error_deg`` (yaw) off
+relative pose is more than ``WRONG_LOOP_ERROR_M`` (translation) or ``WRONG_LOOP_ERROR_DEG`` (yaw) off
 the true ``inv(T_i) @ T_j``, each checked on its own - never by how far apart the two passes are (a
 pass 800 m away that is aligned right is a good loop; a pass 10 m away aligned 30 m off is not).
 
@@ -21,6 +21,12 @@ from scipy.spatial import cKDTree
 from ..geometry import relative_pose, se2_params, wrap_angle
 from .config import LoopEvaluationConfig
 
+WRONG_LOOP_ERROR_M = 10.0
+"""A loop whose relative pose is this far off the truth in translation is wrong: a few radar pixels, well above
+ICP's error on a right loop and well below what a loop to another place is off ..."""
+WRONG_LOOP_ERROR_DEG = 2.0
+"""... or more than this off in yaw (checked on its own)."""
+
 
 def loop_pose_errors(relatives: np.ndarray, true_i: np.ndarray, true_j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(translation error m, |yaw error| deg) of (N, 3, 3) loop poses inv(T_i) @ T_j against the
@@ -31,10 +37,9 @@ def loop_pose_errors(relatives: np.ndarray, true_i: np.ndarray, true_j: np.ndarr
     return np.hypot(e[:, 0], e[:, 1]), np.rad2deg(np.abs(wrap_angle(e[:, 2])))
 
 
-def is_wrong(error_m: np.ndarray, error_deg: np.ndarray, cfg: LoopEvaluationConfig | None = None) -> np.ndarray:
+def is_wrong(error_m: np.ndarray, error_deg: np.ndarray) -> np.ndarray:
     """Per loop: its pose is off by more than the translation or the yaw threshold."""
-    cfg = cfg or LoopEvaluationConfig()
-    return (np.asarray(error_m) > cfg.wrong_loop_error_m) | (np.asarray(error_deg) > cfg.wrong_loop_error_deg)
+    return (np.asarray(error_m) > WRONG_LOOP_ERROR_M) | (np.asarray(error_deg) > WRONG_LOOP_ERROR_DEG)
 
 
 def revisit_keyframes(keyframes: np.ndarray, true_xy: np.ndarray, radius_m: float, recent_window_frames: int
@@ -82,8 +87,7 @@ class LoopEvaluation:
             return float(v) if np.isfinite(v) else None
 
         return {"n_candidates": self.n_candidates, "n_accepted": self.n_accepted, "n_wrong": self.n_wrong,
-                "wrong_loop_error_m": self.config.wrong_loop_error_m,
-                "wrong_loop_error_deg": self.config.wrong_loop_error_deg,
+                "wrong_loop_error_m": WRONG_LOOP_ERROR_M, "wrong_loop_error_deg": WRONG_LOOP_ERROR_DEG,
                 "error_m_median": num(self.error_m_median), "error_m_max": num(self.error_m_max),
                 "error_deg_median": num(self.error_deg_median), "error_deg_max": num(self.error_deg_max),
                 "true_distance_m_median": num(self.true_distance_m_median),
@@ -111,7 +115,7 @@ def evaluate_loops(query: np.ndarray, match: np.ndarray, relatives: np.ndarray, 
     ok = np.isfinite(rel).all(axis=(1, 2))
     if ok.any():
         err_m[ok], err_deg[ok] = loop_pose_errors(rel[ok], truth[m[ok]], truth[q[ok]])
-    wrong = acc & is_wrong(np.nan_to_num(err_m, nan=np.inf), np.nan_to_num(err_deg, nan=np.inf), cfg)
+    wrong = acc & is_wrong(np.nan_to_num(err_m, nan=np.inf), np.nan_to_num(err_deg, nan=np.inf))
     correct = acc & ~wrong
     dist = np.hypot(*(truth[q, :2, 2] - truth[m, :2, 2]).T) if len(q) else np.zeros(0)
     revisits = revisit_keyframes(keyframes, truth[:, :2, 2], cfg.recall_radius_m, recent_window_frames)

@@ -24,6 +24,7 @@ from ..errors import XpressSlamError
 from ..frames import FrameReader
 from ..types import RadarFrame, Sequence, Trajectory
 from .radar_odometry import OdometryStep, RadarOdometry
+from .timed import with_found_timing
 
 if TYPE_CHECKING:
     from ..config import XpressSlamConfig
@@ -187,6 +188,7 @@ class OdometryPipeline:
             stop: Callable[[int], bool] | None = None, resume: bytes | None = None) -> OdometryResult:
         """Register every frame of ``sequence`` (or, with ``resume``, those after the checkpoint's)."""
         sequence = with_clutter_filter(sequence, self.config.clutter_filter)  # before any stage sees a frame
+        sequence = with_found_timing(sequence, self.config)  # the radar's timing, stated or found
         stamps = np.asarray(sequence.stamps_ns, np.int64)
         state = (restore_state(resume, FrameLoopState, self.config, sequence, stamps, self.run_kind) if resume
                  else new_state(FrameLoopState, self.config, stamps, self.keep_points))

@@ -17,6 +17,7 @@ from ..multisession.core import MultiSessionMapper, MultiSessionResult, SessionK
 from ..multisession.localize import LocalizationResult, errors_to_map, localize as localize_session
 from ..pipeline import SlamPipeline, SlamResult
 from ..types import Sequence, Trajectory
+from ..odometry.timed import TIMING_KEY, with_found_timing
 from .base import QUIET, ConfigLike, Monitor, as_config, open_window
 from .single import DEFAULT_OUT
 
@@ -88,9 +89,10 @@ def localize(map_dir: str | Path, dataset_dir: str | Path, config: ConfigLike = 
 def _run_session(path: Path, cfg: XpressSlamConfig, format: str | None, jump: int,
                  monitor: Monitor) -> tuple[Sequence, SlamResult, SessionKeyframes]:
     """One session alone (odometry, its own loops and graph) and its keyframes for inter-session matching."""
-    seq = open_window(path, cfg.dataset, format, jump)
+    seq = with_found_timing(open_window(path, cfg.dataset, format, jump), cfg)
     with monitor.progress(f"slam {seq.name}", len(seq)) as advance:
         result = SlamPipeline(cfg).run(seq, progress=advance)
+    result.timing = seq.metadata.get(TIMING_KEY)
     if result.interrupted:
         raise KeyboardInterrupt
     with monitor.progress(f"keyframes {seq.name}", len(result.keyframe_points), "keyframes/s") as advance:
