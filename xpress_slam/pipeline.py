@@ -30,6 +30,10 @@ from .odometry.pipeline import FrameLoopState, frame_boundary, new_state, odomet
 from .odometry.timed import with_found_timing
 from .types import RadarFrame, Sequence, Trajectory
 
+PREFETCH_FRAMES = True
+"""A SLAM run reads the next frame in a background thread while the current one is processed (results are
+the same either way; the frames are taken in order)."""
+
 log = logging.getLogger(__name__)
 
 
@@ -261,7 +265,7 @@ class SlamPipeline:
         state = self._start(sequence, resume)
         started, checkpoint = time.perf_counter() - state.elapsed_s, None
         try:
-            for i, frame, step in odometry_steps(sequence, state, self.config.backend.prefetch_frames):
+            for i, frame, step in odometry_steps(sequence, state, PREFETCH_FRAMES):
                 state.record(i, step, frame is None)
                 self._add_to_graph(state, i)
                 if state.closure is not None:
@@ -400,7 +404,7 @@ def judge_candidates(candidates: list[LoopCandidate], truth: Trajectory, keyfram
         np.array([c.query_frame for c in candidates], np.int64), np.array([c.match_frame for c in candidates], np.int64),
         rel, np.array([c.accepted for c in candidates], bool), truth.se2(), np.array(keyframes, np.int64),
         config.backend.candidates.recent_window_frames, config.evaluation.loops)
-    wrong = is_wrong(np.nan_to_num(err_m, nan=np.inf), np.nan_to_num(err_deg, nan=np.inf), config.evaluation.loops)
+    wrong = is_wrong(np.nan_to_num(err_m, nan=np.inf), np.nan_to_num(err_deg, nan=np.inf))
     for k, c in enumerate(candidates):
         c.true_distance_m = float(np.hypot(truth.x[c.query_frame] - truth.x[c.match_frame],
                                            truth.y[c.query_frame] - truth.y[c.match_frame]))

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..covariance import position_sigma_m
 from ..evaluation.gps_check import MAX_SHIP_SPEED_M_S
+from ..evaluation.loops import WRONG_LOOP_ERROR_DEG, WRONG_LOOP_ERROR_M
 from .tables import NOT_AVAILABLE, counted, fmt
 
 if TYPE_CHECKING:
@@ -155,7 +156,7 @@ def slam_summary_rows(result: SlamResult) -> list[tuple[str, str, str]]:
     ev = result.loop_evaluation
     if ev is not None:
         c = ev.config
-        rows += [(f"wrong loops (pose > {c.wrong_loop_error_m:g} m or {c.wrong_loop_error_deg:g} deg off, truth)", "",
+        rows += [(f"wrong loops (pose > {WRONG_LOOP_ERROR_M:g} m or {WRONG_LOOP_ERROR_DEG:g} deg off, truth)", "",
                   str(ev.n_wrong)),
                  ("loop pose error, median (m)", "", fmt(ev.error_m_median)),
                  ("loop pose error, max (m)", "", fmt(ev.error_m_max)),

@@ -26,7 +26,7 @@ import numpy as np
 from ..backend.consistency import ConsistencyResult, consistent_loops, max_clique
 from ..backend.loop_closure import MatchCandidate
 from ..backend.pose_graph import OptimizationResult, PoseGraph
-from ..backend.verification import KeyframeData, LoopVerifier, VerificationResult
+from ..backend.verification import POLAR_N_AZIMUTH, POLAR_N_RANGE, KeyframeData, LoopVerifier, VerificationResult
 from ..config import XpressSlamConfig
 from ..errors import FrameReadError, XpressSlamError
 from ..evaluation.loops import is_wrong, loop_pose_errors
@@ -112,8 +112,7 @@ def session_keyframes(result: SlamResult, sequence: Sequence, config: XpressSlam
         except FrameReadError as exc:
             log.warning("%s; keyframe left out of inter-session matching", exc)
             continue
-        v = config.backend.verification
-        polar, _ = frame_polar(frame, v.polar_n_azimuth, v.polar_n_range)
+        polar, _ = frame_polar(frame, POLAR_N_AZIMUTH, POLAR_N_RANGE)
         kfs.append(KeyframeData(len(frames), np.asarray(result.keyframe_points[f], float), polar, frame.resolution_m))
         descs.append(recognizer.describe(frame))
         frames.append(f)
@@ -144,17 +143,17 @@ class InterSessionCandidate(MatchCandidate):
 def match_sessions(query: SessionKeyframes, database: SessionKeyframes, query_index: int, match_index: int,
                    config: XpressSlamConfig, verifier: LoopVerifier | None = None,
                    progress: Callable[[int], None] | None = None) -> list[InterSessionCandidate]:
-    """Every keyframe of ``query`` against the keyframes of ``database``: the ``top_k`` matches
-    verified best first, up to the first accepted one (``LoopVerifier`` without an odometry guess)."""
-    ms = config.multi_session
+    """Every keyframe of ``query`` against the keyframes of ``database``: the ``backend.candidates.top_k``
+    matches verified best first, up to the first accepted one (``LoopVerifier`` without an odometry guess)."""
+    cand = config.backend.candidates
     verifier = verifier or inter_session_verifier(config)
     recognizer = make_place_recognizer(config.place_recognition.method, inter_session_place_recognition(config))
     for k, d in enumerate(database.descriptors):
         recognizer.add(k, d)
     out = []
-    min_score = recognizer.threshold(ms.min_score)
+    min_score = recognizer.threshold(cand.min_score)
     for q, desc in enumerate(query.descriptors):
-        for rank, m in enumerate(recognizer.query(desc, k=ms.top_k)):
+        for rank, m in enumerate(recognizer.query(desc, k=cand.top_k)):
             if m.score < min_score:
                 res = VerificationResult(False, f"descriptor score {m.score:.3f} < {min_score:.3f}",
                                          gate="descriptor")
@@ -183,7 +182,7 @@ def consistent_pair(candidates: list[InterSessionCandidate], query: SlamResult, 
     scale = CONSISTENCY_DISTANCE_SCALE
     dist = scale * np.concatenate([match.optimized.path_length_m(), query.optimized.path_length_m()])
     res = consistent_loops(np.array([c.match_frame for c in acc]), np.array([c.query_frame for c in acc]) + len(pm),
-                           np.array([c.result.relative for c in acc]), poses, dist, config.backend.consistency)
+                           np.array([c.result.relative for c in acc]), poses, dist)
     kept = set(res.kept)
     for k, c in enumerate(acc):
         if k not in kept:
@@ -354,7 +353,7 @@ def judge(c: InterSessionCandidate, true_match: np.ndarray, true_query: np.ndarr
         return
     err_m, err_deg = loop_pose_errors(c.result.relative[None], true_match[None], true_query[None])
     c.true_error_m, c.true_error_deg = float(err_m[0]), float(err_deg[0])
-    c.wrong = bool(c.accepted and is_wrong(err_m, err_deg, config.evaluation.loops)[0])
+    c.wrong = bool(c.accepted and is_wrong(err_m, err_deg)[0])
 
 
 def _gate_counts(cands: list[InterSessionCandidate]) -> dict[str, int]:
