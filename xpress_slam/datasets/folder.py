@@ -33,9 +33,9 @@ from ..io.run_folder import is_plain_name
 from ..types import TIMING_FIELDS, TIMING_STATED, GpsTrack, RadarSettings
 from .base import (DECIMAL_STAMP, RADAR_CHOICES, RADAR_NUMBERS, RADAR_OVERRIDES, STAMP_FACTORS_NS,
                    ImageFolderSequence, check_gps_overlap, check_lat_lon, check_radar_numbers, check_ranges,
-                   check_sorted, drop_repeated_images, first_image_size, geodetic_origin, is_number, limit_frames, orientation_from,
-                   read_header_table, read_yaml_mapping,
-                   sorted_gps, stamp_to_ns, stamps_to_ns, to_float)
+                   check_sorted, drop_repeated_images, first_image_size, geodetic_origin, is_number, limit_frames,
+                   orientation_from, read_header_table, read_yaml_mapping, sorted_gps, stamp_to_ns, stamps_to_ns,
+                   to_float)
 from .config import DatasetConfig
 
 log = logging.getLogger(__name__)
@@ -135,6 +135,34 @@ def read_gps_csv(path: Path) -> GpsTrack:
     return sorted_gps(stamps, lat, lon, alt, None, path, [line for line, _ in rows])
 
 
+
+def _listed_images(stamps_file: Path, image_dir: Path, on_disk: list[Path],
+                   default_unit: str) -> tuple[np.ndarray, str, list[Path], int]:
+    """The images ``stamps_file`` lists, in stamp order: (stamps ns, unit, files, listed without an image)."""
+    header, rows = read_header_table(stamps_file)
+    f_col, t_col = _column(header, ("file", "filename", "image")), _column(header, list(_TIME_COLUMNS) + ["stamp"])
+    if f_col is None or t_col is None:
+        raise DataError(f"header {header} must be 'file,stamp_ns' (or stamp_us / stamp_ms / stamp_s)",
+                        stamps_file, 1)
+    if not rows:
+        raise DataError("no rows", stamps_file)
+    lines = [line for line, _ in rows]
+    unit = _TIME_COLUMNS.get(header[t_col], default_unit)
+    stamps, unit = stamps_to_ns([f[t_col] for _, f in rows], unit, stamps_file, lines, header[t_col])
+    files = [image_dir / f[f_col] for _, f in rows]
+    keep = check_sorted(stamps, stamps_file, lines, "image stamps")
+    stamps, files, lines = stamps[keep], [files[i] for i in keep], [lines[i] for i in keep]
+    missing = [i for i, p in enumerate(files) if not p.is_file()]
+    if missing:
+        log.warning("%s:%d: %d listed images do not exist (first %s); they keep their slots and count as "
+                    "unreadable", stamps_file, lines[missing[0]], len(missing), files[missing[0]].name)
+    unlisted = sorted(set(on_disk) - set(files))
+    if unlisted:
+        log.warning("%s: %d images are not listed in %s (first %s) and are not used", image_dir,
+                    len(unlisted), STAMPS_FILE, unlisted[0].name)
+    return stamps, unit, files, len(missing)
+
+
 def _image_dir(root: Path) -> Path:
     return root / IMAGES_DIR if (root / IMAGES_DIR).is_dir() else root
 
@@ -152,28 +180,8 @@ class FolderSequence(ImageFolderSequence):
         stamps_file = root / STAMPS_FILE
         n_missing = 0
         if stamps_file.is_file():
-            header, rows = read_header_table(stamps_file)
-            f_col, t_col = _column(header, ("file", "filename", "image")), _column(header, list(_TIME_COLUMNS) + ["stamp"])
-            if f_col is None or t_col is None:
-                raise DataError(f"header {header} must be 'file,stamp_ns' (or stamp_us / stamp_ms / stamp_s)",
-                                stamps_file, 1)
-            if not rows:
-                raise DataError("no rows", stamps_file)
-            lines = [line for line, _ in rows]
-            unit = _TIME_COLUMNS.get(header[t_col], opts["stamp_unit"])
-            stamps, unit = stamps_to_ns([f[t_col] for _, f in rows], unit, stamps_file, lines, header[t_col])
-            files = [image_dir / f[f_col] for _, f in rows]
-            keep = check_sorted(stamps, stamps_file, lines, "image stamps")
-            stamps, files, lines = stamps[keep], [files[i] for i in keep], [lines[i] for i in keep]
-            missing = [i for i, p in enumerate(files) if not p.is_file()]
-            if missing:
-                log.warning("%s:%d: %d listed images do not exist (first %s); they keep their slots and count as "
-                            "unreadable", stamps_file, lines[missing[0]], len(missing), files[missing[0]].name)
-            unlisted = sorted(set(on_disk) - set(files))
-            if unlisted:
-                log.warning("%s: %d images are not listed in %s (first %s) and are not used", image_dir,
-                            len(unlisted), STAMPS_FILE, unlisted[0].name)
-            n_missing, source = len(missing), STAMPS_FILE
+            stamps, unit, files, n_missing = _listed_images(stamps_file, image_dir, on_disk, opts["stamp_unit"])
+            source = STAMPS_FILE
         else:
             if not on_disk:
                 raise DataError(f"no images ({', '.join(IMAGE_SUFFIXES)})", image_dir)

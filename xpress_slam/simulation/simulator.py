@@ -65,14 +65,7 @@ class SimulatedSequence:
         self.gps: GpsTrack
         self.gps, self.gps_error_m = simulate_gps(config.gps, self.motion, t0, self.duration_s, self.local_frame,
                                                   np.random.default_rng(s_gps))
-        # the world the radar can see from this route
-        r = sensor.max_range_m + 200.0
-        xy = self.motion.pose_at(np.linspace(0.0, self.duration_s, 400))[:, :2]
-        ex = config.world.extent_m
-        region = (max(float(xy[:, 0].min() - r), ex[0]), max(float(xy[:, 1].min() - r), ex[1]),
-                  min(float(xy[:, 0].max() + r), ex[2]), min(float(xy[:, 1].max() + r), ex[3]))
-        region = (float(np.floor(region[0] / 100.0) * 100.0), float(np.floor(region[1] / 100.0) * 100.0),
-                  float(np.ceil(region[2] / 100.0) * 100.0), float(np.ceil(region[3] / 100.0) * 100.0))
+        region = visible_region(self.motion, self.duration_s, sensor.max_range_m, config.world.extent_m)
         self.static_world: StaticWorld
         self.raster: WorldRaster
         self.static_world, self.raster = cached_raster(config.world.model_dump_json(), region)
@@ -175,3 +168,14 @@ class SimulatedSequence:
 def simulate(config: SimulationConfig, seed: int = 0, n_frames: int | None = None) -> SimulatedSequence:
     """Simulate a scenario in memory; frames are rendered lazily (a few cached)."""
     return SimulatedSequence(config, seed, n_frames)
+
+
+def visible_region(motion: ShipMotion, duration_s: float, max_range_m: float,
+                   extent_m: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    """The part of the world (x0, y0, x1, y1, m, on a 100 m grid) the radar can see from the route."""
+    r = max_range_m + 200.0
+    xy = motion.pose_at(np.linspace(0.0, duration_s, 400))[:, :2]
+    region = (max(float(xy[:, 0].min() - r), extent_m[0]), max(float(xy[:, 1].min() - r), extent_m[1]),
+              min(float(xy[:, 0].max() + r), extent_m[2]), min(float(xy[:, 1].max() + r), extent_m[3]))
+    return (float(np.floor(region[0] / 100.0) * 100.0), float(np.floor(region[1] / 100.0) * 100.0),
+            float(np.ceil(region[2] / 100.0) * 100.0), float(np.ceil(region[3] / 100.0) * 100.0))
